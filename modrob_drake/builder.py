@@ -1,0 +1,226 @@
+"""ONE function builds the diagram of a :class:`~modrob_drake.scenario.Scenario`.
+
+The order is fixed, as in Drake's ``examples/hardware_sim``:
+
+1. plant + scene graph (``MultibodyPlantConfig``, SAP by default);
+2. ground / terrain;
+3. the formation's SDFormat model (welded if fixed-base, else posed on the ground);
+4. ``Finalize``;
+5. the gait controller → the plant's ``<formation>_desired_state`` input;
+6. centre-of-mass probe → the report's metric sink (SPEC §5);
+7. state logger (trajectory.csv);
+8. Meshcat visualiser (recording);
+9. ``Build``.
+
+The builder reads no YAML and holds no algorithm: it wires the systems of
+``modrob_drake.systems`` around the plant.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from pydrake.geometry import (Box, Meshcat, MeshcatVisualizer, MeshcatVisualizerParams,
+                              ProximityProperties, Rgba, Role)
+from pydrake.geometry import AddContactMaterial, AddRigidHydroelasticProperties
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import (AddMultibodyPlant, CoulombFriction, MultibodyPlant)
+from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
+
+from . import scenario as sc
+from .formation import Formation, ModuleSpec, from_name
+from .systems.motion_metrics import MotionMetricSink
+from .systems.probes import CenterOfMassProbe
+
+#: Clearance under a floating formation at t = 0 [m] (it settles onto the ground).
+DROP_CLEARANCE = 1e-3
+
+
+@dataclass
+class BuiltDiagram:
+    """The built diagram and handles to the parts a caller needs."""
+
+    diagram: Diagram
+    plant: MultibodyPlant
+    scene_graph: Any
+    formation: Formation
+    model_instance: ModelInstanceIndex
+    controller: LeafSystem
+    com_probe: CenterOfMassProbe
+    sink: MotionMetricSink
+    state_logger: VectorLogSink
+    route_W: np.ndarray
+    scenario: sc.Scenario
+    meshcat: Meshcat | None = None
+    visualizer: MeshcatVisualizer | None = None
+    extras: dict = field(default_factory=dict)
+
+
+def module_spec(params: sc.ModuleParams) -> ModuleSpec:
+    """The :class:`ModuleSpec` of a scenario's module parameters."""
+    return ModuleSpec(size=params.size, mass=params.mass, joints=params.joints,
+                      joint_limit=math.radians(params.joint_limit_deg),
+                      effort_limit=params.effort_limit, kp=params.kp, kd=params.kd,
+                      mu_static=params.mu, mu_dynamic=params.mu)
+
+
+def make_formation(spec: sc.FormationSpec) -> Formation:
+    """The formation a scenario names, made of its module."""
+    return from_name(spec.preset, module_spec(spec.module))
+
+
+def _per_joint(values: list[float], n: int) -> np.ndarray:
+    v = np.asarray(values, dtype=float)
+    return np.full(n, float(v[0])) if v.size == 1 else v
+
+
+def make_controller(spec: sc.ControllerSpec, num_joints: int) -> LeafSystem:
+    """The controller system of a scenario's controller spec (SPEC §1)."""
+    from .control.gait_table import GaitTable as GaitTableCore
+    from .control.ijspeert import IjspeertParams
+    from .control.matsuoka import MatsuokaParams
+    from .systems.cpg import IjspeertCpgSystem, MatsuokaCpgSystem
+    from .systems.gait_table import GaitTableSystem
+
+    n = num_joints
+    if isinstance(spec, sc.IjspeertCpg):
+        amplitude = _per_joint(spec.amplitude, n)
+        offset = _per_joint(spec.offset, n)
+        if spec.phase_offsets:
+            psi = np.asarray(spec.phase_offsets, dtype=float)
+            # Locked state of dφ_i/dt = ... sin(φ_j − φ_i − ϕ_ij): φ_j − φ_i = ϕ_ij.
+            bias = psi[None, :] - psi[:, None]
+            params = IjspeertParams.from_phase_bias(
+                spec.frequency, amplitude, bias, offset, coupling=spec.coupling,
+                a_r=spec.a_r, a_x=spec.a_x)
+        else:
+            params = IjspeertParams(frequency=spec.frequency, amplitude=amplitude,
+                                    offset=offset, phase_lag=spec.phase_lag,
+                                    coupling=spec.coupling, a_r=spec.a_r, a_x=spec.a_x)
+        return IjspeertCpgSystem(params, update_period=spec.update_period)
+    if isinstance(spec, sc.MatsuokaCpg):
+        params = MatsuokaParams(gain=_per_joint(spec.gain, n), offset=_per_joint(spec.offset, n),
+                                tau=spec.tau, tau_adapt=spec.tau_adapt, beta=spec.beta,
+                                inhibition=spec.inhibition, tonic=spec.tonic,
+                                coupling=spec.coupling)
+        return MatsuokaCpgSystem(params, update_period=spec.update_period)
+    if isinstance(spec, sc.GaitTable):
+        table = GaitTableCore(np.asarray(spec.keyframes, dtype=float), spec.period,
+                              interpolation=spec.interpolation)
+        return GaitTableSystem(table, update_period=spec.update_period)
+    raise ValueError(f"unknown controller spec {type(spec).__name__}")
+
+
+def _add_flat_ground(plant: MultibodyPlant, mu: float) -> None:
+    """A 200 m × 200 m slab whose top face is the plane z = 0 (rigid hydroelastic)."""
+    X_WG = RigidTransform([0.0, 0.0, -0.5])
+    shape = Box(200.0, 200.0, 1.0)
+    props = ProximityProperties()
+    AddContactMaterial(friction=CoulombFriction(mu, mu), properties=props)
+    AddRigidHydroelasticProperties(resolution_hint=1.0, properties=props)
+    plant.RegisterCollisionGeometry(plant.world_body(), X_WG, shape, "ground", props)
+    plant.RegisterVisualGeometry(plant.world_body(), X_WG, shape, "ground_visual",
+                                 np.array([0.55, 0.55, 0.52, 1.0]))
+
+
+def formation_start_pose(formation: Formation, spec: sc.FormationSpec) -> RigidTransform:
+    """Pose X_WM0 of the root module frame at t = 0.
+
+    Floating formations rest on the ground: z = size/2 + base_xyz[2] + a 1 mm
+    clearance. Fixed-base formations are welded at ``base_xyz``.
+    """
+    x, y, z = spec.base_xyz
+    if not formation.fixed_base:
+        z += formation.module.size / 2.0 + DROP_CLEARANCE
+    return RigidTransform(RollPitchYaw(0.0, 0.0, math.radians(spec.base_yaw_deg)), [x, y, z])
+
+
+def add_formation(plant: MultibodyPlant, formation: Formation, X_WM0: RigidTransform, *,
+                  contact: str = "points") -> ModelInstanceIndex:
+    """Parse ``formation`` into ``plant`` and place it (before ``Finalize``)."""
+    (instance,) = Parser(plant).AddModelsFromString(formation.to_sdf(contact=contact), "sdf")
+    if formation.fixed_base:
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("m0", instance), X_WM0)
+    else:
+        plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("m0_a", instance), X_WM0)
+    return instance
+
+
+def route_in_world(route: sc.RouteSpec, p_WScm0: np.ndarray, yaw: float) -> np.ndarray:
+    """Route vertices (M, 3) in the world; ``frame: start`` is relative to the start CoM and heading."""
+    pts = np.array([list(p) + [0.0] * (3 - len(p)) for p in route.points], dtype=float)
+    if route.frame == "world":
+        return pts
+    c, s = math.cos(yaw), math.sin(yaw)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    out = pts @ R.T
+    out[:, :2] += p_WScm0[:2]
+    return out
+
+
+def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
+          log_period: float | None = None) -> BuiltDiagram:
+    """Build the diagram of ``scenario`` (see the module docstring for the order).
+
+    Args:
+        scenario: a validated scenario.
+        meshcat: a Meshcat instance to visualise (and record) in; None = no
+            visualiser (fastest).
+        log_period: period of the state logger; default = the score's sample period.
+    """
+    scenario.validate()
+    builder = DiagramBuilder()
+    # 1. Plant and scene graph.
+    plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
+    # 2. Ground.
+    _add_flat_ground(plant, scenario.ground.mu)
+    contact = "points"
+    # 3. Formation.
+    formation = make_formation(scenario.formation)
+    X_WM0 = formation_start_pose(formation, scenario.formation)
+    instance = add_formation(plant, formation, X_WM0, contact=contact)
+    # 4. Finalize.
+    plant.Finalize()
+    # 5. Controller.
+    controller = builder.AddSystem(make_controller(scenario.controller, formation.num_joints))
+    controller.set_name("controller")
+    builder.Connect(controller.get_output_port(0), plant.get_desired_state_input_port(instance))
+    # 6. Centre of mass → metric sink.
+    com = builder.AddSystem(CenterOfMassProbe(plant, [instance]))
+    com.set_name("com_probe")
+    builder.Connect(plant.get_state_output_port(), com.get_plant_state_input_port())
+    p_WScm0 = plant.CalcCenterOfMassPositionInWorld(plant.CreateDefaultContext(), [instance])
+    route_W = route_in_world(scenario.route, p_WScm0, math.radians(scenario.formation.base_yaw_deg))
+    s = scenario.score
+    sink = builder.AddSystem(MotionMetricSink(
+        route_W, scenario.route.target_speed, d_max=s.d_max, piece_duration=s.piece_duration,
+        v_max=s.v_max, num_windows=s.num_windows, a_max=s.a_max, period=s.sample_period))
+    sink.set_name("motion_metrics")
+    builder.Connect(com.get_com_state_output_port(), sink.get_com_state_input_port())
+    # 7. Joint-state logger (C++, no Python per sample).
+    logger = LogVectorOutput(plant.get_state_output_port(instance), builder,
+                             log_period or s.sample_period)
+    logger.set_name("state_logger")
+    # 8. Visualisation.
+    visualizer = None
+    if meshcat is not None:
+        visualizer = MeshcatVisualizer.AddToBuilder(
+            builder, scene_graph, meshcat,
+            MeshcatVisualizerParams(publish_period=1.0 / scenario.visualization.fps,
+                                    role=Role.kIllustration, prefix="visual"))
+        pts = route_W.T.copy()
+        pts[2, :] = np.maximum(pts[2, :], 0.0) + 0.002
+        meshcat.SetLine("route", pts, 3.0, Rgba(0.1, 0.7, 0.2, 1.0))
+    # 9. Build.
+    diagram = builder.Build()
+    diagram.set_name(f"modrob:{formation.name}")
+    return BuiltDiagram(diagram=diagram, plant=plant, scene_graph=scene_graph,
+                        formation=formation, model_instance=instance, controller=controller,
+                        com_probe=com, sink=sink, state_logger=logger, route_W=route_W,
+                        scenario=scenario, meshcat=meshcat, visualizer=visualizer)

@@ -1,0 +1,165 @@
+"""``modrob <verb>``: parse arguments, load a scenario, call the builder or a core.
+
+The CLI holds no algorithm. Every error a user can cause ends with one line
+``modrob: error: ...`` on stderr and exit code 2 (bad input) or 1 (a failed
+simulation), and no partial output files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+EXIT_BAD_INPUT = 2
+EXIT_FAILED = 1
+
+
+class CliError(Exception):
+    """A user-facing error: printed as one line, exit code ``code``."""
+
+    def __init__(self, message: str, code: int = EXIT_BAD_INPUT):
+        super().__init__(message)
+        self.code = code
+
+
+def repo_root() -> Path:
+    """The project folder holding ``systems/`` and ``models/`` (editable installs)."""
+    return Path(__file__).resolve().parents[1]
+
+
+def systems_dir() -> Path:
+    """Folder of the scenario files: ``./systems`` if present, else the project's."""
+    local = Path.cwd() / "systems"
+    return local if local.is_dir() else repo_root() / "systems"
+
+
+def resolve_scenario_file(arg: str) -> Path:
+    """A scenario file path, or the stem of a file in ``systems/``."""
+    path = Path(arg)
+    if path.is_file():
+        return path
+    for candidate in (systems_dir() / arg, systems_dir() / f"{arg}.yaml"):
+        if candidate.is_file():
+            return candidate
+    raise CliError(f"scenario file not found: {arg} (nor in {systems_dir()})")
+
+
+# ---------------------------------------------------------------- run
+def _cmd_run(args: argparse.Namespace) -> int:
+    from . import scenario as sc
+
+    if args.list:
+        for path in sorted(systems_dir().glob("*.yaml")):
+            for name in sc.scenario_names(path):
+                print(f"{path.stem}\t{name}")
+        return 0
+    try:
+        if args.file is None:
+            if args.name is not None:
+                raise CliError("--name needs a scenario FILE")
+            scenario = sc.default_scenario()
+            label = "default"
+        else:
+            path = resolve_scenario_file(args.file)
+            scenario = sc.load_scenario(path, name=args.name)
+            label = args.name or sc.scenario_names(path)[0]
+        if args.duration is not None:
+            if not args.duration > 0:
+                raise CliError(f"--duration must be positive; got {args.duration}")
+            scenario.duration = args.duration
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    from .builder import build
+    from .simulate import SimulationDiverged, simulate, write_outputs
+
+    record = scenario.visualization.recording and not args.no_recording
+    meshcat = None
+    if record:
+        from pydrake.geometry import Meshcat
+
+        meshcat = Meshcat()
+    try:
+        built = build(scenario, meshcat=meshcat)
+        result = simulate(built, progress=not args.quiet, record=record)
+    except SimulationDiverged as e:
+        raise CliError(str(e), EXIT_FAILED) from None
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    out = Path(args.out)
+    written = write_outputs(result, out, extra={"scenario": label,
+                                                "formation": built.formation.name})
+    s = result.summary()
+    print(f"{label}: {built.formation.name}, {s['sim_time']:.1f} s simulated in "
+          f"{s['wall_time']:.1f} s ({s['realtime_factor']:.1f}x realtime)")
+    print(f"  distance {s['distance']:.3f} m, mean speed {s['mean_speed']:.3f} m/s, "
+          f"Val {s['val']:.3f} (Tr {s['tr']:.3f} + V_tr {s['v_tr']:.3f} + "
+          f"A_tr {s['a_tr']:.3f} + T {s['total_time']:.1f})")
+    for p in written:
+        print(f"  wrote {p}")
+    return 0
+
+
+# ---------------------------------------------------------------- models
+def _cmd_models(args: argparse.Namespace) -> int:
+    from .formation import DEFAULT_PRESETS, from_name
+
+    out = Path(args.out)
+    stale = []
+    for name in DEFAULT_PRESETS:
+        path = out / name / "model.sdf"
+        text = from_name(name).to_sdf()
+        if args.check:
+            if not path.is_file() or path.read_text(encoding="utf-8") != text:
+                stale.append(str(path))
+            continue
+        from ._io import atomic_write_text
+
+        atomic_write_text(path, text)
+        print(f"wrote {path}")
+    if stale:
+        raise CliError("out of date (run `modrob models`): " + ", ".join(stale), EXIT_FAILED)
+    return 0
+
+
+def make_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``modrob``."""
+    parser = argparse.ArgumentParser(
+        prog="modrob", description="Modular robots on Drake: simulate, generate, evaluate.")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="simulate a scenario (default: the embedded one)")
+    run.add_argument("file", nargs="?", help="scenario YAML file, or a name in systems/")
+    run.add_argument("--name", help="which scenario of the file")
+    run.add_argument("--out", default="out", help="output folder (default: ./out)")
+    run.add_argument("--duration", type=float, help="simulated seconds (overrides the scenario)")
+    run.add_argument("--no-recording", action="store_true", help="skip the Meshcat recording")
+    run.add_argument("--list", action="store_true", help="list the scenarios in systems/")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_cmd_run)
+
+    models = sub.add_parser("models", help="write every formation preset as SDFormat")
+    models.add_argument("--out", default=str(repo_root() / "models" / "sdf"),
+                        help="folder (default: the project's models/sdf)")
+    models.add_argument("--check", action="store_true",
+                        help="only check that the files equal the generator's output")
+    models.set_defaults(func=_cmd_models)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``modrob`` console script."""
+    parser = make_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except CliError as e:
+        print(f"modrob: error: {e}", file=sys.stderr)
+        return e.code
+    except KeyboardInterrupt:
+        print("modrob: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

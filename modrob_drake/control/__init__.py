@@ -1,0 +1,24 @@
+"""Locomotion controllers of SPEC §1 as pure numpy cores (no pydrake).
+
+* :mod:`.ijspeert` — Ijspeert phase-oscillator CPG (Ijspeert 2007, Sproewitz 2008);
+* :mod:`.matsuoka` — Matsuoka mutually-inhibiting neuron CPG (Matsuoka 1985/87/2011);
+* :mod:`.gait_table` — periodic keyframe gait table, the open-loop baseline.
+
+The Drake wrappers live in :mod:`modrob_drake.systems.cpg` and
+:mod:`modrob_drake.systems.gait_table`.
+"""
+
+from .gait_table import GaitTable
+from .ijspeert import IjspeertCpg, IjspeertParams, chain_adjacency, rk4_integrate
+from .matsuoka import MatsuokaCpg, MatsuokaParams, descending_chain_adjacency
+
+__all__ = [
+    "GaitTable",
+    "IjspeertCpg",
+    "IjspeertParams",
+    "MatsuokaCpg",
+    "MatsuokaParams",
+    "chain_adjacency",
+    "descending_chain_adjacency",
+    "rk4_integrate",
+]

@@ -1,0 +1,412 @@
+"""Ijspeert phase-oscillator CPG (SPEC §1, "CPG"; Ijspeert 2007, Sproewitz 2008).
+
+Pure numpy: no pydrake import. The Drake wrapper is
+:class:`modrob_drake.systems.cpg.IjspeertCpgSystem`.
+
+For oscillator ``i`` of ``n`` (SPEC §1)::
+
+    dφ_i/dt   = 2π ν + Σ_j w_ij r_j sin(φ_j − φ_i − ϕ_ij)
+    d²r_i/dt² = a_r ( a_r/4 (R_i − r_i) − dr_i/dt )
+    d²x_i/dt² = a_x ( a_x/4 (X_i − x_i) − dx_i/dt )
+    θ_i       = x_i + r_i cos φ_i                       (joint set-point)
+
+Where SPEC §1 is silent we do as follows (and say so in the docstrings):
+
+* one frequency ν for all oscillators (SPEC writes ν_i);
+* ``w_ij = coupling · A_ij`` with ``A`` the adjacency (a chain by default:
+  nearest neighbours, both directions);
+* the phase-bias matrix is ``ϕ_ij = phase_lag · P_ij`` with ``P`` a fixed
+  antisymmetric *pattern*. The chain pattern is ``P_{i+1,i} = +1``,
+  ``P_{i,i+1} = −1``, so in the locked state ``φ_i − φ_{i+1} = phase_lag``:
+  joint ``i+1`` lags joint ``i`` by ``phase_lag`` and, for ``phase_lag > 0``,
+  the wave travels from joint 0 towards joint n−1. An explicit matrix
+  (:meth:`IjspeertParams.from_phase_bias`) is stored as the pattern with
+  ``phase_lag = 1``, so the scalar ϕ of the parameter vector scales it;
+* the phase is not wrapped (only differences and cos/sin of it matter).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable
+
+import numpy as np
+
+__all__ = [
+    "IjspeertParams",
+    "IjspeertCpg",
+    "rk4_integrate",
+    "chain_adjacency",
+    "MAX_SUBSTEP",
+]
+
+#: Largest RK4 substep [s] used by the ``step`` methods of the CPG cores.
+MAX_SUBSTEP = 0.002
+
+
+# ----------------------------------------------------------------------------
+# Small validation helpers (shared with the other cores of this package).
+# ----------------------------------------------------------------------------
+
+def _real(name: str, value) -> float:
+    if isinstance(value, bool):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real number, got {value!r}") from None
+
+
+def _positive(name: str, value) -> float:
+    v = _real(name, value)
+    if not math.isfinite(v) or v <= 0.0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return v
+
+
+def _nonnegative(name: str, value) -> float:
+    v = _real(name, value)
+    if not math.isfinite(v) or v < 0.0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return v
+
+
+def _finite(name: str, value) -> float:
+    v = _real(name, value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    return v
+
+
+def _vector(name: str, value, n: int | None = None, *, nonnegative: bool = False,
+            broadcast: bool = False) -> np.ndarray:
+    """A read-only float (n,) copy of ``value``; ValueError naming ``name``."""
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of numbers, got {value!r}") from None
+    if broadcast and a.ndim == 0 and n is not None:
+        a = np.full(n, float(a))
+    if a.ndim != 1 or a.size == 0:
+        raise ValueError(f"{name} must be a non-empty 1-D array, got shape {a.shape}")
+    if n is not None and a.size != n:
+        raise ValueError(f"{name} must have size {n}, got size {a.size}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite, got {a!r}")
+    if nonnegative and np.any(a < 0.0):
+        raise ValueError(f"{name} must be >= 0 everywhere, got {a!r}")
+    a.setflags(write=False)
+    return a
+
+
+def _matrix(name: str, value, n: int) -> np.ndarray:
+    try:
+        m = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of numbers, got {value!r}") from None
+    if m.shape != (n, n):
+        raise ValueError(f"{name} must have shape ({n}, {n}), got {m.shape}")
+    if not np.all(np.isfinite(m)):
+        raise ValueError(f"{name} must be finite, got {m!r}")
+    m.setflags(write=False)
+    return m
+
+
+def _state(name: str, value, size: int) -> np.ndarray:
+    try:
+        s = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be an array of numbers, got {value!r}") from None
+    if s.shape != (size,):
+        raise ValueError(f"{name} must have shape ({size},), got {s.shape}")
+    if not np.all(np.isfinite(s)):
+        raise ValueError(f"{name} must be finite, got {s!r}")
+    return s
+
+
+def chain_adjacency(n: int) -> np.ndarray:
+    """(n, n) adjacency of a chain: ``A_ij = 1`` for ``|i − j| = 1``, else 0."""
+    if int(n) != n or n < 1:
+        raise ValueError(f"n must be an integer >= 1, got {n!r}")
+    n = int(n)
+    a = np.zeros((n, n))
+    idx = np.arange(n - 1)
+    a[idx, idx + 1] = 1.0
+    a[idx + 1, idx] = 1.0
+    return a
+
+
+def _chain_pattern(n: int) -> np.ndarray:
+    """Chain phase-bias pattern: ``P_{i+1,i} = +1``, ``P_{i,i+1} = −1``."""
+    p = np.zeros((n, n))
+    idx = np.arange(n - 1)
+    p[idx + 1, idx] = 1.0
+    p[idx, idx + 1] = -1.0
+    return p
+
+
+def rk4_integrate(fun: Callable[[np.ndarray], np.ndarray], y0: np.ndarray, dt: float,
+                  max_substep: float = MAX_SUBSTEP) -> np.ndarray:
+    """Integrate the autonomous ODE ``dy/dt = fun(y)`` over ``dt`` with classic RK4.
+
+    ``dt`` is split into ``ceil(dt / max_substep)`` equal substeps, so each
+    substep is at most ``max_substep`` (2 ms by default). ``dt = 0`` returns a
+    copy of ``y0``. Fixed step, so the result is a deterministic function of
+    its inputs (what the discrete-time Drake systems need).
+    """
+    dt = _nonnegative("dt", dt)
+    max_substep = _positive("max_substep", max_substep)
+    y = np.array(y0, dtype=float)
+    if dt == 0.0:
+        return y
+    m = max(1, int(math.ceil(dt / max_substep - 1e-9)))
+    h = dt / m
+    for _ in range(m):
+        k1 = fun(y)
+        k2 = fun(y + 0.5 * h * k1)
+        k3 = fun(y + 0.5 * h * k2)
+        k4 = fun(y + h * k3)
+        y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return y
+
+
+# ----------------------------------------------------------------------------
+# Parameters
+# ----------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class IjspeertParams:
+    """Parameters of the Ijspeert CPG of SPEC §1 (one oscillator per joint).
+
+    Fields (units as SPEC §1):
+
+    * ``frequency`` ν [Hz], > 0, shared by all oscillators.
+    * ``amplitude`` R [rad], shape (n,), >= 0. Sets n.
+    * ``offset`` X [rad], shape (n,) or a scalar broadcast to (n,).
+    * ``phase_lag`` ϕ [rad]: scales the phase-bias pattern, ``ϕ_ij =
+      phase_lag · P_ij``. With the default chain pattern joint i+1 lags joint i
+      by ``phase_lag`` in the locked state (``φ_i − φ_{i+1} = ϕ``).
+    * ``coupling`` w >= 0: ``w_ij = coupling · adjacency_ij``. The default 5.0
+      is ours (SPEC gives none): a chain of 6 with R = 0.5 rad locks to
+      within 0.01 rad in about 10 s from arbitrary phases.
+    * ``a_r``, ``a_x`` > 0: convergence gains of amplitude and offset
+      (critically damped, time constant 2/a). Default 20 (1/s).
+    * ``adjacency`` (n, n) >= 0 with zero diagonal, or None for a chain
+      (nearest neighbours, both directions).
+    * ``bias_pattern`` (n, n) or None for the chain pattern; antisymmetric on
+      every pair coupled both ways (``P_ij = −P_ji`` where ``A_ij, A_ji > 0``).
+
+    The online-changeable parameters, in the order of the ``parameters`` input
+    port of the Drake system, are ``[ν, R_1..R_n, X_1..X_n, ϕ]`` (size 2n+2):
+    see :meth:`to_vector` / :meth:`from_vector`. The coupling structure
+    (``coupling``, ``adjacency``, ``bias_pattern``, ``a_r``, ``a_x``) is fixed.
+    """
+
+    frequency: float
+    amplitude: np.ndarray
+    offset: np.ndarray | float = 0.0
+    phase_lag: float = 0.0
+    coupling: float = 5.0
+    a_r: float = 20.0
+    a_x: float = 20.0
+    adjacency: np.ndarray | None = None
+    bias_pattern: np.ndarray | None = None
+
+    def __post_init__(self):
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 (frozen)
+        set_("frequency", _positive("frequency", self.frequency))
+        amp = _vector("amplitude", self.amplitude, nonnegative=True)
+        n = amp.size
+        set_("amplitude", amp)
+        set_("offset", _vector("offset", self.offset, n, broadcast=True))
+        set_("phase_lag", _finite("phase_lag", self.phase_lag))
+        set_("coupling", _nonnegative("coupling", self.coupling))
+        set_("a_r", _positive("a_r", self.a_r))
+        set_("a_x", _positive("a_x", self.a_x))
+        if self.adjacency is None:
+            adj = chain_adjacency(n)
+            adj.setflags(write=False)
+        else:
+            adj = _matrix("adjacency", self.adjacency, n)
+            if np.any(adj < 0.0):
+                raise ValueError(f"adjacency must be >= 0 everywhere, got {adj!r}")
+            if np.any(np.diag(adj) != 0.0):
+                raise ValueError(f"adjacency must have a zero diagonal, got {np.diag(adj)!r}")
+        set_("adjacency", adj)
+        if self.bias_pattern is None:
+            pat = _chain_pattern(n)
+            pat.setflags(write=False)
+        else:
+            pat = _matrix("bias_pattern", self.bias_pattern, n)
+            both = (adj > 0) & (adj.T > 0)
+            if np.any(np.abs(pat + pat.T)[both] > 1e-9):
+                raise ValueError(
+                    "bias_pattern must be antisymmetric (P_ij = -P_ji) on pairs "
+                    f"coupled both ways, got {pat!r}")
+        set_("bias_pattern", pat)
+
+    # -- derived quantities ------------------------------------------------
+    @property
+    def num_joints(self) -> int:
+        """n, the number of oscillators (joints)."""
+        return int(self.amplitude.size)
+
+    @property
+    def weights(self) -> np.ndarray:
+        """(n, n) coupling weights ``w_ij = coupling · adjacency_ij``."""
+        return self.coupling * self.adjacency
+
+    @property
+    def phase_bias(self) -> np.ndarray:
+        """(n, n) phase biases ``ϕ_ij = phase_lag · bias_pattern_ij`` [rad]."""
+        return self.phase_lag * self.bias_pattern
+
+    @property
+    def vector_size(self) -> int:
+        """Size 2n+2 of :meth:`to_vector`."""
+        return 2 * self.num_joints + 2
+
+    # -- constructors --------------------------------------------------------
+    @classmethod
+    def travelling_wave(cls, n: int, frequency: float, amplitude, phase_lag: float,
+                        offset=0.0, **kwargs) -> "IjspeertParams":
+        """A chain of ``n`` with one wave travelling from joint 0 to joint n−1.
+
+        ``amplitude`` and ``offset`` are scalars (broadcast) or (n,) arrays;
+        ``phase_lag`` is the lag of joint i+1 behind joint i [rad]; ``kwargs``
+        go to the dataclass (``coupling``, ``a_r``, ``a_x``).
+        """
+        if int(n) != n or n < 1:
+            raise ValueError(f"n must be an integer >= 1, got {n!r}")
+        amp = np.array(amplitude, dtype=float)
+        if amp.ndim == 0:
+            amp = np.full(int(n), float(amp))
+        return cls(frequency=frequency, amplitude=_vector("amplitude", amp, int(n)),
+                   offset=offset, phase_lag=phase_lag, **kwargs)
+
+    @classmethod
+    def from_phase_bias(cls, frequency: float, amplitude, phase_bias, offset=0.0, *,
+                        adjacency=None, **kwargs) -> "IjspeertParams":
+        """Parameters with an explicit (n, n) phase-bias matrix ``ϕ_ij`` [rad].
+
+        The matrix is stored as ``bias_pattern`` with ``phase_lag = 1``, so the
+        ϕ entry of the parameter vector scales the whole matrix (1 reproduces
+        it). ``adjacency`` None means a chain; use e.g. ``1 − eye(n)`` for
+        all-to-all coupling.
+        """
+        return cls(frequency=frequency, amplitude=amplitude, offset=offset, phase_lag=1.0,
+                   adjacency=adjacency, bias_pattern=phase_bias, **kwargs)
+
+    # -- vector form ---------------------------------------------------------
+    def to_vector(self) -> np.ndarray:
+        """``[ν, R_1..R_n, X_1..X_n, ϕ]`` (size 2n+2), the ``parameters`` port layout."""
+        return np.concatenate([[self.frequency], self.amplitude, self.offset, [self.phase_lag]])
+
+    @classmethod
+    def from_vector(cls, vector, template: "IjspeertParams | None" = None,
+                    **kwargs) -> "IjspeertParams":
+        """Inverse of :meth:`to_vector`.
+
+        The structure (coupling, adjacency, bias pattern, gains) is copied from
+        ``template``; with no template it is the default chain, overridden by
+        ``kwargs``. Raises ValueError naming the field for a wrong size or an
+        out-of-range value (e.g. ``frequency`` <= 0).
+        """
+        v = np.asarray(vector, dtype=float)
+        if v.ndim != 1 or v.size < 4 or v.size % 2:
+            raise ValueError(
+                f"parameter vector must be 1-D of even size 2n+2 >= 4, got shape {v.shape}")
+        n = (v.size - 2) // 2
+        fields = dict(frequency=v[0], amplitude=v[1:1 + n], offset=v[1 + n:1 + 2 * n],
+                      phase_lag=v[-1])
+        if template is not None:
+            if template.num_joints != n:
+                raise ValueError(
+                    f"parameter vector must have size {template.vector_size} "
+                    f"(2n+2, n={template.num_joints}), got size {v.size}")
+            return dataclasses.replace(template, **fields, **kwargs)
+        return cls(**fields, **kwargs)
+
+    def with_vector(self, vector) -> "IjspeertParams":
+        """These parameters with ``[ν, R, X, ϕ]`` replaced by ``vector`` (see :meth:`from_vector`)."""
+        return type(self).from_vector(vector, template=self)
+
+
+# ----------------------------------------------------------------------------
+# Core
+# ----------------------------------------------------------------------------
+
+class IjspeertCpg:
+    """Ijspeert CPG dynamics of SPEC §1 (stateless: state and params are passed in).
+
+    State layout (size 5n): ``[φ (n), r (n), ṙ (n), x (n), ẋ (n)]``.
+    The default initial state (:meth:`default_state`) is all zeros: φ = 0,
+    r = ṙ = 0, x = ẋ = 0, so the set-point starts at θ = 0, θ̇ = 0 and
+    amplitude and offset then converge smoothly (critically damped) to R and X.
+    """
+
+    @staticmethod
+    def state_size(n: int) -> int:
+        """5n."""
+        return 5 * int(n)
+
+    @staticmethod
+    def default_state(params: IjspeertParams) -> np.ndarray:
+        """All zeros (φ = r = ṙ = x = ẋ = 0): θ(0) = 0 and θ̇(0) = 0."""
+        return np.zeros(5 * params.num_joints)
+
+    @staticmethod
+    def _split(state, n):
+        return state[:n], state[n:2 * n], state[2 * n:3 * n], state[3 * n:4 * n], state[4 * n:]
+
+    def _check(self, state, params):
+        if not isinstance(params, IjspeertParams):
+            raise ValueError(f"params must be IjspeertParams, got {type(params).__name__}")
+        return _state("state", state, 5 * params.num_joints)
+
+    @staticmethod
+    def _phase_rate(phi, r, nu, weights, bias):
+        # dφ_i/dt = 2πν + Σ_j w_ij r_j sin(φ_j − φ_i − ϕ_ij)
+        diff = phi[None, :] - phi[:, None] - bias
+        return 2.0 * np.pi * nu + (weights * np.sin(diff)) @ r
+
+    def _rhs_fn(self, params: IjspeertParams) -> Callable[[np.ndarray], np.ndarray]:
+        n = params.num_joints
+        nu, R, X = params.frequency, params.amplitude, params.offset
+        w, bias, a_r, a_x = params.weights, params.phase_bias, params.a_r, params.a_x
+        split, rate = self._split, self._phase_rate
+
+        def rhs(s):
+            phi, r, dr, x, dx = split(s, n)
+            return np.concatenate([
+                rate(phi, r, nu, w, bias),
+                dr,
+                a_r * (0.25 * a_r * (R - r) - dr),
+                dx,
+                a_x * (0.25 * a_x * (X - x) - dx),
+            ])
+        return rhs
+
+    def derivatives(self, state, params: IjspeertParams) -> np.ndarray:
+        """d(state)/dt of SPEC §1 (Ijspeert 2007 / Sproewitz 2008), layout as the state."""
+        s = self._check(state, params)
+        return self._rhs_fn(params)(s)
+
+    def output(self, state, params: IjspeertParams) -> tuple[np.ndarray, np.ndarray]:
+        """Joint set-points ``θ = x + r cos φ`` and their exact rate.
+
+        ``dθ/dt = ẋ + ṙ cos φ − r sin φ · φ̇`` with φ̇ from the phase equation
+        (analytic, not a finite difference). Returns ``(θ, θ̇)``, each (n,).
+        """
+        s = self._check(state, params)
+        n = params.num_joints
+        phi, r, dr, x, dx = self._split(s, n)
+        dphi = self._phase_rate(phi, r, params.frequency, params.weights, params.phase_bias)
+        c, si = np.cos(phi), np.sin(phi)
+        return x + r * c, dx + dr * c - r * si * dphi
+
+    def step(self, state, params: IjspeertParams, dt: float) -> np.ndarray:
+        """The state after ``dt`` seconds: fixed-step RK4, substeps <= 2 ms."""
+        s = self._check(state, params)
+        return rk4_integrate(self._rhs_fn(params), s, dt)

@@ -1,0 +1,722 @@
+"""Geometry of a surface patch and its class (SPEC §2 stages 2–3, report eq. 3–9).
+
+Pipeline for a patch Surf = {P_i} of world points (z up):
+
+1. plane fit, eq. (3)–(4): A x + B y + C z + D = 0 minimising the *mean
+   absolute* point–plane distance (:func:`fit_plane_l1`);
+2. edge points, eq. (5)–(8), in a horizontal frame aligned with the patch
+   (:func:`edge_points`), centre P_c = intersection of the diagonals P1P4 and
+   P2P3 lifted onto the plane, and the profiles d_jk of eq. (9) along the four
+   segments [P_c, P_j] (:func:`profiles`);
+3. features (:func:`surface_features`) and decision rules (:func:`classify`)
+   whose thresholds live in ``rules_default.json`` and can be re-fitted on a
+   calibration set (:func:`calibrate_rules`).
+
+:func:`estimate_surface` runs all of it and returns a :class:`SurfaceEstimate`.
+
+The decision rules (ours; SPEC §2 stage 3 leaves them to us)
+------------------------------------------------------------
+The plane residuals are reduced to a grid of cells in the plane frame (cell
+medians: robust to sensor noise and flying pixels). A quadratic trend
+h(s, t) = β·(s², st, t², s, t, 1) is fitted to the cell medians.
+
+- **variable** slope if the tangent angle of the trend changes by at least
+  ``variable_min_tangent_change_deg`` across the patch (along its principal
+  curvature direction) *and* the trend explains at least
+  ``variable_min_trend_r2`` of the cell-median variance (stairs and bumps
+  give a curvature by chance but the quadratic explains little of them);
+- otherwise **horizontal** if the plane's slope (angle of its normal to the
+  vertical) is ≤ ``horizontal_max_deg``, else **inclined** (stairs included,
+  as the ground truth has it);
+- height feature ``height_m`` = max(rise of the quadratic trend, robust
+  amplitude of the cell medians after removing the trend), in vertical metres
+  (stair step height, arc rise, bump amplitude — the larger feature wins as
+  in the ground truth); **flat** if < ``small_min_m``, **small** if
+  < ``significant_min_m``, else **significant**.
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+from scipy.spatial import ConvexHull
+
+from modrob_drake._io import atomic_write_json
+
+__all__ = [
+    "SLOPE_TYPES", "HEIGHT_TYPES", "MIN_POINTS", "RULES_VERSION",
+    "SurfaceEstimate", "SurfaceGeometry",
+    "load_rules", "save_rules", "fit_plane_l1", "fit_plane_lsq", "edge_points",
+    "profiles", "surface_features", "classify", "estimate_surface", "calibrate_rules",
+    "group_of",
+]
+
+SLOPE_TYPES = ("horizontal", "inclined", "variable")
+HEIGHT_TYPES = ("flat", "small", "significant")
+#: Fewer finite points than this is a ValueError, never a class.
+MIN_POINTS = 50
+RULES_VERSION = 1
+#: A fitted plane steeper than this is a wall, not a surface to walk on.
+MAX_PLANE_SLOPE_DEG = 85.0
+
+_THRESHOLD_KEYS = ("horizontal_max_deg", "variable_min_tangent_change_deg",
+                   "variable_min_trend_r2", "small_min_m", "significant_min_m")
+_PARAM_DEFAULTS = {
+    "max_points": 8192,
+    "cell_target_points": 16,
+    "cell_min_m": 0.01,
+    "cell_max_m": 0.08,
+    "cell_min_per_axis": 6,
+    "cell_min_points": 3,
+    "amplitude_percentile": 1.0,
+    "profile_strip_halfwidth": 0.5,
+}
+
+
+# --------------------------------------------------------------------------
+# result types
+# --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SurfaceGeometry:
+    """Stage-2 geometry of a patch (report eq. 3–9).
+
+    plane: (A, B, C, D) with unit normal and C ≥ 0; edge_points: (4, 3)
+    P1..P4; center: (3,) P_c on the plane; profiles: (4, K) signed d_jk [m]
+    (NaN for an empty part); axes_xy: (2, 2) rows a, b = the horizontal frame
+    the edge points were taken in; num_points: points used.
+    """
+
+    plane: np.ndarray
+    edge_points: np.ndarray
+    center: np.ndarray
+    profiles: np.ndarray
+    axes_xy: np.ndarray
+    num_points: int
+
+
+@dataclass(frozen=True)
+class SurfaceEstimate:
+    """Result of :func:`estimate_surface` (SPEC §2 outputs).
+
+    slope_type ∈ SLOPE_TYPES, height_type ∈ HEIGHT_TYPES; group = (U, V) with
+    U = 1 horizontal/inclined, 2 variable and V = 1 flat, 2 small,
+    3 significant; slope_deg: angle of the plane normal to the vertical;
+    plane (A, B, C, D), unit normal, C ≥ 0; edge_points (4, 3) P1..P4 of
+    eq. (5)–(8); center (3,) P_c; profiles (4, K) signed d_jk of eq. (9)
+    (positive above the plane; the report's value is |d_jk|); features: the
+    floats of :func:`surface_features`; num_points: points used (after
+    dropping non-finite ones and subsampling).
+    """
+
+    slope_type: str
+    height_type: str
+    group: tuple[int, int]
+    slope_deg: float
+    plane: np.ndarray
+    edge_points: np.ndarray
+    center: np.ndarray
+    profiles: np.ndarray
+    features: dict[str, float] = field(default_factory=dict)
+    num_points: int = 0
+
+
+def group_of(slope_type: str, height_type: str) -> tuple[int, int]:
+    """(U, V) classification group of SPEC §2 / §4 for a pair of classes."""
+    if slope_type not in SLOPE_TYPES:
+        raise ValueError(f"slope_type: {slope_type!r} is not one of {SLOPE_TYPES}")
+    if height_type not in HEIGHT_TYPES:
+        raise ValueError(f"height_type: {height_type!r} is not one of {HEIGHT_TYPES}")
+    return (2 if slope_type == "variable" else 1, HEIGHT_TYPES.index(height_type) + 1)
+
+
+# --------------------------------------------------------------------------
+# rules
+# --------------------------------------------------------------------------
+
+def _validate_rules(rules: Mapping[str, Any]) -> dict:
+    if not isinstance(rules, Mapping):
+        raise ValueError(f"rules: expected a dict or a path, got {type(rules).__name__}")
+    if rules.get("version") != RULES_VERSION:
+        raise ValueError(f"rules.version: {rules.get('version')!r}, this code reads version "
+                         f"{RULES_VERSION}")
+    out = copy.deepcopy(dict(rules))
+    for key in _THRESHOLD_KEYS:
+        if key not in out:
+            raise ValueError(f"rules.{key}: missing")
+        v = out[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"rules.{key}: {v!r} is not a finite number")
+        out[key] = float(v)
+    ranges = {"horizontal_max_deg": (0.0, 90.0), "variable_min_tangent_change_deg": (0.0, 180.0),
+              "variable_min_trend_r2": (0.0, 1.0), "small_min_m": (0.0, 10.0),
+              "significant_min_m": (0.0, 10.0)}
+    for key, (lo, hi) in ranges.items():
+        if not lo <= out[key] <= hi:
+            raise ValueError(f"rules.{key}: {out[key]!r} is outside [{lo}, {hi}]")
+    if not out["small_min_m"] < out["significant_min_m"]:
+        raise ValueError(f"rules.small_min_m, rules.significant_min_m: "
+                         f"({out['small_min_m']}, {out['significant_min_m']}) must be increasing")
+    params = dict(_PARAM_DEFAULTS)
+    params.update(out.get("feature_params", {}) or {})
+    for key, v in params.items():
+        if key not in _PARAM_DEFAULTS:
+            raise ValueError(f"rules.feature_params.{key}: unknown parameter "
+                             f"(known: {sorted(_PARAM_DEFAULTS)})")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise ValueError(f"rules.feature_params.{key}: {v!r} must be a positive number")
+    if params["max_points"] < MIN_POINTS:
+        raise ValueError(f"rules.feature_params.max_points: {params['max_points']} must be "
+                         f"≥ {MIN_POINTS}")
+    if params["cell_min_m"] > params["cell_max_m"]:
+        raise ValueError("rules.feature_params.cell_min_m: must be ≤ cell_max_m")
+    if params["amplitude_percentile"] >= 50:
+        raise ValueError("rules.feature_params.amplitude_percentile: must be < 50")
+    out["feature_params"] = params
+    return out
+
+
+@functools.lru_cache(maxsize=1)
+def _default_rules_text() -> str:
+    return resources.files("modrob_drake.perception").joinpath(
+        "rules_default.json").read_text(encoding="utf-8")
+
+
+def load_rules(rules: Mapping[str, Any] | str | os.PathLike | None = None) -> dict:
+    """Return a validated rules dict.
+
+    ``None`` loads the package's ``rules_default.json`` (via
+    ``importlib.resources``); a dict is validated and copied; a path is read
+    as JSON. Missing ``feature_params`` entries take their defaults.
+    """
+    if rules is None:
+        return _validate_rules(json.loads(_default_rules_text()))
+    if isinstance(rules, (str, os.PathLike)):
+        path = Path(rules)
+        if not path.is_file():
+            raise ValueError(f"rules: file {str(path)!r} does not exist")
+        return _validate_rules(json.loads(path.read_text(encoding="utf-8")))
+    return _validate_rules(rules)
+
+
+def save_rules(rules: Mapping[str, Any], path: str | os.PathLike) -> Path:
+    """Validate ``rules`` and write them as JSON, whole (temporary file + replace)."""
+    return atomic_write_json(path, _validate_rules(rules))
+
+
+# --------------------------------------------------------------------------
+# input handling
+# --------------------------------------------------------------------------
+
+def _clean_points(points_W: Any, max_points: int) -> np.ndarray:
+    P = np.asarray(points_W, dtype=np.float64)
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise ValueError(f"points_W: expected an (N, 3) array, got shape {P.shape}")
+    P = P[np.all(np.isfinite(P), axis=1)]
+    n = P.shape[0]
+    if n < MIN_POINTS:
+        raise ValueError(f"points_W: {n} finite points, at least {MIN_POINTS} are needed")
+    if n > max_points:
+        # Deterministic stride: indices floor(i·n/m), i = 0..m−1 (evenly spread
+        # over the input order, e.g. the image's row-major pixel order).
+        P = P[(np.arange(max_points, dtype=np.int64) * n) // max_points]
+    Q = P - P.mean(axis=0)
+    s = np.linalg.svd(Q, compute_uv=False)
+    if s[0] <= 1e-12 or s[1] <= 1e-9 * s[0]:
+        raise ValueError("points_W: the points are (nearly) all equal or collinear; "
+                         "a surface needs a 2-D spread")
+    sxy = np.linalg.svd(Q[:, :2], compute_uv=False)
+    if sxy[0] <= 1e-12 or sxy[1] <= 1e-6 * sxy[0]:
+        raise ValueError("points_W: the points are collinear in the horizontal plane "
+                         "(a vertical surface?); a surface needs a horizontal extent")
+    return P
+
+
+# --------------------------------------------------------------------------
+# stage 2: plane fit (eq. 3–4)
+# --------------------------------------------------------------------------
+
+def _orient(n: np.ndarray, d: float) -> np.ndarray:
+    n = n / np.linalg.norm(n)
+    if n[2] < 0 or (n[2] == 0 and (n[1] < 0 or (n[1] == 0 and n[0] < 0))):
+        n, d = -n, -d
+    return np.array([n[0], n[1], n[2], d])
+
+
+def fit_plane_lsq(points: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """Total-least-squares plane (A, B, C, D) (unit normal, C ≥ 0): the normal is
+    the eigenvector of the (weighted) scatter matrix with the smallest
+    eigenvalue. Minimises Σ w_i · dist_i² — the start for :func:`fit_plane_l1`
+    and the comparison for its robustness."""
+    P = np.asarray(points, dtype=np.float64)
+    w = np.ones(len(P)) if weights is None else np.asarray(weights, dtype=np.float64)
+    c = (w @ P) / w.sum()
+    Q = P - c
+    M = (Q * w[:, None]).T @ Q
+    _, vecs = np.linalg.eigh(M)
+    n = vecs[:, 0]
+    return _orient(n, -float(n @ c))
+
+
+def fit_plane_l1(points: np.ndarray, *, max_iter: int = 50, rel_tol: float = 1e-7,
+                 eps: float = 1e-7) -> np.ndarray:
+    """Plane A x + B y + C z + D = 0 minimising the mean absolute point–plane
+    distance, report eq. (3)–(4) (an L1 fit, robust to outliers).
+
+    Start: total least squares (:func:`fit_plane_lsq`). Refinement: iteratively
+    reweighted least squares with weights 1/max(|r_i|, eps) — each step is a
+    weighted total-least-squares fit, which minimises the majoriser
+    Σ r_i²/(2·max(|r_i|, eps)) of Σ |r_i| exactly, so the mean absolute
+    distance never increases (we stop at a relative decrease < ``rel_tol`` or
+    after ``max_iter`` steps). ``eps`` [m] regularises zero residuals. Returns
+    (A, B, C, D) with a unit normal and C ≥ 0.
+    """
+    P = np.asarray(points, dtype=np.float64)
+    plane = fit_plane_lsq(P)
+    f = float(np.mean(np.abs(P @ plane[:3] + plane[3])))
+    for _ in range(max_iter):
+        r = np.abs(P @ plane[:3] + plane[3])
+        new = fit_plane_lsq(P, 1.0 / np.maximum(r, eps))
+        f_new = float(np.mean(np.abs(P @ new[:3] + new[3])))
+        if f_new > f:
+            break
+        done = f - f_new <= rel_tol * max(f, eps)
+        plane, f = new, f_new
+        if done:
+            break
+    return plane
+
+
+# --------------------------------------------------------------------------
+# stage 2: edge points (eq. 5–8), centre, profiles (eq. 9)
+# --------------------------------------------------------------------------
+
+def _patch_axes(xy: np.ndarray) -> np.ndarray:
+    """Horizontal frame (rows a, b) aligned with the patch: the sides of the
+    minimum-area rectangle enclosing the xy points (one side is collinear
+    with an edge of the convex hull, so it is found over the hull's edge
+    directions), a = the side direction closest to world +x, b = z × a."""
+    hull = ConvexHull(xy)
+    hv = xy[hull.vertices]
+    e = np.roll(hv, -1, axis=0) - hv
+    theta = np.mod(np.arctan2(e[:, 1], e[:, 0]), np.pi / 2)
+    c, s = np.cos(theta), np.sin(theta)
+    pa = hv @ np.stack((c, s))          # (V, E): coordinate along each direction
+    pb = hv @ np.stack((-s, c))
+    area = (pa.max(0) - pa.min(0)) * (pb.max(0) - pb.min(0))
+    th = float(theta[int(np.argmin(area))])
+    phi = th if th <= np.pi / 4 else th - np.pi / 2
+    return np.array([[math.cos(phi), math.sin(phi)], [-math.sin(phi), math.cos(phi)]])
+
+
+def edge_points(points_W: np.ndarray, axes_xy: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Extreme points P1..P4 of report eq. (5)–(8); returns (edge_points (4, 3), axes_xy).
+
+    The report asks for P1 ≈ (max x, max y), P2 ≈ (max x, min y),
+    P3 ≈ (min x, max y), P4 ≈ (min x, min y); no point satisfies both maxima
+    in general, so we take the surface point nearest (in xy) to each corner of
+    the xy bounding box. An axis-aligned box would make the result depend on
+    the patch's heading, so the box is taken in the horizontal frame (a, b)
+    of the patch's minimum-area enclosing rectangle (:func:`_patch_axes`),
+    with a the side closest to world +x: for an axis-aligned rectangular
+    patch (a, b) = (x, y) and this is exactly the report's rule; a patch
+    rotated about the vertical gets the same four points rotated with it
+    (their labels may permute when the heading passes 45°).
+    """
+    P = np.asarray(points_W, dtype=np.float64)
+    xy = P[:, :2]
+    axes = _patch_axes(xy) if axes_xy is None else np.asarray(axes_xy, dtype=float)
+    ab = xy @ axes.T
+    amax, bmax = ab.max(axis=0)
+    amin, bmin = ab.min(axis=0)
+    corners = np.array([[amax, bmax], [amax, bmin], [amin, bmax], [amin, bmin]])
+    d2 = ((ab[None, :, :] - corners[:, None, :]) ** 2).sum(axis=2)
+    return P[np.argmin(d2, axis=1)], axes
+
+
+def _center(edge: np.ndarray, plane: np.ndarray) -> np.ndarray:
+    """P_c: intersection of the diagonals P1P4 and P2P3 in xy (SPEC §2 reads
+    the report's P1P3 × P2P4 — parallel edges — as the diagonals), lifted onto
+    the plane. Parallel diagonals (degenerate patch): mean of P1..P4 in xy."""
+    p1, p2, p3, p4 = edge[:, :2]
+    M = np.column_stack((p4 - p1, p2 - p3))
+    scale = max(float(np.abs(M).max()), 1e-12)
+    if abs(np.linalg.det(M)) <= 1e-9 * scale * scale:
+        c_xy = edge[:, :2].mean(axis=0)
+    else:
+        s, _ = np.linalg.solve(M, p2 - p1)
+        c_xy = p1 + s * (p4 - p1)
+    A, B, C, D = plane
+    return np.array([c_xy[0], c_xy[1], -(A * c_xy[0] + B * c_xy[1] + D) / C])
+
+
+def profiles(points_W: np.ndarray, plane: np.ndarray, center: np.ndarray,
+             edge: np.ndarray, K: int, strip_halfwidth: float = 0.5) -> np.ndarray:
+    """Profiles d_jk of report eq. (9), shape (4, K), signed [m].
+
+    Segment L_j = [P_c, P_j] (in xy) is cut into K equal parts; part k takes
+    the points whose xy projection falls in it (parameter along L_j in
+    [k/K, (k+1)/K]) and lies within ``strip_halfwidth`` × part length of the
+    segment (a strip as wide as the part is long by default); their 3-D mean
+    is P_jk and d_jk = A x + B y + C z + D of P_jk (signed distance, positive
+    above the plane; the report's eq. (9) is |d_jk|). An empty part gives NaN.
+    (Read literally the report averages the part's end points — points on a
+    straight chord, whose distance to the plane carries nothing.)
+    """
+    P = np.asarray(points_W, dtype=np.float64)
+    c = center[:2]
+    out = np.full((4, K), np.nan)
+    rel = P[:, :2] - c
+    for j in range(4):
+        seg = edge[j, :2] - c
+        L = float(np.hypot(*seg))
+        if L <= 1e-9:
+            continue
+        t = rel @ seg / (L * L)
+        perp = np.abs(rel[:, 0] * seg[1] - rel[:, 1] * seg[0]) / L
+        sel = (t >= 0) & (t <= 1) & (perp <= strip_halfwidth * L / K)
+        k = np.minimum((t[sel] * K).astype(np.int64), K - 1)
+        cnt = np.bincount(k, minlength=K)
+        if not cnt.any():
+            continue
+        mean = np.stack([np.bincount(k, weights=P[sel, i], minlength=K) for i in range(3)], 1)
+        ok = cnt > 0
+        mean[ok] /= cnt[ok, None]
+        out[j, ok] = mean[ok] @ plane[:3] + plane[3]
+    return out
+
+
+# --------------------------------------------------------------------------
+# stage 3: features
+# --------------------------------------------------------------------------
+
+def _grouped_median(cell: np.ndarray, vals: np.ndarray, n_cells: int
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Per-cell median of ``vals`` (vectorised: one sort) and the counts."""
+    order = np.lexsort((vals, cell))
+    vs = vals[order]
+    counts = np.bincount(cell, minlength=n_cells)
+    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    med = np.full(n_cells, np.nan)
+    ok = counts > 0
+    lo = starts[ok] + (counts[ok] - 1) // 2
+    hi = starts[ok] + counts[ok] // 2
+    med[ok] = 0.5 * (vs[lo] + vs[hi])
+    return med, counts
+
+
+def surface_features(points_W: Any, K: int = 10, *, rules: Any = None
+                     ) -> tuple[dict[str, float], SurfaceGeometry]:
+    """Stage 2 geometry and the stage-3 features of a patch (report eq. 3–9).
+
+    Returns ``(features, geometry)``. ``features`` (plain floats; vertical
+    heights in metres):
+
+    - ``slope_deg``: angle between the L1 plane's normal and the vertical;
+    - ``mean_abs_distance_m``: the eq. (4) objective at the fit;
+    - ``residual_spread_m``: 95th − 5th percentile of the vertical residuals;
+    - ``noise_sigma_m``: 1.4826·MAD of the residuals about their cell median
+      (sensor noise + sub-cell roughness);
+    - ``tangent_change_deg``: change of the tangent angle of the quadratic
+      trend across the patch along its principal-curvature direction;
+    - ``curvature_max_inv_m``: the trend's largest |principal curvature|;
+    - ``trend_r2``: share of the cell-median variance the trend explains
+      (0 when the cell medians have no variance, < (0.1 mm)²);
+    - ``trend_rise_m``: max − min over the cells of the quadratic part of
+      the trend after removing its best linear fit (an arc's rise);
+    - ``step_amplitude_m``: (100 − p)th − p-th percentile of the cell medians
+      after removing the trend, p = ``amplitude_percentile`` (stair steps,
+      bumps);
+    - ``height_m`` = max(trend_rise_m, step_amplitude_m);
+    - ``profile_range_m``, ``profile_max_jump_m``: max − min of the signed
+      d_jk and the largest |d_j,k+1 − d_jk| (vertical; NaN if no part is
+      filled);
+    - ``extent_m`` (longest side of the enclosing rectangle), ``area_m2``
+      (horizontal hull area), ``cell_size_m``, ``num_cells``, ``num_points``.
+
+    Cells: a grid in the plane frame spanning the points exactly, with cell
+    side ≈ sqrt(area · cell_target_points / N) clipped to [cell_min_m,
+    cell_max_m] and to at most extent / cell_min_per_axis; cells with fewer
+    than cell_min_points points are ignored (all non-empty cells are used if
+    fewer than 12 qualify). Raises ValueError for degenerate input (see
+    :func:`estimate_surface`).
+    """
+    return _surface_features(points_W, K, load_rules(rules))
+
+
+def _surface_features(points_W: Any, K: int, r: dict) -> tuple[dict[str, float], SurfaceGeometry]:
+    if isinstance(K, bool) or not isinstance(K, (int, np.integer)) or K < 1:
+        raise ValueError(f"K: {K!r} must be an integer ≥ 1")
+    K = int(K)
+    fp = r["feature_params"]
+    P = _clean_points(points_W, int(fp["max_points"]))
+    N = len(P)
+
+    plane = fit_plane_l1(P)
+    n, D = plane[:3], plane[3]
+    slope_deg = math.degrees(math.acos(min(1.0, float(n[2]))))
+    if slope_deg > MAX_PLANE_SLOPE_DEG:
+        raise ValueError(f"points_W: fitted plane slope {slope_deg:.1f}° exceeds "
+                         f"{MAX_PLANE_SLOPE_DEG}° (a wall, not a surface)")
+    edge, axes = edge_points(P)
+    center = _center(edge, plane)
+    C = float(n[2])
+    prof = profiles(P, plane, center, edge, K, fp["profile_strip_halfwidth"])
+
+    # Plane frame: s along the patch axis a projected onto the plane, t = n × s.
+    a3 = np.array([axes[0, 0], axes[0, 1], 0.0])
+    e_s = a3 - (a3 @ n) * n
+    e_s /= np.linalg.norm(e_s)
+    e_t = np.cross(n, e_s)
+    rel = P - P.mean(axis=0)
+    s, t = rel @ e_s, rel @ e_t
+    h = P @ n + D                                    # perpendicular residual
+
+    # Cell grid spanning [min, max] exactly in s and t.
+    hull_area = float(ConvexHull(P[:, :2]).volume)
+    ext_s, ext_t = float(np.ptp(s)), float(np.ptp(t))
+    size = math.sqrt(hull_area / C * fp["cell_target_points"] / N)
+    size = min(max(size, fp["cell_min_m"]), fp["cell_max_m"],
+               max(ext_s, ext_t) / fp["cell_min_per_axis"])
+    ns, nt = max(1, math.ceil(ext_s / size)), max(1, math.ceil(ext_t / size))
+    i_s = np.minimum(((s - s.min()) / max(ext_s, 1e-12) * ns).astype(np.int64), ns - 1)
+    i_t = np.minimum(((t - t.min()) / max(ext_t, 1e-12) * nt).astype(np.int64), nt - 1)
+    cell = i_s * nt + i_t
+    med, counts = _grouped_median(cell, h, ns * nt)
+    use = counts >= fp["cell_min_points"]
+    if use.sum() < 12:
+        use = counts > 0
+    cs = np.bincount(cell, weights=s, minlength=ns * nt)[use] / counts[use]
+    ct = np.bincount(cell, weights=t, minlength=ns * nt)[use] / counts[use]
+    m = med[use]
+    in_use = use[cell]
+    dev = h[in_use] - med[cell[in_use]]
+    noise_sigma = 1.4826 * float(np.median(np.abs(dev))) if dev.size else float("nan")
+
+    # Quadratic trend on the cell medians.
+    s0, t0 = cs.mean(), ct.mean()
+    u, v = cs - s0, ct - t0
+    X = np.column_stack((u * u, u * v, v * v, u, v, np.ones_like(u)))
+    if len(m) >= 6:
+        beta, *_ = np.linalg.lstsq(X, m, rcond=None)
+    else:
+        beta = np.zeros(6)
+        beta[5] = float(np.mean(m))
+    q = X @ beta
+    ss_tot = float(np.sum((m - m.mean()) ** 2))
+    ss_res = float(np.sum((m - q) ** 2))
+    trend_r2 = 0.0 if ss_tot < len(m) * 1e-8 else max(0.0, 1.0 - ss_res / ss_tot)
+    Hm = np.array([[2 * beta[0], beta[1]], [beta[1], 2 * beta[2]]])
+    kap, vec = np.linalg.eigh(Hm)
+    i_max = int(np.argmax(np.abs(kap)))
+    k1, u1 = float(kap[i_max]), vec[:, i_max]
+    w = np.column_stack((u, v)) @ u1
+    g0 = float(np.array([beta[3], beta[4]]) @ u1)
+    tangent_change = abs(math.degrees(math.atan(g0 + k1 * w.max()) - math.atan(g0 + k1 * w.min())))
+    q_quad = X[:, :3] @ beta[:3]
+    lin, *_ = np.linalg.lstsq(X[:, 3:], q_quad, rcond=None)
+    quad_rest = q_quad - X[:, 3:] @ lin
+    trend_rise = float(np.ptp(quad_rest)) / C
+    e = m - q
+    p = fp["amplitude_percentile"]
+    step_amp = float(np.percentile(e, 100 - p) - np.percentile(e, p)) / C
+
+    pv = prof / C
+    if np.isfinite(pv).any():
+        profile_range = float(np.nanmax(pv) - np.nanmin(pv))
+        jumps = np.abs(np.diff(pv, axis=1))
+        profile_jump = float(np.nanmax(jumps)) if np.isfinite(jumps).any() else float("nan")
+    else:
+        profile_range = profile_jump = float("nan")
+    hv = h / C
+    features = {
+        "slope_deg": slope_deg,
+        "mean_abs_distance_m": float(np.mean(np.abs(h))),
+        "residual_spread_m": float(np.percentile(hv, 95) - np.percentile(hv, 5)),
+        "noise_sigma_m": noise_sigma,
+        "tangent_change_deg": tangent_change,
+        "curvature_max_inv_m": abs(k1),
+        "trend_r2": trend_r2,
+        "trend_rise_m": trend_rise,
+        "step_amplitude_m": step_amp,
+        "height_m": max(trend_rise, step_amp),
+        "profile_range_m": profile_range,
+        "profile_max_jump_m": profile_jump,
+        "extent_m": float(max(np.ptp(P[:, :2] @ axes.T, axis=0))),
+        "area_m2": hull_area,
+        "cell_size_m": float(size),
+        "num_cells": float(len(m)),
+        "num_points": float(N),
+    }
+    geom = SurfaceGeometry(plane=plane, edge_points=edge, center=center, profiles=prof,
+                           axes_xy=axes, num_points=N)
+    return features, geom
+
+
+# --------------------------------------------------------------------------
+# stage 3: decision rules
+# --------------------------------------------------------------------------
+
+_REQUIRED = ("slope_deg", "tangent_change_deg", "trend_r2", "height_m")
+
+
+def classify(features: Mapping[str, float], rules: Any = None) -> tuple[str, str]:
+    """(slope_type, height_type) from :func:`surface_features` and a rules dict
+    (SPEC §2 stage 3; the rules are stated in this module's docstring)."""
+    return _classify(features, load_rules(rules))
+
+
+def _classify(features: Mapping[str, float], r: dict) -> tuple[str, str]:
+    for key in _REQUIRED:
+        v = features.get(key) if isinstance(features, Mapping) else None
+        if v is None or not math.isfinite(float(v)):
+            raise ValueError(f"features.{key}: {v!r} must be a finite number")
+    if (features["tangent_change_deg"] >= r["variable_min_tangent_change_deg"]
+            and features["trend_r2"] >= r["variable_min_trend_r2"]):
+        slope = "variable"
+    elif features["slope_deg"] <= r["horizontal_max_deg"]:
+        slope = "horizontal"
+    else:
+        slope = "inclined"
+    hgt = features["height_m"]
+    if hgt < r["small_min_m"]:
+        height = "flat"
+    elif hgt < r["significant_min_m"]:
+        height = "small"
+    else:
+        height = "significant"
+    return slope, height
+
+
+def estimate_surface(points_W: Any, *, K: int = 10, rules: Any = None) -> SurfaceEstimate:
+    """Classify a surface patch and estimate its parameters (SPEC §2, report eq. 3–9).
+
+    ``points_W``: (N, 3) world points (z up) of the patch; non-finite rows are
+    dropped and at most ``rules.feature_params.max_points`` (default 8192)
+    are kept by a deterministic stride. ``K``: parts per profile segment.
+    ``rules``: None (package defaults), a dict or a JSON path.
+
+    Raises ValueError, never returns a silent class, when fewer than
+    ``MIN_POINTS`` (50) finite points remain, the points are collinear (in 3-D
+    or in the horizontal plane) or the fitted plane is steeper than 85°.
+    """
+    r = load_rules(rules)
+    feats, g = _surface_features(points_W, K, r)
+    slope, height = _classify(feats, r)
+    return SurfaceEstimate(
+        slope_type=slope, height_type=height, group=group_of(slope, height),
+        slope_deg=feats["slope_deg"], plane=g.plane, edge_points=g.edge_points,
+        center=g.center, profiles=g.profiles, features=feats, num_points=g.num_points)
+
+
+# --------------------------------------------------------------------------
+# calibration
+# --------------------------------------------------------------------------
+
+def _best_threshold(values: np.ndarray, positive: np.ndarray) -> float | None:
+    """Threshold t maximising the accuracy of "value ≥ t ⇒ positive"; among
+    equally accurate cuts the one in the widest gap between consecutive
+    distinct values (max margin), placed at the gap's midpoint. None when
+    one class is missing."""
+    if positive.all() or not positive.any():
+        return None
+    order = np.argsort(values, kind="stable")
+    v, y = values[order], positive[order]
+    n = len(v)
+    # cut i: predicted positive = sorted indices ≥ i, allowed where v[i-1] < v[i]
+    neg_before = np.concatenate(([0], np.cumsum(~y)))       # negatives in [0, i)
+    pos_after = np.concatenate((np.cumsum(y[::-1])[::-1], [0]))  # positives in [i, n)
+    correct = neg_before + pos_after
+    cuts = np.concatenate(([0], np.nonzero(np.diff(v) > 0)[0] + 1, [n]))
+    acc = correct[cuts]
+    best = cuts[acc == acc.max()]
+    span = float(v[-1] - v[0]) or 1.0
+    gaps = np.array([(v[i] - v[i - 1]) if 0 < i < n else span for i in best])
+    i = int(best[int(np.argmax(gaps))])
+    if i == 0:
+        return float(v[0] - 0.5 * span)
+    if i == n:
+        return float(v[-1] + 0.5 * span)
+    return float(0.5 * (v[i - 1] + v[i]))
+
+
+def calibrate_rules(features_list: Sequence[Mapping[str, float]],
+                    labels: Iterable[tuple[str, str]], *, base_rules: Any = None,
+                    rounds: int = 2) -> dict:
+    """Fit the thresholds of :func:`classify` on a calibration set (SPEC §2:
+    never on the evaluation set).
+
+    ``features_list``: feature dicts from :func:`surface_features` (computed
+    with the same ``feature_params`` as ``base_rules``); ``labels``: the
+    ground-truth (slope_type, height_type) pairs. Each threshold is the
+    accuracy-maximising cut of one feature, max-margin among ties
+    (:func:`_best_threshold`):
+
+    - variable vs constant slope: ``variable_min_tangent_change_deg`` on
+      tangent_change_deg among the samples with trend_r2 above its threshold,
+      then ``variable_min_trend_r2`` on trend_r2 among those above the
+      tangent threshold, alternating ``rounds`` times (coordinate ascent);
+    - ``horizontal_max_deg`` on slope_deg among the true constant-slope samples;
+    - ``small_min_m`` on height_m (flat vs small ∪ significant), then
+      ``significant_min_m`` among the true non-flat samples (small vs
+      significant), kept above small_min_m.
+
+    A threshold whose two classes are not both present keeps its value from
+    ``base_rules``. Returns a new validated rules dict (version 1) with a
+    ``calibration`` entry: number of samples and the accuracies on them.
+    """
+    rules = load_rules(base_rules)
+    rules.pop("calibration", None)
+    labels = list(labels)
+    if len(labels) != len(features_list) or not labels:
+        raise ValueError(f"features_list, labels: lengths {len(features_list)} and "
+                         f"{len(labels)} must be equal and > 0")
+    for i, (sl, he) in enumerate(labels):
+        group_of(sl, he)  # validates
+    F = {k: np.array([float(f[k]) for f in features_list]) for k in _REQUIRED}
+    for k, arr in F.items():
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"features_list[*].{k}: contains non-finite values")
+    true_sl = np.array([sl for sl, _ in labels])
+    true_he = np.array([he for _, he in labels])
+    is_var = true_sl == "variable"
+    for _ in range(max(1, int(rounds))):
+        sel = F["trend_r2"] >= rules["variable_min_trend_r2"]
+        th = _best_threshold(F["tangent_change_deg"][sel], is_var[sel]) if sel.any() else None
+        if th is not None:
+            rules["variable_min_tangent_change_deg"] = float(np.clip(th, 0.0, 180.0))
+        sel = F["tangent_change_deg"] >= rules["variable_min_tangent_change_deg"]
+        th = _best_threshold(F["trend_r2"][sel], is_var[sel]) if sel.any() else None
+        if th is not None:
+            rules["variable_min_trend_r2"] = float(np.clip(th, 0.0, 1.0))
+    const = ~is_var
+    th = _best_threshold(F["slope_deg"][const], true_sl[const] == "inclined") if const.any() else None
+    if th is not None:
+        rules["horizontal_max_deg"] = float(np.clip(th, 0.0, 90.0))
+    th = _best_threshold(F["height_m"], true_he != "flat")
+    if th is not None:
+        rules["small_min_m"] = float(max(th, 0.0))
+    nf = true_he != "flat"
+    th = _best_threshold(F["height_m"][nf], true_he[nf] == "significant") if nf.any() else None
+    if th is not None:
+        rules["significant_min_m"] = float(th)
+    if rules["significant_min_m"] <= rules["small_min_m"]:
+        rules["significant_min_m"] = rules["small_min_m"] + 1e-4
+    rules = _validate_rules(rules)
+    pred = [_classify(f, rules) for f in features_list]
+    rules["calibration"] = {
+        "n_samples": len(labels),
+        "slope_accuracy": float(np.mean([p[0] == t for p, t in zip(pred, true_sl)])),
+        "height_accuracy": float(np.mean([p[1] == t for p, t in zip(pred, true_he)])),
+    }
+    return rules

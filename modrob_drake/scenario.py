@@ -1,0 +1,439 @@
+"""Declarative scenarios: which formation, ground, controller, score and duration.
+
+Loaded with :func:`pydrake.common.yaml.yaml_load_typed` as in Drake's
+``examples/hardware_sim``: every field has a default and a comment, a YAML file
+may hold several named scenarios (``--name`` picks one), tagged unions choose
+the controller (``!IjspeertCpg {...}``, ``!MatsuokaCpg {...}``,
+``!GaitTable {...}``), and unknown keys are errors. :func:`load_scenario`
+validates the result so every bad value is a ``ValueError`` naming its key.
+
+Data flows one way: YAML → :class:`Scenario` → :func:`modrob_drake.builder.build`.
+"""
+
+# No `from __future__ import annotations`: Drake's YAML loader reads real field types.
+
+import copy
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Union
+
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+from pydrake.multibody.plant import MultibodyPlantConfig
+
+
+# ----------------------------------------------------------------- formation
+@dataclass
+class ModuleParams:
+    """Module parameters (see :class:`modrob_drake.formation.ModuleSpec`)."""
+
+    # Edge length of the cubic module [m].
+    size: float = 0.1
+    # Mass of one module [kg].
+    mass: float = 0.3
+    # Joints per module: 1, or 2 orthogonal ones.
+    joints: int = 1
+    # Symmetric joint range [deg].
+    joint_limit_deg: float = 90.0
+    # Actuator torque limit [N·m].
+    effort_limit: float = 1.5
+    # Joint PD gains [N·m/rad], [N·m·s/rad] (applied by SAP).
+    kp: float = 4.0
+    kd: float = 0.04
+    # Coulomb friction of the module surface.
+    mu: float = 0.8
+
+
+@dataclass
+class FormationSpec:
+    """Which formation, made of which module, and where it starts."""
+
+    # Preset name: "<kind>-<n>" for snake, caterpillar, manipulator; or "quadruped".
+    preset: str = "caterpillar-6"
+    # The module every node is made of.
+    module: ModuleParams = field(default_factory=ModuleParams)
+    # Initial position of the root module's frame [m]. For floating formations
+    # z is the clearance above the ground (0 = resting on it); for fixed-base
+    # formations it is the weld position in the world.
+    base_xyz: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    # Initial heading (rotation about the world z axis) [deg].
+    base_yaw_deg: float = 0.0
+
+
+# ----------------------------------------------------------------- controllers
+@dataclass
+class IjspeertCpg:
+    """Ijspeert phase-oscillator CPG (SPEC §1, Ijspeert 2007 / Sproewitz 2008)."""
+
+    # Oscillation frequency ν [Hz].
+    frequency: float = 1.0
+    # Amplitude R per joint [rad]; a single value applies to every joint.
+    amplitude: list[float] = field(default_factory=lambda: [0.5])
+    # Offset X per joint [rad]; a single value applies to every joint.
+    offset: list[float] = field(default_factory=lambda: [0.0])
+    # Phase lag ϕ between neighbouring oscillators i, i+1 [rad] (chain coupling).
+    phase_lag: float = 1.0
+    # Explicit phase of each oscillator relative to oscillator 0 [rad]; when
+    # given (one per joint) it replaces the uniform chain lag: ϕ_ij = ψ_i − ψ_j.
+    phase_offsets: list[float] = field(default_factory=list)
+    # Coupling weight w between neighbours.
+    coupling: float = 4.0
+    # Convergence gains a_r, a_x [1/s].
+    a_r: float = 20.0
+    a_x: float = 20.0
+    # Control period of the discrete update [s].
+    update_period: float = 0.02
+
+
+@dataclass
+class MatsuokaCpg:
+    """Matsuoka half-centre oscillator per joint (SPEC §1, Matsuoka 1985/1987)."""
+
+    # Rise time constant τ [s] and adaptation time constant τ' [s].
+    tau: float = 0.1
+    tau_adapt: float = 0.2
+    # Adaptation gain β and mutual inhibition w (1 + τ/τ' < w < 1 + β).
+    beta: float = 2.5
+    inhibition: float = 2.0
+    # Tonic input s.
+    tonic: float = 1.0
+    # Inter-joint cross-inhibition weight c along the chain (joint i drives
+    # joint i+1; its sign and size set the lag between neighbours).
+    coupling: float = 0.5
+    # Output gain per joint [rad] (θ = offset + gain·(y1 − y2)); one value = all joints.
+    gain: list[float] = field(default_factory=lambda: [0.5])
+    # Offset per joint [rad]; one value = all joints.
+    offset: list[float] = field(default_factory=lambda: [0.0])
+    # Control period of the discrete update [s].
+    update_period: float = 0.02
+
+
+@dataclass
+class GaitTable:
+    """Centralised gait table (report §1 baseline): periodic keyframes, open loop."""
+
+    # Period of one gait cycle [s].
+    period: float = 1.0
+    # Keyframes: one row of joint angles [rad] per equally spaced phase.
+    keyframes: list[list[float]] = field(default_factory=list)
+    # Interpolation between keyframes: "linear" or "cubic" (periodic spline).
+    interpolation: str = "cubic"
+    # Control period of the discrete update [s].
+    update_period: float = 0.02
+
+
+ControllerSpec = Union[IjspeertCpg, MatsuokaCpg, GaitTable]
+
+
+# ----------------------------------------------------------------- environment
+@dataclass
+class FlatGround:
+    """An infinite horizontal ground plane at z = 0."""
+
+    # Coulomb friction of the ground.
+    mu: float = 0.8
+
+
+@dataclass
+class RouteSpec:
+    """The reference route of the report's score (SPEC §5)."""
+
+    # Polyline vertices [m], (x, y) or (x, y, z).
+    points: list[list[float]] = field(default_factory=lambda: [[0.0, 0.0], [2.0, 0.0]])
+    # "start": the points are relative to the formation's initial centre of
+    # mass and heading; "world": world coordinates.
+    frame: str = "start"
+    # Target speed V along the route [m/s].
+    target_speed: float = 0.08
+
+
+@dataclass
+class ScoreSpec:
+    """Parameters of the report's score Val (SPEC §5, eq. 16–21)."""
+
+    # Excursion threshold D_max [m].
+    d_max: float = 0.05
+    # Duration t of one speed piece [s].
+    piece_duration: float = 1.0
+    # Speed tolerance v_max [m/s].
+    v_max: float = 0.03
+    # Number m of acceleration windows.
+    num_windows: int = 10
+    # Acceleration threshold A_max [m/s²].
+    a_max: float = 0.5
+    # Sampling period of the metric sink [s].
+    sample_period: float = 0.02
+
+
+@dataclass
+class VisualizationSpec:
+    """Meshcat visualisation and recording."""
+
+    # Record the run to a static HTML file (Meshcat recording).
+    recording: bool = True
+    # Frames per second of the recording.
+    fps: float = 30.0
+
+
+def _default_plant_config() -> MultibodyPlantConfig:
+    return MultibodyPlantConfig(time_step=0.004, discrete_contact_approximation="sap",
+                                contact_model="hydroelastic_with_fallback")
+
+
+@dataclass
+class Scenario:
+    """One simulation: formation + ground + controller + score + duration."""
+
+    # Formation and module.
+    formation: FormationSpec = field(default_factory=FormationSpec)
+    # Gait controller: !IjspeertCpg, !MatsuokaCpg or !GaitTable.
+    controller: ControllerSpec = field(default_factory=IjspeertCpg)
+    # Ground the formation moves on.
+    ground: FlatGround = field(default_factory=FlatGround)
+    # Drake plant configuration (time step, SAP, contact model).
+    plant_config: MultibodyPlantConfig = field(default_factory=_default_plant_config)
+    # Simulated duration [s].
+    duration: float = 20.0
+    # Reference route and target speed.
+    route: RouteSpec = field(default_factory=RouteSpec)
+    # Score parameters.
+    score: ScoreSpec = field(default_factory=ScoreSpec)
+    # Visualisation.
+    visualization: VisualizationSpec = field(default_factory=VisualizationSpec)
+    # Seed for everything random in the scenario.
+    random_seed: int = 0
+
+    def validate(self) -> "Scenario":
+        """Check every value; raise ``ValueError`` naming the key. Returns self."""
+        _validate(self)
+        return self
+
+
+# ----------------------------------------------------------------- validation
+def _fail(key: str, value: Any, allowed: str) -> None:
+    raise ValueError(f"scenario key '{key}': {allowed}; got {value!r}")
+
+
+def _positive(key: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value) or value <= 0:
+        _fail(key, value, "must be a positive number")
+
+
+def _non_negative(key: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value) or value < 0:
+        _fail(key, value, "must be a non-negative number")
+
+
+def _finite_list(key: str, values: Any, length: int | None = None) -> None:
+    if not isinstance(values, list) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            for v in values):
+        _fail(key, values, "must be a list of finite numbers")
+    if length is not None and len(values) != length:
+        _fail(key, values, f"must hold {length} numbers")
+
+
+def _validate(s: Scenario) -> None:
+    from .formation import from_name  # local: keep scenario import light
+
+    f = s.formation
+    try:
+        formation = from_name(f.preset)
+    except ValueError as e:
+        raise ValueError(f"scenario key 'formation.preset': {e}") from None
+    m = f.module
+    for key in ("size", "mass", "effort_limit", "joint_limit_deg"):
+        _positive(f"formation.module.{key}", getattr(m, key))
+    for key in ("kp", "kd", "mu"):
+        _non_negative(f"formation.module.{key}", getattr(m, key))
+    if m.joints not in (1, 2):
+        _fail("formation.module.joints", m.joints, "must be 1 or 2")
+    if m.joint_limit_deg > 180:
+        _fail("formation.module.joint_limit_deg", m.joint_limit_deg, "must be in (0, 180]")
+    _finite_list("formation.base_xyz", f.base_xyz, 3)
+    if not math.isfinite(f.base_yaw_deg):
+        _fail("formation.base_yaw_deg", f.base_yaw_deg, "must be finite")
+
+    n = formation.num_modules * m.joints
+    c = s.controller
+    if isinstance(c, IjspeertCpg):
+        _positive("controller.frequency", c.frequency)
+        for key in ("amplitude", "offset"):
+            values = getattr(c, key)
+            _finite_list(f"controller.{key}", values)
+            if len(values) not in (1, n):
+                _fail(f"controller.{key}", values, f"must hold 1 or {n} (joints) numbers")
+        if any(v < 0 for v in c.amplitude):
+            _fail("controller.amplitude", c.amplitude, "must be non-negative")
+        _finite_list("controller.phase_offsets", c.phase_offsets)
+        if c.phase_offsets and len(c.phase_offsets) != n:
+            _fail("controller.phase_offsets", c.phase_offsets,
+                  f"must be empty or hold {n} (joints) numbers")
+        if not math.isfinite(c.phase_lag):
+            _fail("controller.phase_lag", c.phase_lag, "must be finite")
+        _non_negative("controller.coupling", c.coupling)
+        _positive("controller.a_r", c.a_r)
+        _positive("controller.a_x", c.a_x)
+        _positive("controller.update_period", c.update_period)
+    elif isinstance(c, MatsuokaCpg):
+        for key in ("tau", "tau_adapt", "update_period"):
+            _positive(f"controller.{key}", getattr(c, key))
+        for key in ("beta", "inhibition", "tonic"):
+            _non_negative(f"controller.{key}", getattr(c, key))
+        if not math.isfinite(c.coupling):
+            _fail("controller.coupling", c.coupling, "must be finite")
+        if not 1 + c.tau / c.tau_adapt < c.inhibition < 1 + c.beta:
+            _fail("controller.inhibition", c.inhibition,
+                  f"must satisfy 1 + tau/tau_adapt < inhibition < 1 + beta "
+                  f"({1 + c.tau / c.tau_adapt:g} < w < {1 + c.beta:g}) to oscillate")
+        for key in ("gain", "offset"):
+            values = getattr(c, key)
+            _finite_list(f"controller.{key}", values)
+            if len(values) not in (1, n):
+                _fail(f"controller.{key}", values, f"must hold 1 or {n} (joints) numbers")
+    elif isinstance(c, GaitTable):
+        _positive("controller.period", c.period)
+        _positive("controller.update_period", c.update_period)
+        if c.interpolation not in ("linear", "cubic"):
+            _fail("controller.interpolation", c.interpolation, "must be 'linear' or 'cubic'")
+        if len(c.keyframes) < 2:
+            _fail("controller.keyframes", c.keyframes, "must hold at least 2 keyframes")
+        for k, row in enumerate(c.keyframes):
+            _finite_list(f"controller.keyframes[{k}]", row, n)
+    else:
+        _fail("controller", c, "must be !IjspeertCpg, !MatsuokaCpg or !GaitTable")
+
+    _non_negative("ground.mu", s.ground.mu)
+    pc = s.plant_config
+    _positive("plant_config.time_step", pc.time_step)
+    if pc.discrete_contact_approximation not in ("sap", "similar", "lagged"):
+        _fail("plant_config.discrete_contact_approximation", pc.discrete_contact_approximation,
+              "must be 'sap', 'similar' or 'lagged' (joint PD gains need a SAP-family solver; "
+              "'tamsi' ignores them)")
+    _positive("duration", s.duration)
+
+    r = s.route
+    if len(r.points) < 2:
+        _fail("route.points", r.points, "must hold at least 2 points")
+    for k, p in enumerate(r.points):
+        _finite_list(f"route.points[{k}]", p)
+        if len(p) not in (2, 3):
+            _fail(f"route.points[{k}]", p, "must be (x, y) or (x, y, z)")
+    if r.frame not in ("start", "world"):
+        _fail("route.frame", r.frame, "must be 'start' or 'world'")
+    _non_negative("route.target_speed", r.target_speed)
+
+    sc = s.score
+    for key in ("d_max", "piece_duration", "sample_period"):
+        _positive(f"score.{key}", getattr(sc, key))
+    for key in ("v_max", "a_max"):
+        _non_negative(f"score.{key}", getattr(sc, key))
+    if isinstance(sc.num_windows, bool) or not isinstance(sc.num_windows, int) \
+            or sc.num_windows < 1:
+        _fail("score.num_windows", sc.num_windows, "must be an integer >= 1")
+    _positive("visualization.fps", s.visualization.fps)
+    if isinstance(s.random_seed, bool) or not isinstance(s.random_seed, int) or s.random_seed < 0:
+        _fail("random_seed", s.random_seed, "must be a non-negative integer")
+
+
+# ----------------------------------------------------------------- loading
+def _load(filename: str | Path | None, data: str | None, name: str | None) -> Scenario:
+    try:
+        return yaml_load_typed(schema=Scenario, filename=None if filename is None else str(filename),
+                               data=data, child_name=name, defaults=Scenario())
+    except RuntimeError as e:  # Drake's YAML errors (unknown keys, bad types)
+        raise ValueError(f"invalid scenario: {e}") from None
+
+
+def scenario_names(filename: str | Path) -> list[str]:
+    """Names of the scenarios in a YAML file (its top-level keys)."""
+    path = Path(filename)
+    if not path.is_file():
+        raise ValueError(f"scenario file not found: {path}")
+    return _top_level_keys(path.read_text(encoding="utf-8"), str(path))
+
+
+def _top_level_keys(text: str, where: str) -> list[str]:
+    """Top-level keys of a YAML document, without constructing its tagged values."""
+    import yaml
+
+    try:
+        node = yaml.compose(text)
+    except yaml.YAMLError as e:
+        raise ValueError(f"{where}: not valid YAML: {e}") from None
+    if not isinstance(node, yaml.MappingNode) or not node.value:
+        raise ValueError(f"{where}: expected a mapping of scenario names to scenarios")
+    return [str(k.value) for k, _ in node.value]
+
+
+def load_scenario(filename: str | Path | None = None, *, data: str | None = None,
+                  name: str | None = None, overrides: str | None = None) -> Scenario:
+    """Load and validate a scenario.
+
+    Args:
+        filename: a YAML file whose top-level keys name scenarios.
+        data: YAML text instead of a file (same layout).
+        name: which scenario of the file; required when it holds several.
+        overrides: YAML text (a scenario mapping, no name) applied on top.
+
+    Raises:
+        ValueError: missing file, unknown scenario name, unknown key, bad value.
+    """
+    if (filename is None) == (data is None):
+        raise ValueError("load_scenario needs exactly one of filename or data")
+    if filename is not None:
+        names = scenario_names(filename)
+    else:
+        names = _top_level_keys(data, "scenario data")
+    if name is None:
+        if len(names) != 1:
+            raise ValueError(f"the scenario file holds {len(names)} scenarios {names}; "
+                             "choose one with --name")
+        name = names[0]
+    elif name not in names:
+        raise ValueError(f"no scenario named {name!r}; available: {names}")
+    scenario = _load(filename, data, name)
+    if overrides:
+        try:
+            scenario = yaml_load_typed(schema=Scenario, data=overrides, defaults=scenario)
+        except RuntimeError as e:
+            raise ValueError(f"invalid scenario override: {e}") from None
+    return scenario.validate()
+
+
+def dump_scenario(scenario: Scenario, name: str = "scenario") -> str:
+    """The YAML text of ``scenario`` under ``name`` (loads back with :func:`load_scenario`)."""
+    text = yaml_dump_typed(scenario, schema=Scenario)
+    indented = "\n".join("  " + line if line else line for line in text.splitlines())
+    return f"{name}:\n{indented}\n"
+
+
+def replace_scenario(scenario: Scenario, **changes: Any) -> Scenario:
+    """A deep copy of ``scenario`` with top-level fields replaced."""
+    return dataclasses.replace(copy.deepcopy(scenario), **changes)
+
+
+#: The embedded default of ``modrob run``: a 6-module caterpillar crawling along
+#: a straight 2 m route on flat ground with a travelling pitch wave.
+DEFAULT_SCENARIO_YAML = """\
+default:
+  formation:
+    preset: caterpillar-6
+  controller: !IjspeertCpg
+    frequency: 1.0
+    amplitude: [0.5]
+    offset: [0.0]
+    phase_lag: 1.0
+  duration: 20.0
+  route:
+    points: [[0.0, 0.0], [2.0, 0.0]]
+    target_speed: 0.08
+"""
+
+
+def default_scenario() -> Scenario:
+    """The embedded default scenario (see :data:`DEFAULT_SCENARIO_YAML`)."""
+    return load_scenario(data=DEFAULT_SCENARIO_YAML)

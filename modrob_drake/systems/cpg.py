@@ -1,0 +1,230 @@
+"""CPG LeafSystems (SPEC §1): Ijspeert phase oscillators and Matsuoka neurons.
+
+Thin Drake wrappers of :mod:`modrob_drake.control.ijspeert` and
+:mod:`modrob_drake.control.matsuoka`: ports, state, one periodic event; all
+dynamics live in the cores.
+
+Contract shared with :class:`modrob_drake.systems.gait_table.GaitTableSystem`:
+
+* output port ``desired_state`` (size 2n) = ``[θ (n); θ̇ (n)]``, to connect to
+  a ``MultibodyPlant`` model instance's ``desired_state`` input port;
+* it is a *state* output port of its own discrete-state group, so evaluating
+  it (every plant step) never calls Python;
+* a periodic discrete update every ``update_period`` seconds (offset 0) is
+  the only Python on the simulation path. At update time ``t_k`` it reads the
+  oscillator state ``x(t_k)`` and the parameters ``p``, writes
+  ``desired_state = output(x(t_k), p)`` (held, zero-order, until ``t_{k+1}``)
+  and advances the oscillator group to ``x(t_{k+1}) = step(x(t_k), p, h)``
+  (fixed-step RK4). So the output at ``t_k`` equals the core's output at
+  ``t_k``, and between updates the oscillator group already holds the next
+  sample's state;
+* parameters: a numeric Parameter of the Context holds the parameter vector
+  (layout of ``Params.to_vector``) so one built diagram can be re-run with new
+  gait parameters (:meth:`set_parameters`). The optional vector input port
+  ``parameters`` overrides it when connected (read at every update; the CPG
+  state converges, so θ stays continuous when the parameters jump).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+
+import numpy as np
+from pydrake.systems.framework import (BasicVector, Context, InputPort, LeafSystem,
+                                       OutputPort)
+
+from modrob_drake.control.ijspeert import IjspeertCpg, IjspeertParams
+from modrob_drake.control.matsuoka import MatsuokaCpg, MatsuokaParams
+
+__all__ = ["IjspeertCpgSystem", "MatsuokaCpgSystem"]
+
+
+def _check_update_period(update_period) -> float:
+    if isinstance(update_period, bool) or not isinstance(update_period, numbers.Real) \
+            or not math.isfinite(update_period) or not update_period > 0.0:
+        raise ValueError(f"update_period must be a finite number > 0 [s], got {update_period!r}")
+    return float(update_period)
+
+
+class _CpgSystemBase(LeafSystem):
+    """Shared LeafSystem wrapper of a stateless CPG core (see the module docstring)."""
+
+    _params_type: type = object
+    _core_type: type = object
+
+    def __init__(self, params, *, update_period: float = 0.02, initial_state=None) -> None:
+        super().__init__()
+        if not isinstance(params, self._params_type):
+            raise ValueError(
+                f"params must be {self._params_type.__name__}, got {type(params).__name__}")
+        self._h = _check_update_period(update_period)
+        self._core = self._core_type()
+        self._params = params
+        n = params.num_joints
+        size = self._core.state_size(n)
+        if initial_state is None:
+            x0 = self._core.default_state(params)
+        else:
+            x0 = np.array(initial_state, dtype=float)
+            if x0.shape != (size,):
+                raise ValueError(
+                    f"initial_state must have shape ({size},) (layout of "
+                    f"{self._core_type.__name__}), got {x0.shape}")
+            if not np.all(np.isfinite(x0)):
+                raise ValueError(f"initial_state must be finite, got {x0!r}")
+        self._x0 = x0
+        theta, dtheta = self._core.output(x0, params)
+
+        self._param_index = self.DeclareNumericParameter(BasicVector(params.to_vector()))
+        self._osc_group = self.DeclareDiscreteState(x0)
+        self._desired_group = self.DeclareDiscreteState(np.concatenate([theta, dtheta]))
+        self._params_port = self.DeclareVectorInputPort(
+            name="parameters", size=params.vector_size)
+        self._desired_port = self.DeclareStateOutputPort("desired_state", self._desired_group)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self._h, offset_sec=0.0, update=self._DoUpdate)
+        self._cache_key: bytes | None = None
+        self._cache_params = params
+
+    # ------------------------------------------------------------ accessors
+    @property
+    def num_joints(self) -> int:
+        """n, the number of joints (desired_state has size 2n)."""
+        return self._params.num_joints
+
+    @property
+    def params(self):
+        """The constructor parameters (the numeric Parameter's default)."""
+        return self._params
+
+    @property
+    def update_period(self) -> float:
+        """Control period h [s] of the discrete update."""
+        return self._h
+
+    @property
+    def oscillator_state_group(self) -> int:
+        """Index of the discrete-state group holding the oscillator state."""
+        return int(self._osc_group)
+
+    @property
+    def desired_state_group(self) -> int:
+        """Index of the discrete-state group holding the held ``[θ; θ̇]``."""
+        return int(self._desired_group)
+
+    def get_desired_state_output_port(self) -> OutputPort:
+        """Output ``desired_state`` (2n) = ``[θ; θ̇]``, held between updates."""
+        return self._desired_port
+
+    def get_parameters_input_port(self) -> InputPort:
+        """Optional input ``parameters`` (layout of ``Params.to_vector``)."""
+        return self._params_port
+
+    # ------------------------------------------------------------ parameters
+    def _own_context(self, context: Context) -> Context:
+        try:
+            self.ValidateContext(context)
+            return context
+        except RuntimeError:
+            return self.GetMyMutableContextFromRoot(context)
+
+    def _params_from_vector(self, vector):
+        v = np.asarray(vector, dtype=float)
+        if v.shape != (self._params.vector_size,):
+            raise ValueError(
+                f"parameters must have size {self._params.vector_size}, got shape {v.shape}")
+        key = v.tobytes()
+        if key != self._cache_key:
+            self._cache_params = self._params.with_vector(v)  # validates
+            self._cache_key = key
+        return self._cache_params
+
+    def _check_structure(self, params) -> None:
+        """Only the vector part may differ from the constructor parameters."""
+        ref = self._params.with_vector(params.to_vector())
+        for f in dataclasses.fields(ref):
+            a, b = getattr(ref, f.name), getattr(params, f.name)
+            if not np.array_equal(np.asarray(a), np.asarray(b)):
+                raise ValueError(
+                    f"params.{f.name} differs from the system's ({b!r} vs {a!r}); only "
+                    "the parameter-vector fields can change after construction")
+
+    def get_parameters(self, context: Context):
+        """The parameters held by the Context's numeric Parameter (root or own context)."""
+        ctx = self._own_context(context)
+        return self._params_from_vector(ctx.get_numeric_parameter(self._param_index).get_value())
+
+    def set_parameters(self, context: Context, params) -> None:
+        """Write gait parameters into ``context`` (the root context or this system's).
+
+        ``params`` is a ``Params`` object with the constructor's structure or
+        a parameter vector. The numeric Parameter is overwritten and the held
+        ``desired_state`` is recomputed from the oscillator state in the
+        context, so that it stays consistent with the new parameters (call
+        it before ``Simulator.Initialize()``). The ``parameters`` input port,
+        when connected, still overrides these values at every update.
+        """
+        if isinstance(params, self._params_type):
+            self._check_structure(params)
+            vec = params.to_vector()
+        else:
+            vec = np.asarray(params, dtype=float)
+        p = self._params_from_vector(vec)
+        ctx = self._own_context(context)
+        ctx.get_mutable_numeric_parameter(self._param_index).SetFromVector(p.to_vector())
+        x = ctx.get_discrete_state(self._osc_group).get_value()
+        theta, dtheta = self._core.output(x, p)
+        ctx.SetDiscreteState(int(self._desired_group), np.concatenate([theta, dtheta]))
+
+    # ------------------------------------------------------------ update
+    def _DoUpdate(self, context: Context, discrete_state) -> None:
+        if self._params_port.HasValue(context):
+            vec = self._params_port.Eval(context)
+        else:
+            vec = context.get_numeric_parameter(self._param_index).get_value()
+        p = self._params_from_vector(vec)
+        x = context.get_discrete_state(self._osc_group).get_value()
+        theta, dtheta = self._core.output(x, p)
+        discrete_state.get_mutable_vector(self._desired_group).SetFromVector(
+            np.concatenate([theta, dtheta]))
+        discrete_state.get_mutable_vector(self._osc_group).SetFromVector(
+            self._core.step(x, p, self._h))
+
+
+class IjspeertCpgSystem(_CpgSystemBase):
+    """Ijspeert CPG of SPEC §1 as a discrete-time LeafSystem.
+
+    Args:
+        params: :class:`~modrob_drake.control.ijspeert.IjspeertParams`.
+        update_period: control period h [s] > 0 (default 0.02 = 50 Hz); the
+            oscillator is integrated over each h by RK4 with substeps <= 2 ms.
+        initial_state: oscillator state (5n, layout ``[φ, r, ṙ, x, ẋ]``);
+            default all zeros, so the set-point starts at 0 and converges
+            smoothly to the gait.
+
+    Ports: input ``parameters`` (2n+2: ``[ν, R_1..R_n, X_1..X_n, ϕ]``,
+    optional), output ``desired_state`` (2n). See the module docstring.
+    """
+
+    _params_type = IjspeertParams
+    _core_type = IjspeertCpg
+
+
+class MatsuokaCpgSystem(_CpgSystemBase):
+    """Matsuoka CPG of SPEC §1 as a discrete-time LeafSystem.
+
+    Args:
+        params: :class:`~modrob_drake.control.matsuoka.MatsuokaParams`.
+        update_period: control period h [s] > 0 (default 0.02); RK4 substeps
+            <= min(2 ms, min(τ, τ')/10).
+        initial_state: neuron state (4n, layout ``[u_1, u_2, v_1, v_2]``);
+            default ``u = 0, v_1 = 0.1 s, v_2 = 0`` (θ starts at the offset).
+
+    Ports: input ``parameters`` (2n+3: ``[τ, τ', g_1..g_n, X_1..X_n, c]``,
+    optional), output ``desired_state`` (2n). See the module docstring.
+    """
+
+    _params_type = MatsuokaParams
+    _core_type = MatsuokaCpg

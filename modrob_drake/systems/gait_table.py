@@ -1,0 +1,66 @@
+"""Gait-table LeafSystem: the open-loop baseline of SPEC §1.
+
+Thin Drake wrapper of :class:`modrob_drake.control.gait_table.GaitTable` with
+the same output contract as the CPG systems (:mod:`modrob_drake.systems.cpg`):
+output port ``desired_state`` (2n) = ``[θ; θ̇]``, a state output port of a
+discrete-state group (no Python when it is evaluated), refreshed by a periodic
+discrete update every ``update_period`` (offset 0) that samples the table at
+the update time ``t_k`` and holds it until ``t_{k+1}``. The default state is
+the table sampled at t = 0, so a simulation started at t = 0 is consistent
+from its first step.
+"""
+
+from __future__ import annotations
+
+from pydrake.systems.framework import Context, LeafSystem, OutputPort
+
+from modrob_drake.control.gait_table import GaitTable
+from modrob_drake.systems.cpg import _check_update_period
+
+__all__ = ["GaitTableSystem"]
+
+
+class GaitTableSystem(LeafSystem):
+    """Plays a :class:`~modrob_drake.control.gait_table.GaitTable` open loop (SPEC §1).
+
+    Args:
+        table: the gait table (n joints).
+        update_period: control period h [s] > 0 (default 0.02).
+
+    Output ``desired_state`` (2n): ``[table.position(t_k); table.velocity(t_k)]``
+    held over ``[t_k, t_k + h)``.
+    """
+
+    def __init__(self, table: GaitTable, *, update_period: float = 0.02) -> None:
+        super().__init__()
+        if not isinstance(table, GaitTable):
+            raise ValueError(f"table must be a GaitTable, got {type(table).__name__}")
+        self._table = table
+        self._h = _check_update_period(update_period)
+        self._desired_group = self.DeclareDiscreteState(table.desired_state(0.0))
+        self._desired_port = self.DeclareStateOutputPort("desired_state", self._desired_group)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            period_sec=self._h, offset_sec=0.0, update=self._DoUpdate)
+
+    @property
+    def num_joints(self) -> int:
+        """n (desired_state has size 2n)."""
+        return self._table.num_joints
+
+    @property
+    def table(self) -> GaitTable:
+        """The gait table played."""
+        return self._table
+
+    @property
+    def update_period(self) -> float:
+        """Control period h [s]."""
+        return self._h
+
+    def get_desired_state_output_port(self) -> OutputPort:
+        """Output ``desired_state`` (2n) = ``[θ; θ̇]``, held between updates."""
+        return self._desired_port
+
+    def _DoUpdate(self, context: Context, discrete_state) -> None:
+        discrete_state.get_mutable_vector(self._desired_group).SetFromVector(
+            self._table.desired_state(context.get_time()))

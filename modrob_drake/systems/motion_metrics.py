@@ -1,0 +1,135 @@
+"""A sink that logs the robot's centre of mass and scores the motion (report §5).
+
+``MotionMetricSink`` is the thin Drake side of ``modrob_drake.metrics``: it
+samples the centre-of-mass state periodically during a simulation and, on
+request, hands the log to ``motion_score`` (SPEC §5, eqs. 16–21).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Any
+
+import numpy as np
+from pydrake.systems.framework import Context, EventStatus, InputPort, LeafSystem
+
+from modrob_drake.metrics import MotionScore, check_score_parameters, motion_score
+
+__all__ = ["MotionMetricSink"]
+
+
+class MotionMetricSink(LeafSystem):
+    """Samples ``[p_WScm; v_WScm]`` and computes the report's score ``Val`` (SPEC §5, eqs. 16–21).
+
+    Input port ``com_state`` (size 6): the centre-of-mass position ``p_WScm``
+    (3) and translational velocity ``v_WScm`` (3) of the whole robot in the
+    world frame — e.g. from ``MultibodyPlant.CalcCenterOfMassPositionInWorld``
+    and ``CalcCenterOfMassTranslationalVelocityInWorld``.
+
+    Sampling: a periodic publish event at ``period`` (offset 0) appends
+    ``(t, p, v)`` to a log. Drake's ``Simulator.Initialize()`` first runs the
+    initialization publish event, which clears the log, and then the periodic
+    event due at the start time, so the first sample is at the start time and
+    every ``Initialize()`` restarts the log. A sample at a time already logged
+    is not recorded again (e.g. when ``AdvanceTo`` is called in several legs).
+
+    The log lives on this system object, not in the Context: use one
+    simulation at a time per instance (not a Monte-Carlo pool of contexts).
+
+    Acceleration: the report's ``|a_k|`` (eq. 19) is taken as
+    ``|dv/dt|`` at each sample, from the *sampled velocities* by
+    ``np.gradient`` over the sample times (central differences inside, one-sided
+    at the ends) — not from differentiating positions twice.
+
+    Parameters are those of ``modrob_drake.metrics.motion_score`` (validated
+    here, at construction) plus ``period`` [s] > 0, the sampling period.
+    """
+
+    def __init__(
+        self,
+        route: Any,
+        target_speed: float,
+        *,
+        d_max: float,
+        piece_duration: float,
+        v_max: float,
+        num_windows: int,
+        a_max: float,
+        period: float = 0.02,
+    ) -> None:
+        super().__init__()
+        self._route, self._params = check_score_parameters(
+            route, target_speed, d_max=d_max, piece_duration=piece_duration,
+            v_max=v_max, num_windows=num_windows, a_max=a_max)
+        self._route.setflags(write=False)
+        if isinstance(period, bool) or not isinstance(period, numbers.Real) \
+                or not math.isfinite(period) or not period > 0.0:
+            raise ValueError(f"period must be a finite number > 0 [s], got {period!r}")
+        self._period = float(period)
+
+        self._com_port = self.DeclareVectorInputPort(name="com_state", size=6)
+        self.DeclareInitializationPublishEvent(publish=self._ResetLog)
+        self.DeclarePeriodicPublishEvent(
+            period_sec=self._period, offset_sec=0.0, publish=self._RecordSample)
+
+        self._t: list[float] = []
+        self._p: list[np.ndarray] = []
+        self._v: list[np.ndarray] = []
+
+    # ------------------------------------------------------------------ ports
+
+    def get_com_state_input_port(self) -> InputPort:
+        """The ``com_state`` input port: ``[p_WScm (3), v_WScm (3)]`` in world."""
+        return self._com_port
+
+    # ------------------------------------------------------------------ events
+
+    def _ResetLog(self, context: Context) -> EventStatus:
+        self._t.clear()
+        self._p.clear()
+        self._v.clear()
+        return EventStatus.Succeeded()
+
+    def _RecordSample(self, context: Context) -> EventStatus:
+        t = float(context.get_time())
+        if self._t and t <= self._t[-1]:
+            if t == self._t[-1]:
+                return EventStatus.DidNothing()
+            return EventStatus.Failed(
+                self, f"time went back from {self._t[-1]} to {t} without Simulator.Initialize(); "
+                      "initialize the simulator to restart the motion log")
+        x = np.array(self._com_port.Eval(context), dtype=float)
+        self._t.append(t)
+        self._p.append(x[:3])
+        self._v.append(x[3:])
+        return EventStatus.Succeeded()
+
+    # ------------------------------------------------------------------ results
+
+    def log(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The samples so far: ``(t (N,), p_WScm (N, 3), v_WScm (N, 3))`` as new arrays."""
+        n = len(self._t)
+        t = np.array(self._t, dtype=float)
+        p = np.array(self._p, dtype=float).reshape(n, 3)
+        v = np.array(self._v, dtype=float).reshape(n, 3)
+        return t, p, v
+
+    def score(self) -> MotionScore:
+        """``motion_score`` of the logged motion (SPEC §5, eqs. 16–21).
+
+        The acceleration magnitudes passed as ``accel`` are
+        ``|np.gradient(v, t)|`` of the sampled velocities (see the class
+        docstring). Raises ``ValueError`` if fewer than 2 samples were logged.
+        """
+        t, p, v = self.log()
+        if t.shape[0] < 2:
+            raise ValueError(
+                f"MotionMetricSink.score needs at least 2 logged samples, got {t.shape[0]}; "
+                f"simulate for longer than one period ({self._period} s) first")
+        accel = np.linalg.norm(np.gradient(v, t, axis=0), axis=1)
+        prm = self._params
+        return motion_score(
+            t, p, self._route, prm["target_speed"], d_max=prm["d_max"],
+            piece_duration=prm["piece_duration"], v_max=prm["v_max"],
+            num_windows=prm["num_windows"], a_max=prm["a_max"], accel=accel)

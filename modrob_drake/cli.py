@@ -92,7 +92,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     s = result.summary()
     print(f"{label}: {built.formation.name}, {s['sim_time']:.1f} s simulated in "
           f"{s['wall_time']:.1f} s ({s['realtime_factor']:.1f}x realtime)")
-    print(f"  distance {s['distance']:.3f} m, mean speed {s['mean_speed']:.3f} m/s, "
+    print(f"  progress along the route {s['progress']:.3f} m, "
+          f"path length {s['distance']:.3f} m, mean speed {s['mean_speed']:.3f} m/s, "
           f"Val {s['val']:.3f} (Tr {s['tr']:.3f} + V_tr {s['v_tr']:.3f} + "
           f"A_tr {s['a_tr']:.3f} + T {s['total_time']:.1f})")
     for p in written:

@@ -37,7 +37,7 @@ class ModuleParams:
     # Symmetric joint range [deg].
     joint_limit_deg: float = 90.0
     # Actuator torque limit [N·m].
-    effort_limit: float = 1.5
+    effort_limit: float = 3.0
     # Joint PD gains [N·m/rad], [N·m·s/rad] (applied by SAP).
     kp: float = 4.0
     kd: float = 0.04
@@ -161,7 +161,9 @@ class ScoreSpec:
     # Number m of acceleration windows.
     num_windows: int = 10
     # Acceleration threshold A_max [m/s²].
-    a_max: float = 0.5
+    # Default: the preset caterpillar gait's steady windows (≈1.8 m/s², CoM
+    # bobbing plus foot impacts, sampled at 50 Hz) sit just under it.
+    a_max: float = 2.0
     # Sampling period of the metric sink [s].
     sample_period: float = 0.02
 

@@ -15,6 +15,7 @@ import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -45,6 +46,21 @@ class RunResult:
     state_names: list[str]
     recording_html: str | None = None
 
+    route_W: np.ndarray | None = None
+
+    def progress(self) -> float:
+        """Arc-length progress along the route from the first to the last sample [m]."""
+        from .metrics import distance_to_route
+
+        if self.route_W is None:
+            return float("nan")
+        _, s = distance_to_route(self.com_p[[0, -1]], self.route_W)
+        return float(s[1] - s[0])
+
+    def displacement(self) -> float:
+        """Net horizontal displacement of the centre of mass [m]."""
+        return float(np.linalg.norm(self.com_p[-1, :2] - self.com_p[0, :2]))
+
     def summary(self) -> dict:
         """The figures of ``score.json``."""
         s = self.score
@@ -52,6 +68,7 @@ class RunResult:
             "tr": s.tr, "v_tr": s.v_tr, "a_tr": s.a_tr, "total_time": s.total_time,
             "val": s.val, "distance": s.distance, "mean_speed": s.mean_speed,
             "num_excursions": s.num_excursions,
+            "progress": self.progress(), "displacement": self.displacement(),
             "sim_time": self.sim_time, "wall_time": self.wall_time,
             "realtime_factor": self.realtime_factor,
         }
@@ -70,8 +87,8 @@ def _describe_nonfinite(built: BuiltDiagram, x: np.ndarray) -> str:
 
 
 def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bool = True,
-             chunk: float = 0.25, record: bool = False, simulator: Simulator | None = None
-             ) -> RunResult:
+             chunk: float = 0.25, record: bool = False, simulator: Simulator | None = None,
+             initial_state: Callable[[Any, Any], None] | None = None) -> RunResult:
     """Simulate ``built`` for ``duration`` seconds (default: the scenario's) and score it.
 
     Args:
@@ -81,6 +98,8 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
         chunk: simulated seconds between divergence checks / bar updates.
         record: record a Meshcat animation (needs ``built.meshcat``).
         simulator: reuse a simulator (its context is reset to the defaults).
+        initial_state: ``f(plant, plant_context)`` called after the reset and
+            before ``Initialize`` (e.g. to set initial joint angles).
 
     Raises:
         SimulationDiverged: a non-finite state or a solver failure, with the
@@ -97,6 +116,8 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
         built.diagram.SetDefaultContext(context)
     context.SetTime(0.0)
     plant_context = built.plant.GetMyContextFromRoot(context)
+    if initial_state is not None:
+        initial_state(built.plant, plant_context)
     if record:
         built.visualizer.DeleteRecording()
         built.visualizer.StartRecording(set_transforms_while_recording=False)
@@ -113,9 +134,12 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
             try:
                 sim.AdvanceTo(t_next)
             except RuntimeError as e:
+                x = built.plant.GetPositionsAndVelocities(plant_context)
+                what = ("" if np.all(np.isfinite(x))
+                        else f" (non-finite {_describe_nonfinite(built, x)})")
                 raise SimulationDiverged(
-                    f"simulation failed between t = {t:.3f} s and t = {t_next:.3f} s: {e}"
-                ) from None
+                    f"simulation failed between t = {t:.3f} s and t = {t_next:.3f} s"
+                    f"{what}: {e}") from None
             wall += time.perf_counter() - start
             x = built.plant.GetPositionsAndVelocities(plant_context)
             if not np.all(np.isfinite(x)):
@@ -138,7 +162,8 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
                      realtime_factor=duration / wall if wall > 0 else float("inf"),
                      com_t=np.asarray(com_t), com_p=np.asarray(com_p), com_v=np.asarray(com_v),
                      state_t=log.sample_times().copy(), state=log.data().T.copy(),
-                     state_names=_state_names(built), recording_html=html)
+                     state_names=_state_names(built), recording_html=html,
+                     route_W=built.route_W)
 
 
 def trajectory_csv(result: RunResult) -> str:

@@ -114,7 +114,11 @@ class GaitTable:
         return np.asarray(self._pos(self._wrap(t)))
 
     def velocity(self, t) -> np.ndarray:
-        """Joint rates at time(s) ``t`` [rad/s] (for linear: the slope of the segment ``t`` is in)."""
+        """Joint rates at time(s) ``t`` [rad/s].
+
+        Linear: the slope of the segment ``t`` lies in (right-continuous at
+        keyframes).
+        """
         return np.asarray(self._vel(self._wrap(t)))
 
     def desired_state(self, t: float) -> np.ndarray:

@@ -153,7 +153,11 @@ class MatsuokaParams:
         return 2.0 * math.pi / self.angular_frequency_estimate()
 
     def with_period(self, period: float) -> "MatsuokaParams":
-        """These parameters with τ and τ' scaled (ratio kept) so that the estimated period is ``period``."""
+        """These parameters with τ and τ' scaled (ratio kept) to the estimated ``period`` [s].
+
+        At fixed τ'/τ the true period scales exactly with τ, so this also
+        scales the simulated period by ``period / period_estimate()``.
+        """
         k = _positive("period", period) / self.period_estimate()
         return dataclasses.replace(self, tau=self.tau * k, tau_adapt=self.tau_adapt * k)
 
@@ -165,7 +169,11 @@ class MatsuokaParams:
     @classmethod
     def from_vector(cls, vector, template: "MatsuokaParams | None" = None,
                     **kwargs) -> "MatsuokaParams":
-        """Inverse of :meth:`to_vector`; structure (β, w, s, adjacency) from ``template`` or defaults + ``kwargs``."""
+        """Inverse of :meth:`to_vector`.
+
+        The structure (β, w, s, adjacency) comes from ``template``, or the
+        defaults overridden by ``kwargs``. ValueError names the field.
+        """
         v = np.asarray(vector, dtype=float)
         if v.ndim != 1 or v.size < 5 or v.size % 2 == 0:
             raise ValueError(

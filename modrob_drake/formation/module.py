@@ -10,8 +10,9 @@ orthogonal joints through a light cross-piece at its centre (the second axis is
 the first axis turned 90° about the module's ``x`` axis).
 
 The default numbers describe a small hobby-servo module: a 0.10 m cube of
-0.30 kg (two 0.15 kg halves), ±90° joint range, 1.5 N·m effort limit (about a
-Dynamixel XL430's stall torque), joint PD gains 4 N·m/rad and 0.04 N·m·s/rad
+0.30 kg (two 0.15 kg halves), ±90° joint range, 3.0 N·m effort limit (a
+metal-gear servo of the Dynamixel XM430 class; with 1.5 N·m the middle joints
+of a 6-module caterpillar saturate lifting their neighbours), joint PD gains 4 N·m/rad and 0.04 N·m·s/rad
 applied by the plant's actuator (Drake SAP's implicit PD), Coulomb friction
 μ = 0.8.
 """
@@ -65,7 +66,7 @@ class ModuleSpec:
     mass: float = 0.3
     joints: int = 1
     joint_limit: float = math.pi / 2
-    effort_limit: float = 1.5
+    effort_limit: float = 3.0
     kp: float = 4.0
     kd: float = 0.04
     joint_damping: float = 0.005

@@ -10,6 +10,7 @@ Pure numpy/scipy/OpenCV cores, testable without a diagram:
   (eq. 10–12) and the report's Table 2.
 """
 
+from modrob_drake.perception.evaluation import evaluate, plot_confusion, plot_table2_bars
 from modrob_drake.perception.geometry import (
     d435_depth_noise,
     d435_depth_sigma,
@@ -33,5 +34,5 @@ __all__ = [
     "points_from_depth", "d435_depth_noise", "d435_depth_sigma", "undistort_depth",
     "undistort_image", "estimate_surface", "surface_features", "classify",
     "calibrate_rules", "load_rules", "fit_plane_l1", "SurfaceEstimate", "SLOPE_TYPES",
-    "HEIGHT_TYPES",
+    "HEIGHT_TYPES", "evaluate", "plot_confusion", "plot_table2_bars",
 ]

@@ -77,6 +77,9 @@ _PARAM_DEFAULTS = {
     "cell_max_m": 0.08,
     "cell_min_per_axis": 6,
     "cell_min_points": 3,
+    "cell_trim_min_m": 0.05,
+    "cell_aspect": 3.0,
+    "cell_aspect_min_slope_deg": 1.0,
     "amplitude_percentile": 1.0,
     "profile_strip_halfwidth": 0.5,
 }
@@ -221,7 +224,9 @@ def _clean_points(points_W: Any, max_points: int) -> np.ndarray:
     P = np.asarray(points_W, dtype=np.float64)
     if P.ndim != 2 or P.shape[1] != 3:
         raise ValueError(f"points_W: expected an (N, 3) array, got shape {P.shape}")
-    P = P[np.all(np.isfinite(P), axis=1)]
+    finite = np.isfinite(P @ np.ones(3))         # NaN/inf in any coordinate
+    if not finite.all():
+        P = P[finite]
     n = P.shape[0]
     if n < MIN_POINTS:
         raise ValueError(f"points_W: {n} finite points, at least {MIN_POINTS} are needed")
@@ -229,13 +234,14 @@ def _clean_points(points_W: Any, max_points: int) -> np.ndarray:
         # Deterministic stride: indices floor(i·n/m), i = 0..m−1 (evenly spread
         # over the input order, e.g. the image's row-major pixel order).
         P = P[(np.arange(max_points, dtype=np.int64) * n) // max_points]
-    Q = P - P.mean(axis=0)
-    s = np.linalg.svd(Q, compute_uv=False)
-    if s[0] <= 1e-12 or s[1] <= 1e-9 * s[0]:
+    Q = P - (np.ones(len(P)) @ P) / len(P)
+    M = Q.T @ Q / len(P)
+    ev = np.linalg.eigvalsh(M)                    # ascending variances
+    if ev[2] <= 1e-24 or ev[1] <= 1e-18 * ev[2]:
         raise ValueError("points_W: the points are (nearly) all equal or collinear; "
                          "a surface needs a 2-D spread")
-    sxy = np.linalg.svd(Q[:, :2], compute_uv=False)
-    if sxy[0] <= 1e-12 or sxy[1] <= 1e-6 * sxy[0]:
+    exy = np.linalg.eigvalsh(M[:2, :2])
+    if exy[1] <= 1e-24 or exy[0] <= 1e-12 * exy[1]:
         raise ValueError("points_W: the points are collinear in the horizontal plane "
                          "(a vertical surface?); a surface needs a horizontal extent")
     return P
@@ -258,41 +264,67 @@ def fit_plane_lsq(points: np.ndarray, weights: np.ndarray | None = None) -> np.n
     eigenvalue. Minimises Σ w_i · dist_i² — the start for :func:`fit_plane_l1`
     and the comparison for its robustness."""
     P = np.asarray(points, dtype=np.float64)
-    w = np.ones(len(P)) if weights is None else np.asarray(weights, dtype=np.float64)
-    c = (w @ P) / w.sum()
-    Q = P - c
-    M = (Q * w[:, None]).T @ Q
+    o = P[0]
+    Q = P - o                           # shift for conditioning
+    if weights is None:
+        W = float(len(P))
+        c = (np.ones(len(P)) @ Q) / W
+        M = Q.T @ Q
+    else:
+        w = np.asarray(weights, dtype=np.float64)
+        W = float(w.sum())
+        c = (w @ Q) / W
+        M = (Q * w[:, None]).T @ Q
+    M = M - W * np.outer(c, c)
     _, vecs = np.linalg.eigh(M)
     n = vecs[:, 0]
-    return _orient(n, -float(n @ c))
+    return _orient(n, -float(n @ (c + o)))
 
 
-def fit_plane_l1(points: np.ndarray, *, max_iter: int = 50, rel_tol: float = 1e-7,
-                 eps: float = 1e-7) -> np.ndarray:
+def fit_plane_l1(points: np.ndarray, *, max_iter: int = 50, rel_tol: float = 1e-5,
+                 eps: float = 1e-7, warm_start_points: int = 2048,
+                 final_iter: int = 1) -> np.ndarray:
     """Plane A x + B y + C z + D = 0 minimising the mean absolute point–plane
     distance, report eq. (3)–(4) (an L1 fit, robust to outliers).
 
-    Start: total least squares (:func:`fit_plane_lsq`). Refinement: iteratively
-    reweighted least squares with weights 1/max(|r_i|, eps) — each step is a
-    weighted total-least-squares fit, which minimises the majoriser
-    Σ r_i²/(2·max(|r_i|, eps)) of Σ |r_i| exactly, so the mean absolute
-    distance never increases (we stop at a relative decrease < ``rel_tol`` or
-    after ``max_iter`` steps). ``eps`` [m] regularises zero residuals. Returns
-    (A, B, C, D) with a unit normal and C ≥ 0.
+    Start: total least squares (:func:`fit_plane_lsq`). Refinement:
+    iteratively reweighted least squares with weights 1/max(|r_i|, eps) —
+    each step is a weighted total-least-squares fit, which minimises the
+    majoriser Σ r_i²/(2·max(|r_i|, eps)) of Σ |r_i| exactly, so the mean
+    absolute distance never increases (a step that would increase it is
+    rejected). The iterations run on a deterministic stride subsample of at
+    most ``warm_start_points`` points until the relative decrease is below
+    ``rel_tol`` (or ``max_iter`` steps), then ``final_iter`` more steps on all
+    points. ``eps`` [m] regularises zero residuals. Returns (A, B, C, D) with
+    a unit normal and C ≥ 0.
     """
-    P = np.asarray(points, dtype=np.float64)
+    P_all = np.asarray(points, dtype=np.float64)
+    n_all = len(P_all)
+    if n_all > warm_start_points:
+        P = P_all[(np.arange(warm_start_points, dtype=np.int64) * n_all) // warm_start_points]
+    else:
+        P = P_all
+
+    def step(Pts: np.ndarray, plane: np.ndarray, f: float) -> tuple[np.ndarray, float, bool]:
+        r = np.abs(Pts @ plane[:3] + plane[3])
+        new = fit_plane_lsq(Pts, 1.0 / np.maximum(r, eps))
+        f_new = float(np.mean(np.abs(Pts @ new[:3] + new[3])))
+        if f_new > f:
+            return plane, f, True
+        return new, f_new, f - f_new <= rel_tol * max(f, eps)
+
     plane = fit_plane_lsq(P)
     f = float(np.mean(np.abs(P @ plane[:3] + plane[3])))
     for _ in range(max_iter):
-        r = np.abs(P @ plane[:3] + plane[3])
-        new = fit_plane_lsq(P, 1.0 / np.maximum(r, eps))
-        f_new = float(np.mean(np.abs(P @ new[:3] + new[3])))
-        if f_new > f:
-            break
-        done = f - f_new <= rel_tol * max(f, eps)
-        plane, f = new, f_new
+        plane, f, done = step(P, plane, f)
         if done:
             break
+    if P is not P_all:
+        f = float(np.mean(np.abs(P_all @ plane[:3] + plane[3])))
+        for _ in range(final_iter):
+            plane, f, done = step(P_all, plane, f)
+            if done:
+                break
     return plane
 
 
@@ -300,13 +332,39 @@ def fit_plane_l1(points: np.ndarray, *, max_iter: int = 50, rel_tol: float = 1e-
 # stage 2: edge points (eq. 5–8), centre, profiles (eq. 9)
 # --------------------------------------------------------------------------
 
-def _patch_axes(xy: np.ndarray) -> np.ndarray:
-    """Horizontal frame (rows a, b) aligned with the patch: the sides of the
-    minimum-area rectangle enclosing the xy points (one side is collinear
-    with an edge of the convex hull, so it is found over the hull's edge
-    directions), a = the side direction closest to world +x, b = z × a."""
-    hull = ConvexHull(xy)
-    hv = xy[hull.vertices]
+_OCT = np.array([[math.cos(k * math.pi / 4), math.sin(k * math.pi / 4)] for k in range(8)])
+
+
+def _hull_vertices(xy: np.ndarray) -> np.ndarray:
+    """Convex-hull vertices (counter-clockwise) of 2-D points; the points
+    strictly inside the octagon of the extreme points in 8 directions are
+    discarded first (Akl–Toussaint), then scipy's Qhull runs on the rest."""
+    x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
+    ext = xy[[int(np.argmax(c * x + s * y)) for c, s in _OCT]]
+    cand = np.ones(len(xy), dtype=bool)
+    inside = np.ones(len(xy), dtype=bool)
+    nxt = np.roll(ext, -1, axis=0)
+    for a, b in zip(ext, nxt):
+        d = b - a
+        if d @ d == 0:
+            continue
+        inside &= (d[0] * (y - a[1]) - d[1] * (x - a[0])) > 0
+    cand &= ~inside
+    sub = xy[cand]
+    hull = ConvexHull(sub)
+    return sub[hull.vertices]
+
+
+def _patch_axes(xy: np.ndarray) -> tuple[np.ndarray, float]:
+    """Horizontal frame (rows a, b) aligned with the patch, and the hull area.
+
+    The frame is that of the minimum-area rectangle enclosing the xy points
+    (one of its sides is collinear with an edge of the convex hull, so it is
+    found over the hull's edge directions); a = the side direction closest to
+    world +x, b = z × a."""
+    hv = _hull_vertices(xy)
+    x, y = hv[:, 0], hv[:, 1]
+    area_hull = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
     e = np.roll(hv, -1, axis=0) - hv
     theta = np.mod(np.arctan2(e[:, 1], e[:, 0]), np.pi / 2)
     c, s = np.cos(theta), np.sin(theta)
@@ -315,7 +373,8 @@ def _patch_axes(xy: np.ndarray) -> np.ndarray:
     area = (pa.max(0) - pa.min(0)) * (pb.max(0) - pb.min(0))
     th = float(theta[int(np.argmin(area))])
     phi = th if th <= np.pi / 4 else th - np.pi / 2
-    return np.array([[math.cos(phi), math.sin(phi)], [-math.sin(phi), math.cos(phi)]])
+    axes = np.array([[math.cos(phi), math.sin(phi)], [-math.sin(phi), math.cos(phi)]])
+    return axes, area_hull
 
 
 def edge_points(points_W: np.ndarray, axes_xy: np.ndarray | None = None
@@ -335,13 +394,15 @@ def edge_points(points_W: np.ndarray, axes_xy: np.ndarray | None = None
     """
     P = np.asarray(points_W, dtype=np.float64)
     xy = P[:, :2]
-    axes = _patch_axes(xy) if axes_xy is None else np.asarray(axes_xy, dtype=float)
-    ab = xy @ axes.T
-    amax, bmax = ab.max(axis=0)
-    amin, bmin = ab.min(axis=0)
-    corners = np.array([[amax, bmax], [amax, bmin], [amin, bmax], [amin, bmin]])
-    d2 = ((ab[None, :, :] - corners[:, None, :]) ** 2).sum(axis=2)
-    return P[np.argmin(d2, axis=1)], axes
+    axes = _patch_axes(xy)[0] if axes_xy is None else np.asarray(axes_xy, dtype=float)
+    a = xy @ axes[0]
+    b = xy @ axes[1]
+    amax, amin, bmax, bmin = a.max(), a.min(), b.max(), b.min()
+    da_hi, da_lo = (a - amax) ** 2, (a - amin) ** 2
+    db_hi, db_lo = (b - bmax) ** 2, (b - bmin) ** 2
+    idx = [int(np.argmin(da + db)) for da, db in
+           ((da_hi, db_hi), (da_hi, db_lo), (da_lo, db_hi), (da_lo, db_lo))]
+    return P[idx], axes
 
 
 def _center(edge: np.ndarray, plane: np.ndarray) -> np.ndarray:
@@ -369,30 +430,28 @@ def profiles(points_W: np.ndarray, plane: np.ndarray, center: np.ndarray,
     [k/K, (k+1)/K]) and lies within ``strip_halfwidth`` × part length of the
     segment (a strip as wide as the part is long by default); their 3-D mean
     is P_jk and d_jk = A x + B y + C z + D of P_jk (signed distance, positive
-    above the plane; the report's eq. (9) is |d_jk|). An empty part gives NaN.
-    (Read literally the report averages the part's end points — points on a
-    straight chord, whose distance to the plane carries nothing.)
+    above the plane; the report's eq. (9) is |d_jk|) — computed as the mean
+    of the points' signed distances, which is the same number. An empty part
+    gives NaN. (Read literally the report averages the part's end points —
+    points on a straight chord, whose distance to the plane carries nothing.)
     """
     P = np.asarray(points_W, dtype=np.float64)
-    c = center[:2]
+    h = P @ plane[:3] + plane[3]
     out = np.full((4, K), np.nan)
-    rel = P[:, :2] - c
+    rx, ry = P[:, 0] - center[0], P[:, 1] - center[1]
     for j in range(4):
-        seg = edge[j, :2] - c
-        L = float(np.hypot(*seg))
-        if L <= 1e-9:
+        sx, sy = edge[j, 0] - center[0], edge[j, 1] - center[1]
+        L2 = sx * sx + sy * sy
+        if L2 <= 1e-18:
             continue
-        t = rel @ seg / (L * L)
-        perp = np.abs(rel[:, 0] * seg[1] - rel[:, 1] * seg[0]) / L
-        sel = (t >= 0) & (t <= 1) & (perp <= strip_halfwidth * L / K)
+        t = (rx * sx + ry * sy) / L2
+        hw = strip_halfwidth / K           # half-width as a fraction of L
+        sel = (t >= 0) & (t <= 1) & (np.abs(rx * sy - ry * sx) <= hw * L2)
         k = np.minimum((t[sel] * K).astype(np.int64), K - 1)
         cnt = np.bincount(k, minlength=K)
-        if not cnt.any():
-            continue
-        mean = np.stack([np.bincount(k, weights=P[sel, i], minlength=K) for i in range(3)], 1)
         ok = cnt > 0
-        mean[ok] /= cnt[ok, None]
-        out[j, ok] = mean[ok] @ plane[:3] + plane[3]
+        if ok.any():
+            out[j, ok] = np.bincount(k, weights=h[sel], minlength=K)[ok] / cnt[ok]
     return out
 
 
@@ -400,43 +459,60 @@ def profiles(points_W: np.ndarray, plane: np.ndarray, center: np.ndarray,
 # stage 3: features
 # --------------------------------------------------------------------------
 
-def _grouped_median(cell: np.ndarray, vals: np.ndarray, n_cells: int
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """Per-cell median of ``vals`` (vectorised: one sort) and the counts."""
-    order = np.lexsort((vals, cell))
-    vs = vals[order]
-    counts = np.bincount(cell, minlength=n_cells)
-    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
-    med = np.full(n_cells, np.nan)
-    ok = counts > 0
-    lo = starts[ok] + (counts[ok] - 1) // 2
-    hi = starts[ok] + counts[ok] // 2
-    med[ok] = 0.5 * (vs[lo] + vs[hi])
-    return med, counts
+def _cell_means(cell: np.ndarray, vals: np.ndarray, n_cells: int, clip_sigmas: float,
+                clip_min: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Trimmed per-cell means of ``vals``: a first pass of plain means, a
+    robust noise scale σ̂ = 1.4826·MAD of the deviations from them, then means
+    again over the points within max(``clip_sigmas``·σ̂, ``clip_min``) of
+    their cell mean (drops gross outliers and flying pixels; the floor keeps
+    noise-free data, whose σ̂ is ~0, from losing every cell with relief).
+    Returns (means, counts, σ̂)."""
+    cnt = np.bincount(cell, minlength=n_cells).astype(np.float64)
+    mean = np.bincount(cell, weights=vals, minlength=n_cells) / np.maximum(cnt, 1)
+    dev = vals - mean[cell]
+    sigma = 1.4826 * float(np.median(np.abs(dev)))
+    keep = np.abs(dev) <= max(clip_sigmas * sigma, clip_min)
+    if not keep.all():
+        cnt = np.bincount(cell[keep], minlength=n_cells).astype(np.float64)
+        mean = np.bincount(cell[keep], weights=vals[keep], minlength=n_cells) / np.maximum(cnt, 1)
+    return mean, cnt, sigma
+
+
+_Z_CACHE: dict[float, float] = {}
+
+
+def _normal_quantile_span(p: float) -> float:
+    """z_{1−p/100} − z_{p/100} of a standard normal (p in percent)."""
+    if p not in _Z_CACHE:
+        from scipy.special import ndtri
+        _Z_CACHE[p] = float(2.0 * ndtri(1.0 - p / 100.0))
+    return _Z_CACHE[p]
 
 
 def surface_features(points_W: Any, K: int = 10, *, rules: Any = None
                      ) -> tuple[dict[str, float], SurfaceGeometry]:
     """Stage 2 geometry and the stage-3 features of a patch (report eq. 3–9).
 
-    Returns ``(features, geometry)``. ``features`` (plain floats; vertical
-    heights in metres):
+    Returns ``(features, geometry)``; ``rules`` supplies ``feature_params``
+    (see ``rules_default.json``). ``features`` (plain floats; heights are
+    vertical, in metres):
 
     - ``slope_deg``: angle between the L1 plane's normal and the vertical;
     - ``mean_abs_distance_m``: the eq. (4) objective at the fit;
-    - ``residual_spread_m``: 95th − 5th percentile of the vertical residuals;
-    - ``noise_sigma_m``: 1.4826·MAD of the residuals about their cell median
+    - ``noise_sigma_m``: 1.4826·MAD of the residuals about their cell mean
       (sensor noise + sub-cell roughness);
     - ``tangent_change_deg``: change of the tangent angle of the quadratic
       trend across the patch along its principal-curvature direction;
     - ``curvature_max_inv_m``: the trend's largest |principal curvature|;
-    - ``trend_r2``: share of the cell-median variance the trend explains
-      (0 when the cell medians have no variance, < (0.1 mm)²);
+    - ``trend_r2``: share of the cell-mean variance the trend explains
+      (0 when the cell means have no variance, < (0.1 mm)²);
     - ``trend_rise_m``: max − min over the cells of the quadratic part of
       the trend after removing its best linear fit (an arc's rise);
-    - ``step_amplitude_m``: (100 − p)th − p-th percentile of the cell medians
-      after removing the trend, p = ``amplitude_percentile`` (stair steps,
-      bumps);
+    - ``step_amplitude_raw_m``: (100 − p)th − p-th percentile of the cell
+      means after removing the trend, p = ``amplitude_percentile``;
+    - ``step_amplitude_m``: the same with the expected noise-only spread
+      removed in quadrature, sqrt(max(raw² − (span_p · rms σ̂/√n_c)², 0))
+      (stair steps, bumps);
     - ``height_m`` = max(trend_rise_m, step_amplitude_m);
     - ``profile_range_m``, ``profile_max_jump_m``: max − min of the signed
       d_jk and the largest |d_j,k+1 − d_jk| (vertical; NaN if no part is
@@ -444,9 +520,12 @@ def surface_features(points_W: Any, K: int = 10, *, rules: Any = None
     - ``extent_m`` (longest side of the enclosing rectangle), ``area_m2``
       (horizontal hull area), ``cell_size_m``, ``num_cells``, ``num_points``.
 
-    Cells: a grid in the plane frame spanning the points exactly, with cell
-    side ≈ sqrt(area · cell_target_points / N) clipped to [cell_min_m,
-    cell_max_m] and to at most extent / cell_min_per_axis; cells with fewer
+    Cells: a grid in the plane frame spanning the points exactly, with side
+    ≈ sqrt(area · cell_target_points / N) clipped to [cell_min_m,
+    cell_max_m] and to at most extent / cell_min_per_axis (on a plane
+    inclined by ≥ cell_aspect_min_slope_deg the cells are sqrt(cell_aspect)
+    times shorter along the uphill direction and as much longer across it,
+    so steps are less smeared); cells with fewer
     than cell_min_points points are ignored (all non-empty cells are used if
     fewer than 12 qualify). Raises ValueError for degenerate input (see
     :func:`estimate_surface`).
@@ -468,44 +547,49 @@ def _surface_features(points_W: Any, K: int, r: dict) -> tuple[dict[str, float],
     if slope_deg > MAX_PLANE_SLOPE_DEG:
         raise ValueError(f"points_W: fitted plane slope {slope_deg:.1f}° exceeds "
                          f"{MAX_PLANE_SLOPE_DEG}° (a wall, not a surface)")
-    edge, axes = edge_points(P)
-    center = _center(edge, plane)
     C = float(n[2])
+    axes, hull_area = _patch_axes(P[:, :2])
+    edge, _ = edge_points(P, axes)
+    center = _center(edge, plane)
     prof = profiles(P, plane, center, edge, K, fp["profile_strip_halfwidth"])
 
-    # Plane frame: s along the patch axis a projected onto the plane, t = n × s.
-    a3 = np.array([axes[0, 0], axes[0, 1], 0.0])
-    e_s = a3 - (a3 @ n) * n
+    # Plane frame (s, t, n): on an inclined plane s is the in-plane uphill
+    # direction (stairs and ramps vary along it); on a horizontal one s is the
+    # patch axis a; t = n × s. Both are rotation-equivariant.
+    inclined = slope_deg >= fp["cell_aspect_min_slope_deg"]
+    up = np.array([0.0, 0.0, 1.0]) if inclined else np.array([axes[0, 0], axes[0, 1], 0.0])
+    e_s = up - (up @ n) * n
     e_s /= np.linalg.norm(e_s)
     e_t = np.cross(n, e_s)
-    rel = P - P.mean(axis=0)
+    rel = P - (np.ones(N) @ P) / N
     s, t = rel @ e_s, rel @ e_t
     h = P @ n + D                                    # perpendicular residual
 
-    # Cell grid spanning [min, max] exactly in s and t.
-    hull_area = float(ConvexHull(P[:, :2]).volume)
-    ext_s, ext_t = float(np.ptp(s)), float(np.ptp(t))
+    # Cell grid spanning [min, max] exactly in s and t; on an inclined plane
+    # the cells are cell_aspect times shorter along s than along t (same area)
+    # so that steps are less smeared.
+    s_min, t_min = float(s.min()), float(t.min())
+    ext_s, ext_t = float(s.max()) - s_min, float(t.max()) - t_min
     size = math.sqrt(hull_area / C * fp["cell_target_points"] / N)
     size = min(max(size, fp["cell_min_m"]), fp["cell_max_m"],
                max(ext_s, ext_t) / fp["cell_min_per_axis"])
-    ns, nt = max(1, math.ceil(ext_s / size)), max(1, math.ceil(ext_t / size))
-    i_s = np.minimum(((s - s.min()) / max(ext_s, 1e-12) * ns).astype(np.int64), ns - 1)
-    i_t = np.minimum(((t - t.min()) / max(ext_t, 1e-12) * nt).astype(np.int64), nt - 1)
+    root = math.sqrt(fp["cell_aspect"]) if inclined else 1.0
+    ns = max(1, math.ceil(ext_s / (size / root)))
+    nt = max(1, math.ceil(ext_t / (size * root)))
+    i_s = np.minimum(((s - s_min) * (ns / max(ext_s, 1e-12))).astype(np.int64), ns - 1)
+    i_t = np.minimum(((t - t_min) * (nt / max(ext_t, 1e-12))).astype(np.int64), nt - 1)
     cell = i_s * nt + i_t
-    med, counts = _grouped_median(cell, h, ns * nt)
+    mean, counts, noise_sigma = _cell_means(cell, h, ns * nt, 3.0, fp["cell_trim_min_m"])
     use = counts >= fp["cell_min_points"]
     if use.sum() < 12:
         use = counts > 0
-    cs = np.bincount(cell, weights=s, minlength=ns * nt)[use] / counts[use]
-    ct = np.bincount(cell, weights=t, minlength=ns * nt)[use] / counts[use]
-    m = med[use]
-    in_use = use[cell]
-    dev = h[in_use] - med[cell[in_use]]
-    noise_sigma = 1.4826 * float(np.median(np.abs(dev))) if dev.size else float("nan")
+    cnt_all = np.bincount(cell, minlength=ns * nt)[use]
+    cs = np.bincount(cell, weights=s, minlength=ns * nt)[use] / cnt_all
+    ct = np.bincount(cell, weights=t, minlength=ns * nt)[use] / cnt_all
+    m, nc = mean[use], counts[use]
 
-    # Quadratic trend on the cell medians.
-    s0, t0 = cs.mean(), ct.mean()
-    u, v = cs - s0, ct - t0
+    # Quadratic trend on the cell means.
+    u, v = cs - cs.mean(), ct - ct.mean()
     X = np.column_stack((u * u, u * v, v * v, u, v, np.ones_like(u)))
     if len(m) >= 6:
         beta, *_ = np.linalg.lstsq(X, m, rcond=None)
@@ -516,20 +600,21 @@ def _surface_features(points_W: Any, K: int, r: dict) -> tuple[dict[str, float],
     ss_tot = float(np.sum((m - m.mean()) ** 2))
     ss_res = float(np.sum((m - q) ** 2))
     trend_r2 = 0.0 if ss_tot < len(m) * 1e-8 else max(0.0, 1.0 - ss_res / ss_tot)
-    Hm = np.array([[2 * beta[0], beta[1]], [beta[1], 2 * beta[2]]])
-    kap, vec = np.linalg.eigh(Hm)
+    kap, vec = np.linalg.eigh(np.array([[2 * beta[0], beta[1]], [beta[1], 2 * beta[2]]]))
     i_max = int(np.argmax(np.abs(kap)))
     k1, u1 = float(kap[i_max]), vec[:, i_max]
-    w = np.column_stack((u, v)) @ u1
-    g0 = float(np.array([beta[3], beta[4]]) @ u1)
+    w = u * u1[0] + v * u1[1]
+    g0 = float(beta[3] * u1[0] + beta[4] * u1[1])
     tangent_change = abs(math.degrees(math.atan(g0 + k1 * w.max()) - math.atan(g0 + k1 * w.min())))
     q_quad = X[:, :3] @ beta[:3]
     lin, *_ = np.linalg.lstsq(X[:, 3:], q_quad, rcond=None)
-    quad_rest = q_quad - X[:, 3:] @ lin
-    trend_rise = float(np.ptp(quad_rest)) / C
+    trend_rise = float(np.ptp(q_quad - X[:, 3:] @ lin)) / C
     e = m - q
     p = fp["amplitude_percentile"]
-    step_amp = float(np.percentile(e, 100 - p) - np.percentile(e, p)) / C
+    lo, hi = np.percentile(e, [p, 100 - p])
+    step_raw = float(hi - lo) / C
+    noise_amp = _normal_quantile_span(p) * noise_sigma * math.sqrt(float(np.mean(1.0 / nc))) / C
+    step_amp = math.sqrt(max(step_raw * step_raw - noise_amp * noise_amp, 0.0))
 
     pv = prof / C
     if np.isfinite(pv).any():
@@ -538,21 +623,21 @@ def _surface_features(points_W: Any, K: int, r: dict) -> tuple[dict[str, float],
         profile_jump = float(np.nanmax(jumps)) if np.isfinite(jumps).any() else float("nan")
     else:
         profile_range = profile_jump = float("nan")
-    hv = h / C
+    pa, pb = P[:, :2] @ axes[0], P[:, :2] @ axes[1]
     features = {
         "slope_deg": slope_deg,
         "mean_abs_distance_m": float(np.mean(np.abs(h))),
-        "residual_spread_m": float(np.percentile(hv, 95) - np.percentile(hv, 5)),
-        "noise_sigma_m": noise_sigma,
+        "noise_sigma_m": noise_sigma / C,
         "tangent_change_deg": tangent_change,
         "curvature_max_inv_m": abs(k1),
         "trend_r2": trend_r2,
         "trend_rise_m": trend_rise,
+        "step_amplitude_raw_m": step_raw,
         "step_amplitude_m": step_amp,
         "height_m": max(trend_rise, step_amp),
         "profile_range_m": profile_range,
         "profile_max_jump_m": profile_jump,
-        "extent_m": float(max(np.ptp(P[:, :2] @ axes.T, axis=0))),
+        "extent_m": float(max(np.ptp(pa), np.ptp(pb))),
         "area_m2": hull_area,
         "cell_size_m": float(size),
         "num_cells": float(len(m)),

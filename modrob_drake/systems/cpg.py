@@ -15,9 +15,12 @@ Contract shared with :class:`modrob_drake.systems.gait_table.GaitTableSystem`:
   oscillator state ``x(t_k)`` and the parameters ``p``, writes
   ``desired_state = output(x(t_k), p)`` (held, zero-order, until ``t_{k+1}``)
   and advances the oscillator group to ``x(t_{k+1}) = step(x(t_k), p, h)``
-  (fixed-step RK4). So the output at ``t_k`` equals the core's output at
-  ``t_k``, and between updates the oscillator group already holds the next
-  sample's state;
+  (fixed-step RK4). So the value written at ``t_k`` is the core's output at
+  ``t_k``; between updates the oscillator group already holds the next
+  sample's state. Drake semantics: the value written at ``t_k`` is seen on
+  ``(t_k, t_{k+1}]`` — a publish or another system's discrete update (the
+  plant's step) *at* ``t_k`` still reads the previous value; before the first
+  update the default state (= the core's output of the initial state) is seen;
 * parameters: a numeric Parameter of the Context holds the parameter vector
   (layout of ``Params.to_vector``) so one built diagram can be re-run with new
   gait parameters (:meth:`set_parameters`). The optional vector input port
@@ -165,6 +168,10 @@ class _CpgSystemBase(LeafSystem):
         context, so that it stays consistent with the new parameters (call
         it before ``Simulator.Initialize()``). The ``parameters`` input port,
         when connected, still overrides these values at every update.
+
+        Re-running one diagram: ``ctx.SetTime(0)``,
+        ``diagram.SetDefaultContext(ctx)`` (resets state *and* parameters),
+        ``system.set_parameters(ctx, p)``, ``simulator.Initialize()``.
         """
         if isinstance(params, self._params_type):
             self._check_structure(params)

@@ -5,7 +5,8 @@ the same output contract as the CPG systems (:mod:`modrob_drake.systems.cpg`):
 output port ``desired_state`` (2n) = ``[θ; θ̇]``, a state output port of a
 discrete-state group (no Python when it is evaluated), refreshed by a periodic
 discrete update every ``update_period`` (offset 0) that samples the table at
-the update time ``t_k`` and holds it until ``t_{k+1}``. The default state is
+the update time ``t_k`` and holds it (seen on ``(t_k, t_{k+1}]`` in Drake's
+event semantics, see :mod:`modrob_drake.systems.cpg`). The default state is
 the table sampled at t = 0, so a simulation started at t = 0 is consistent
 from its first step.
 """

@@ -42,6 +42,11 @@ class CenterOfMassProbe(LeafSystem):
 
     def _CalcComState(self, context, output):
         x = self._state_port.Eval(context)
+        if not np.all(np.isfinite(x)):
+            # A diverged state: report NaN (the simulation loop stops on it)
+            # rather than letting the plant's finiteness check abort.
+            output.SetFromVector(np.full(6, np.nan))
+            return
         self._plant.SetPositionsAndVelocities(self._plant_context, x)
         p = self._plant.CalcCenterOfMassPositionInWorld(self._plant_context, self._instances)
         v = self._plant.CalcCenterOfMassTranslationalVelocityInWorld(

@@ -29,7 +29,8 @@ import numpy as np
 from . import _polygon
 from .classes import (check_group, combine_heights, group_of, height_from_size,
                       slope_from_tilt, ARC_MIN_TURN_DEG)
-from .patch import Sectors, TerrainPatch, height_variation, orient_faces, slab_mesh
+from .patch import (Sectors, TerrainPatch, box_corners, height_variation, orient_faces,
+                    slab_mesh)
 
 #: Most points one patch may have (guards against a tiny ``resolution``).
 MAX_POINTS = 2_000_000
@@ -79,7 +80,7 @@ def _sectors(sectors: Any) -> Sectors:
         return sectors
     if isinstance(sectors, dict):
         try:
-            return Sectors(**{k: tuple(v) for k, v in sectors.items()})
+            return Sectors(**{k: (None if v is None else tuple(v)) for k, v in sectors.items()})
         except TypeError as exc:
             raise ValueError(f"sectors = {sectors!r}: {exc}") from None
     raise ValueError(f"sectors = {sectors!r}: must be a Sectors, a dict or None")
@@ -147,8 +148,9 @@ def planar_patch(normal: Sequence[float], p1: Sequence[float], p2: Sequence[floa
     given height variation (step 9, eq. 14: see
     :func:`~modrob_drake.terrain.patch.height_variation`; ``height_amplitude``
     is the peak |offset| in metres, ``V`` the report's coefficient, ``sectors``
-    the sector count/size ranges). Points pushed below z = 0 by a negative
-    offset are clamped to z = 0.
+    the sector count/size ranges). A negative offset stops where its point
+    reaches z = 0 along the normal (so a plane on the ground gets bumps, and
+    pits flatten onto the ground); the peak still equals the amplitude.
 
     Mesh: a closed slab down to z = 0, or the top surface only when the plane
     lies on the ground (z = 0 everywhere; the course's ground box is below).
@@ -239,16 +241,18 @@ def planar_patch(normal: Sequence[float], p1: Sequence[float], p2: Sequence[floa
         uv_pts = np.vstack([boundary, grid])
     _check_points(len(uv_pts))
     # Step 9 (eq. 14).
+    z_base = to_base(uv_pts, np.zeros(len(uv_pts)))[:, 2]
     offsets, records = height_variation(uv_pts, resolution=res, V=V, height_amplitude=H,
-                                        sectors=sec, rng=rng)
+                                        sectors=sec, rng=rng,
+                                        lower=-np.maximum(z_base, 0.0) / n_hat[2])
     points = to_base(uv_pts, offsets)
     points[:, 2] = np.maximum(points[:, 2], 0.0)
     base = to_base(uv_mesh, np.zeros(len(uv_mesh)))
-    top = points if H > 0 else base.copy()
     base[:, 2] = np.maximum(base[:, 2], 0.0)
+    top = points if H > 0 else base.copy()
     faces = orient_faces(top, faces, n_hat)
     on_ground = float(base[:, 2].max()) <= 1e-9
-    mesh = slab_mesh(top, faces, base, closed=not on_ground)
+    mesh = slab_mesh(top, faces, closed=not on_ground)
     params = {"algorithm": 1, "normal": n_raw.tolist(), "p1": P1.tolist(),
               "p2": P2.tolist(), "outline": out.tolist(), "V": V,
               "height_amplitude": H, "sectors": sec.to_json(), "resolution": res,
@@ -295,7 +299,8 @@ def arc_patch(a: float, b: float, length: float, cut: float, *,
     z < 0 are dropped (step 5), then height variation as in step 9 with the
     sectors in (arc length, generatrix) coordinates, offsets along the surface
     normal (the outward normal, or its opposite if that points down on
-    average, so offsets and faces face the walkable side).
+    average, so offsets and faces face the walkable side), each stopped where
+    its point would reach z = 0.
 
     Ground truth: slope "variable" if the tangent angle turns by >= 10 deg
     over the patch (:func:`arc_turn_deg`), height = larger of the rise a − Cut
@@ -345,6 +350,7 @@ def arc_patch(a: float, b: float, length: float, cut: float, *,
     s_fine = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xy_fine, axis=0),
                                                              axis=1))])
     ns = max(3, int(np.ceil(s_fine[-1] / res)) + 1)
+    ns += 1 - ns % 2                                   # odd: the crown t = 0 is a sample
     nz_pts = max(2, int(np.ceil(length / res)) + 1)
     _check_points(ns * nz_pts)
     s = np.linspace(0.0, s_fine[-1], ns)
@@ -374,8 +380,12 @@ def arc_patch(a: float, b: float, length: float, cut: float, *,
         raise ValueError("the arc lies entirely below the ground z = 0 after the pose")
     rng = np.random.default_rng(seed)
     offsets_all = np.zeros(len(world))
+    zb, nz = np.maximum(world[keep, 2], 0.0), nrm_w[keep, 2]
+    with np.errstate(divide="ignore"):
+        lower = np.where(nz > 1e-9, -zb / nz, -np.inf)
+        upper = np.where(nz < -1e-9, zb / -nz, np.inf)
     off, records = height_variation(uv[keep], resolution=res, V=V, height_amplitude=H,
-                                    sectors=sec, rng=rng)
+                                    sectors=sec, rng=rng, lower=lower, upper=upper)
     offsets_all[keep] = off
     top_all = world + offsets_all[:, None] * nrm_w
     top_all[:, 2] = np.maximum(top_all[:, 2], 0.0)
@@ -395,7 +405,7 @@ def arc_patch(a: float, b: float, length: float, cut: float, *,
     base = m_world.copy()
     base[:, 2] = np.maximum(base[:, 2], 0.0)
     on_ground = float(base[m_keep][:, 2].max()) <= 1e-9
-    mesh = slab_mesh(m_top, m_faces, base, closed=not on_ground)
+    mesh = slab_mesh(m_top, m_faces, closed=not on_ground)
     params = {"algorithm": 2, "a": a, "b": b, "length": length, "cut": cut,
               "pose": None if pose is None else X.tolist(), "V": V,
               "height_amplitude": H, "sectors": sec.to_json(), "resolution": res,
@@ -497,7 +507,6 @@ def stairs(direction: int, width: float, steps: int, step_height: float,
         B = np.eye(4)
         B[:3, 3] = [0.0, 0.5 * (y0 + y1), 0.5 * top]
         solids.append((np.array([w, y1 - y0, top]), X @ B))
-    from .patch import box_corners
     lowest = min([float(points[:, 2].min())]
                  + [float(box_corners(s, p)[:, 2].min()) for s, p in solids])
     if lowest < -1e-9:

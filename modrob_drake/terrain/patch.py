@@ -22,20 +22,26 @@ from .classes import HEIGHT_TYPES, SLOPE_TYPES, SURFACE_TYPES
 class Sectors:
     """Random rectangular sectors of step 9 (report §4, eq. 14).
 
-    ``count``: inclusive range of the number of sectors drawn per patch.
-    ``n``, ``m``: inclusive ranges of a sector's size in grid cells along the
-    surface frame's x and y (the report's "random size n·m"); a sector's sides
-    are ``n * resolution`` by ``m * resolution`` metres, its centre is uniform
-    over the bounding box of the patch in the surface frame.
+    ``count``: inclusive range of the number of sectors drawn per patch; if
+    ``None`` (default) the number is ``round(area · ρ)`` with ρ drawn uniformly
+    from ``per_m2`` (sectors per square metre of the patch's bounding box in
+    the surface frame, at least 1), so large patches are not left mostly
+    smooth. ``n``, ``m``: inclusive ranges of a sector's size in grid cells
+    along the surface frame's x and y (the report's "random size n·m"); a
+    sector's sides are ``n * resolution`` by ``m * resolution`` metres, its
+    centre is uniform over the bounding box of the patch in the surface frame.
     """
 
-    count: tuple[int, int] = (3, 8)
+    count: tuple[int, int] | None = None
     n: tuple[int, int] = (5, 20)
     m: tuple[int, int] = (5, 20)
+    per_m2: tuple[float, float] = (8.0, 16.0)
 
     def __post_init__(self) -> None:
         for field in ("count", "n", "m"):
             value = getattr(self, field)
+            if value is None and field == "count":
+                continue
             ok = (isinstance(value, (tuple, list)) and len(value) == 2
                   and all(isinstance(v, (int, np.integer)) and not isinstance(v, bool)
                           for v in value)
@@ -45,10 +51,26 @@ class Sectors:
                     f"Sectors.{field} = {value!r}: must be a pair of ints (lo, hi) "
                     "with 1 <= lo <= hi")
             object.__setattr__(self, field, (int(value[0]), int(value[1])))
+        d = self.per_m2
+        ok = (isinstance(d, (tuple, list)) and len(d) == 2
+              and all(isinstance(v, (int, float)) and math.isfinite(v) for v in d)
+              and 0 < d[0] <= d[1])
+        if not ok:
+            raise ValueError(f"Sectors.per_m2 = {d!r}: must be a pair (lo, hi) with "
+                             "0 < lo <= hi")
+        object.__setattr__(self, "per_m2", (float(d[0]), float(d[1])))
 
-    def to_json(self) -> dict[str, list[int]]:
+    def draw_count(self, area: float, rng: np.random.Generator) -> int:
+        """Number of sectors for a patch of bounding-box ``area`` m²."""
+        if self.count is not None:
+            return int(rng.integers(self.count[0], self.count[1] + 1))
+        rho = self.per_m2[0] + rng.random() * (self.per_m2[1] - self.per_m2[0])
+        return max(1, int(round(area * rho)))
+
+    def to_json(self) -> dict[str, Any]:
         """JSON-able form (for ``TerrainPatch.params``)."""
-        return {"count": list(self.count), "n": list(self.n), "m": list(self.m)}
+        return {"count": None if self.count is None else list(self.count),
+                "n": list(self.n), "m": list(self.m), "per_m2": list(self.per_m2)}
 
 
 @dataclasses.dataclass
@@ -155,32 +177,46 @@ def box_corners(size: np.ndarray, pose: np.ndarray) -> np.ndarray:
 
 def height_variation(uv: np.ndarray, *, resolution: float, V: float,
                      height_amplitude: float, sectors: Sectors,
-                     rng: np.random.Generator) -> tuple[np.ndarray, list[dict[str, Any]]]:
+                     rng: np.random.Generator, lower: np.ndarray | None = None,
+                     upper: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, list[dict[str, Any]]]:
     """Step 9 of algorithm 1 (report §4, eq. 14), shared by algorithm 2.
 
     ``uv`` (N, 2) are the points in the surface frame (metres; for the arc: arc
-    length and generatrix coordinate). ``sectors.count`` rectangles of
+    length and generatrix coordinate). Random rectangles (``sectors``) of
     ``n x m`` grid cells are drawn; a point P in sector k gets
     ``ξ_k · D_k(P)`` with ``ξ_k ~ N(0, σ² = 1 + V)`` and
-    ``D_k(P) = c · |P − centre_k|`` (eq. 14). Overlapping sectors add.
+    ``D_k(P) = c · |P − centre_k|`` (eq. 14, read literally: zero at the
+    centre, largest at the sector's corners, so sector edges are steps).
+    Overlapping sectors add.
 
-    The report leaves the constant c (m/m) free; we choose it so that the peak
-    ``max_P |offset(P)|`` equals ``height_amplitude`` exactly for the drawn ξ:
-    ``c = height_amplitude / max_P |Σ_k ξ_k |P − centre_k||``. A consequence:
-    the spread √(1+V) of ξ cancels in c, so V changes neither the peak nor the
-    shape (the relative ξ_k come from the same standard-normal draws); V is
-    validated and recorded. ``height_amplitude == 0`` draws no sectors (flat
-    groups (·;1) get none, SPEC §4). Returns (offsets (N,), sector records).
+    ``lower``/``upper`` (N,) bound each offset (the generators pass the offsets
+    along the normal at which a point would reach z = 0, so nothing goes below
+    the ground: the point stops on the ground along its normal).
+
+    The report leaves the constant c (m/m) free; we choose the largest c for
+    which the peak of the *bounded* offsets, ``max_P |offset(P)|``, equals
+    ``height_amplitude`` exactly for the drawn ξ: with raw_P = Σ_k ξ_k |P − c_k|
+    and lim_P the bound on the side of raw_P's sign,
+    ``c = min{height_amplitude / |raw_P| : lim_P >= height_amplitude}`` (if no
+    point can reach the amplitude, the sectors are drawn again, up to 100
+    times). A consequence: the spread √(1+V) of ξ cancels in c, so V changes
+    neither the peak nor the shape (the relative ξ_k come from the same
+    standard-normal draws); V is validated and recorded. ``height_amplitude
+    == 0`` draws no sectors (flat groups (·;1) get none, SPEC §4). Returns
+    (offsets (N,), sector records).
     """
     n_pts = uv.shape[0]
     if height_amplitude == 0.0 or n_pts == 0:
         return np.zeros(n_pts), []
+    lower = np.full(n_pts, -np.inf) if lower is None else np.asarray(lower, dtype=float)
+    upper = np.full(n_pts, np.inf) if upper is None else np.asarray(upper, dtype=float)
     lo, hi = uv.min(axis=0), uv.max(axis=0)
     sigma = math.sqrt(1.0 + V)
     for _attempt in range(100):
         raw = np.zeros(n_pts)
         records = []
-        count = int(rng.integers(sectors.count[0], sectors.count[1] + 1))
+        count = sectors.draw_count(float(np.prod(np.maximum(hi - lo, resolution))), rng)
         for _k in range(count):
             n = int(rng.integers(sectors.n[0], sectors.n[1] + 1))
             m = int(rng.integers(sectors.m[0], sectors.m[1] + 1))
@@ -192,14 +228,16 @@ def height_variation(uv: np.ndarray, *, resolution: float, V: float,
             records.append({"centre_uv": centre.tolist(), "n": n, "m": m,
                             "size": (2 * half).tolist(), "xi": xi,
                             "points": int(inside.sum())})
-        peak = float(np.max(np.abs(raw)))
-        if peak > 1e-12:
-            scale = height_amplitude / peak
+        lim = np.where(raw >= 0, upper, -lower)
+        can_reach = (np.abs(raw) > 1e-12) & (lim >= height_amplitude)
+        if can_reach.any():
+            scale = float(np.min(height_amplitude / np.abs(raw[can_reach])))
             for r in records:
                 r["c"] = scale
-            return raw * scale, records
-    raise ValueError("height variation: no sector covered any point in 100 draws; "
-                     "increase Sectors.n/m or the patch size")
+            return np.clip(raw * scale, lower, upper), records
+    raise ValueError("height variation: in 100 draws no sector reached the amplitude "
+                     f"{height_amplitude} m within the bounds (ground); increase Sectors "
+                     "or the patch size")
 
 
 def orient_faces(vertices: np.ndarray, faces: np.ndarray, up: np.ndarray) -> np.ndarray:
@@ -223,30 +261,34 @@ def boundary_edges(faces: np.ndarray) -> np.ndarray:
     return edges[counts[inverse.reshape(-1)] == 1]
 
 
-def slab_mesh(top: np.ndarray, faces: np.ndarray, base: np.ndarray | None = None,
-              *, closed: bool = True) -> trimesh.Trimesh:
+def slab_mesh(top: np.ndarray, faces: np.ndarray, *, closed: bool = True) -> trimesh.Trimesh:
     """Mesh of a terrain patch from its upward-oriented top triangulation.
 
-    ``closed=True`` gives a closed slab for rigid hydroelastic contact: the top
-    surface, vertical walls along every boundary edge and a flat bottom at
-    z = 0 (the top connectivity reversed, on ``base`` — the surface before
-    height variation — projected to z = 0, so the bottom never folds).
-    Degenerate faces (walls where the top touches the ground) are dropped and
-    coincident vertices merged, so a patch whose edge rests on the ground stays
-    closed. ``closed=False`` gives the top surface only.
+    ``closed=True`` gives a closed slab (for rigid hydroelastic contact Drake
+    uses the surface triangles; a closed volume also keeps point-contact
+    fallbacks and mesh tools sane): the top surface, vertical walls along every
+    boundary edge and a flat bottom at z = 0 — the top connectivity reversed on
+    the top vertices projected to z = 0. Coincident vertices are merged and
+    zero-area faces dropped, so where the top touches the ground (an arc's
+    feet, a ramp's foot) walls vanish and the mesh stays closed. Under strong
+    height variation the bottom may fold; it faces down onto the ground and
+    never takes part in contact. Top faces lying on the ground (clamped pits)
+    are dropped with their bottom twins (the ground box is there). ``closed=False`` gives the top surface only.
     """
     top = np.asarray(top, dtype=float)
     faces = np.asarray(faces, dtype=np.int64)
     if closed:
         n = top.shape[0]
-        bottom = (top if base is None else np.asarray(base, dtype=float)).copy()
+        bottom = top.copy()
         bottom[:, 2] = 0.0
         edges = boundary_edges(faces)
         i, j = edges[:, 0], edges[:, 1]
         walls = np.vstack([np.column_stack([i, i + n, j + n]),
                            np.column_stack([i, j + n, j])])
         vertices = np.vstack([top, bottom])
-        all_faces = np.vstack([faces, faces[:, ::-1] + n, walls])
+        # Top faces lying on the ground coincide with their bottom twin: drop both.
+        raised = faces[np.any(top[faces][:, :, 2] > 1e-12, axis=1)]
+        all_faces = np.vstack([raised, raised[:, ::-1] + n, walls])
     else:
         vertices, all_faces = top, faces
     mesh = trimesh.Trimesh(vertices=vertices, faces=all_faces, process=True)

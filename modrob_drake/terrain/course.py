@@ -1,0 +1,526 @@
+"""Courses: a ground plane plus terrain patches, written as one SDFormat model.
+
+A *course* is "a stretch of terrain represented by a finite set of complex
+surfaces" (report §5, SPEC §4). :class:`Course` holds placed
+:class:`~modrob_drake.terrain.patch.TerrainPatch` objects and writes
+
+    <dir>/model.sdf            one static ``<model name="course">``
+    <dir>/meshes/patch_XX.obj  the mesh patches
+    <dir>/course.json          sidecar: per patch label, classes, group, params,
+                               bounds; the route
+
+Contact (Drake 1.51): every collision is **rigid hydroelastic**
+(``<drake:rigid_hydroelastic/>``) with friction ``mu`` (default 0.8). Meshes
+are non-convex, and Drake's point contact uses a mesh's convex hull, so a
+robot's geometries must be *compliant hydroelastic* to touch mesh patches
+correctly (under ``contact_model="hydroelastic_with_fallback"`` a
+non-hydroelastic robot geometry would fall back to point contact against the
+hull). Stairs and the ground are ``<box>`` collisions, right under both models.
+
+Ground: a box whose collision top is at z = 0 and whose *visual* top is 2 mm
+lower, so patches lying on the ground render on top of it (no z-fighting of
+render labels). A patch lying on the ground (``mesh_kind == "surface"``) keeps
+its full mesh as visual, but its collision drops the faces lying at z = 0 —
+the ground box already supplies them and coincident rigid surfaces would
+double the contact force.
+
+Render labels: SDFormat has no tag for a render label (Drake's parser reads
+only the enabled flag of ``<drake:perception_properties>``), and
+MultibodyPlant gives a geometry without one the label of its body index. Each
+patch is its own link, and :func:`assign_render_labels` sets the label of the
+patch (``label_base + 1 + index``; the ground ``label_base``) after parsing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any, Callable, Sequence
+from xml.sax.saxutils import escape
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .._io import atomic_path, atomic_write_json, atomic_write_text
+from .patch import TerrainPatch
+
+#: Version of the files written; part of the cache key.
+FORMAT = "modrob_drake.course/1"
+#: Visual colours (RGBA) per surface type; the ground is light grey.
+SURFACE_COLORS = {
+    "horizontal": (0.55, 0.75, 0.45, 1.0),
+    "inclined": (0.35, 0.55, 0.85, 1.0),
+    "arc": (0.95, 0.60, 0.25, 1.0),
+    "stairs": (0.70, 0.35, 0.30, 1.0),
+}
+GROUND_COLOR = (0.80, 0.80, 0.78, 1.0)
+#: Ground box thickness (m) and how far its visual top sits below z = 0 (m).
+GROUND_THICKNESS = 0.5
+GROUND_VISUAL_DROP = 0.002
+
+
+def _json_ready(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_ready(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _json_ready(obj.tolist())
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating,)):
+        return float(obj)
+    if isinstance(obj, float) and not math.isfinite(obj):
+        raise ValueError(f"non-finite number {obj!r} cannot be written to JSON")
+    return obj
+
+
+def canonical_json(obj: Any) -> str:
+    """Canonical JSON (sorted keys, no spaces) used for cache keys."""
+    return json.dumps(_json_ready(obj), sort_keys=True, separators=(",", ":"),
+                      allow_nan=False)
+
+
+def _up_triangles(patch: TerrainPatch) -> np.ndarray:
+    """(T, 3, 3) triangles of a patch facing up (normal z > 0)."""
+    mesh = patch.union_mesh()
+    tri = np.asarray(mesh.triangles)
+    if len(tri) == 0:
+        return tri.reshape(0, 3, 3)
+    nz = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])[:, 2]
+    return tri[nz > 1e-12]
+
+
+class _TriangleIndex:
+    """Uniform-grid hash of upward triangles for vertical height queries.
+
+    The cell size is the median triangle extent (so each triangle spans a few
+    cells, each cell holds a few triangles); a query tests only the triangles
+    of its cell.
+    """
+
+    def __init__(self, tri: np.ndarray) -> None:
+        self.tri = tri
+        if len(tri) == 0:
+            return
+        lo = tri[:, :, :2].min(axis=1)
+        hi = tri[:, :, :2].max(axis=1)
+        self.cell = max(float(np.median((hi - lo).max(axis=1))), 1e-3)
+        self.origin = lo.min(axis=0)
+        i0 = np.floor((lo - self.origin) / self.cell).astype(np.int64)
+        i1 = np.floor((hi - self.origin) / self.cell).astype(np.int64)
+        self.shape = i1.max(axis=0) + 1
+        span = i1 - i0 + 1
+        count = span[:, 0] * span[:, 1]
+        tri_id = np.repeat(np.arange(len(tri)), count)
+        local = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+        cx = i0[tri_id, 0] + local // span[tri_id, 1]
+        cy = i0[tri_id, 1] + local % span[tri_id, 1]
+        key = cx * self.shape[1] + cy
+        order = np.argsort(key, kind="stable")
+        self.key, self.tri_id = key[order], tri_id[order]
+        a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+        self.det = ((b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1])
+                    - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1]))
+
+    def heights(self, x: np.ndarray, y: np.ndarray, out: np.ndarray) -> None:
+        """out = max(out, z of a triangle above (x, y))."""
+        if len(self.tri) == 0 or len(x) == 0:
+            return
+        q = np.column_stack([x, y])
+        ij = np.floor((q - self.origin) / self.cell).astype(np.int64)
+        ok = np.all((ij >= 0) & (ij < self.shape), axis=1)
+        qid = np.nonzero(ok)[0]
+        key = ij[qid, 0] * self.shape[1] + ij[qid, 1]
+        start = np.searchsorted(self.key, key, side="left")
+        stop = np.searchsorted(self.key, key, side="right")
+        n = stop - start
+        pq = np.repeat(qid, n)
+        pt = self.tri_id[np.repeat(start, n) + (np.arange(n.sum())
+                                                - np.repeat(np.cumsum(n) - n, n))]
+        tri, det = self.tri[pt], self.det[pt]
+        px, py = x[pq], y[pq]
+        a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+        l1 = ((b[:, 0] - px) * (c[:, 1] - py) - (c[:, 0] - px) * (b[:, 1] - py)) / det
+        l2 = ((c[:, 0] - px) * (a[:, 1] - py) - (a[:, 0] - px) * (c[:, 1] - py)) / det
+        l3 = 1.0 - l1 - l2
+        inside = (l1 >= -1e-9) & (l2 >= -1e-9) & (l3 >= -1e-9)
+        z = l1 * a[:, 2] + l2 * b[:, 2] + l3 * c[:, 2]
+        np.maximum.at(out, pq[inside], z[inside])
+
+
+@dataclasses.dataclass
+class Course:
+    """A ground plane plus placed patches (report §5 "course", SPEC §4).
+
+    ``patches`` are in course coordinates already (see :meth:`along_x` to place
+    them one after another along +x). ``ground``: add the ground box (top at
+    z = 0) covering the patches and the route with ``margin`` metres to spare.
+    ``mu``: Coulomb friction of every terrain collision. ``route_x`` = (start,
+    end) of the route along x at y = 0 (default: from x = 0 to the end of the
+    last patch plus ``run_out``); ``route_step`` its spacing. ``label_base``:
+    render label of the ground; patch i gets ``label_base + 1 + i`` (well above
+    the body indices MultibodyPlant uses as labels for robot geometries).
+    """
+
+    patches: list[TerrainPatch]
+    ground: bool = True
+    mu: float = 0.8
+    margin: float = 1.0
+    route_x: tuple[float, float] | None = None
+    run_out: float = 1.0
+    route_step: float = 0.05
+    label_base: int = 1000
+    name: str = "course"
+    placements: list[list[float]] | None = None
+
+    def __post_init__(self) -> None:
+        self.patches = list(self.patches)
+        for i, p in enumerate(self.patches):
+            if not isinstance(p, TerrainPatch):
+                raise ValueError(f"patches[{i}] = {type(p).__name__}: must be a TerrainPatch")
+        for field in ("mu", "margin", "run_out"):
+            v = getattr(self, field)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                raise ValueError(f"{field} = {v!r}: must be a finite number >= 0")
+        if not (isinstance(self.route_step, (int, float)) and math.isfinite(self.route_step)
+                and self.route_step > 0):
+            raise ValueError(f"route_step = {self.route_step!r}: must be > 0")
+        if (isinstance(self.label_base, bool) or not isinstance(self.label_base, int)
+                or not 0 <= self.label_base <= 30000 - len(self.patches)):
+            raise ValueError(f"label_base = {self.label_base!r}: must be an int in "
+                             f"[0, {30000 - len(self.patches)}] (RenderLabel range)")
+        if not self.name or not all(ch.isalnum() or ch in "_-" for ch in self.name):
+            raise ValueError(f"name = {self.name!r}: must be a non-empty identifier")
+        if self.route_x is not None:
+            x0, x1 = (float(v) for v in self.route_x)
+            if not (math.isfinite(x0) and math.isfinite(x1) and x1 > x0):
+                raise ValueError(f"route_x = {self.route_x!r}: must be (start, end), end > start")
+            self.route_x = (x0, x1)
+        if self.placements is None:
+            self.placements = [[0.0, 0.0, 0.0] for _ in self.patches]
+        self._up: list[_TriangleIndex] | None = None
+
+    # ------------------------------------------------------------------ placement
+    @classmethod
+    def along_x(cls, patches: Sequence[TerrainPatch], *, start: float = 1.0,
+                gap: float | Sequence[float] = 0.0, **kwargs: Any) -> "Course":
+        """Place ``patches`` one after another along +x, centred on y = 0.
+
+        The first patch's lowest x is moved to ``start``; every next patch starts
+        where the previous one ended plus ``gap`` (a number, or one gap per
+        patch after the first). Heights are kept. Other keywords go to
+        :class:`Course`.
+        """
+        patches = list(patches)
+        gaps = ([float(gap)] * max(0, len(patches) - 1) if np.isscalar(gap)
+                else [float(g) for g in gap])
+        if len(gaps) != max(0, len(patches) - 1):
+            raise ValueError(f"gap: need {max(0, len(patches) - 1)} gaps, got {len(gaps)}")
+        if any(not math.isfinite(g) or g < 0 for g in gaps):
+            raise ValueError(f"gap = {gap!r}: gaps must be finite and >= 0")
+        if not math.isfinite(float(start)):
+            raise ValueError(f"start = {start!r}: must be finite")
+        placed, placements = [], []
+        x = float(start)
+        for i, p in enumerate(patches):
+            if i > 0:
+                x += gaps[i - 1]
+            lo, hi = p.bounds
+            offset = np.array([x - lo[0], -0.5 * (lo[1] + hi[1]), 0.0])
+            placed.append(p.translated(offset))
+            placements.append(offset.tolist())
+            x += hi[0] - lo[0]
+        return cls(placed, placements=placements, **kwargs)
+
+    # ------------------------------------------------------------------ geometry
+    def _index(self) -> list[_TriangleIndex]:
+        if self._up is None:
+            self._up = [_TriangleIndex(_up_triangles(p)) for p in self.patches]
+        return self._up
+
+    def height_at(self, x: Any, y: Any) -> np.ndarray:
+        """Surface height (m) at points (x, y): the highest upward face above them.
+
+        The ground counts as z = 0 (also where there is no ground box).
+        """
+        x = np.atleast_1d(np.asarray(x, dtype=float))
+        y = np.broadcast_to(np.atleast_1d(np.asarray(y, dtype=float)), x.shape)
+        out = np.zeros(x.shape).reshape(-1)
+        xr, yr = x.reshape(-1), np.ascontiguousarray(y).reshape(-1)
+        for index in self._index():
+            index.heights(xr, yr, out)
+        return out.reshape(x.shape)
+
+    @property
+    def extent_x(self) -> tuple[float, float]:
+        """(start, end) of the route along x."""
+        if self.route_x is not None:
+            return self.route_x
+        end = max([0.0] + [float(p.bounds[1, 0]) for p in self.patches]) + self.run_out
+        return (0.0, end)
+
+    @property
+    def route(self) -> np.ndarray:
+        """(M, 3) reference route: along x at y = 0, at the surface height."""
+        x0, x1 = self.extent_x
+        m = max(2, int(math.ceil((x1 - x0) / self.route_step)) + 1)
+        x = np.linspace(x0, x1, m)
+        return np.column_stack([x, np.zeros(m), self.height_at(x, np.zeros(m))])
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) bounds of the patches and the route."""
+        r = self.route
+        parts = [r.min(axis=0), r.max(axis=0)]
+        for p in self.patches:
+            parts += list(p.bounds)
+        allp = np.vstack(parts)
+        return np.vstack([allp.min(axis=0), allp.max(axis=0)])
+
+    def label_of(self, index: int) -> int:
+        """Render label of patch ``index`` (the ground: ``label_base``)."""
+        return self.label_base + 1 + index
+
+    # ------------------------------------------------------------------ writing
+    def sidecar(self) -> dict[str, Any]:
+        """The ``course.json`` content (without file names of meshes)."""
+        patches = []
+        for i, p in enumerate(self.patches):
+            link = f"patch_{i:02d}"
+            patches.append({
+                "index": i, "link": link, "label": self.label_of(i),
+                "surface_type": p.surface_type, "slope_type": p.slope_type,
+                "height_type": p.height_type,
+                "group": None if p.group is None else list(p.group),
+                "params": p.params, "placement": self.placements[i],
+                "bounds": p.bounds.tolist(), "mesh_kind": p.mesh_kind,
+                "triangles": p.triangle_count, "points": int(len(p.points)),
+                "sectors": p.sectors,
+            })
+        return _json_ready({
+            "format": FORMAT, "model_name": self.name, "sdf": "model.sdf",
+            "mu": self.mu, "label_base": self.label_base,
+            "ground": {"link": "ground", "label": self.label_base,
+                       "present": bool(self.ground)},
+            "patches": patches, "route": self.route.tolist(),
+            "bounds": self.bounds.tolist(),
+        })
+
+    def _proximity(self) -> str:
+        return ("<drake:proximity_properties><drake:rigid_hydroelastic/>"
+                f"<drake:mu_dynamic>{self.mu!r}</drake:mu_dynamic>"
+                f"<drake:mu_static>{self.mu!r}</drake:mu_static>"
+                "</drake:proximity_properties>")
+
+    @staticmethod
+    def _pose(X: np.ndarray) -> str:
+        rpy = Rotation.from_matrix(X[:3, :3]).as_euler("xyz")
+        return " ".join(f"{v:.9g}" for v in (*X[:3, 3], *rpy))
+
+    def _box(self, name: str, size, X: np.ndarray, color, visual_X=None) -> str:
+        size_txt = " ".join(f"{v:.9g}" for v in size)
+        c = " ".join(f"{v:.3g}" for v in color)
+        vX = X if visual_X is None else visual_X
+        return (f'<collision name="{name}_collision"><pose>{self._pose(X)}</pose>'
+                f"<geometry><box><size>{size_txt}</size></box></geometry>{self._proximity()}"
+                f'</collision><visual name="{name}_visual"><pose>{self._pose(vX)}</pose>'
+                f"<geometry><box><size>{size_txt}</size></box></geometry>"
+                f"<material><diffuse>{c}</diffuse><ambient>{c}</ambient></material></visual>")
+
+    def _write_tree(self, root: Path) -> None:
+        (root / "meshes").mkdir(parents=True, exist_ok=True)
+        links = []
+        sidecar = self.sidecar()
+        if self.ground:
+            b = self.bounds
+            lo = b[0, :2] - self.margin
+            hi = b[1, :2] + self.margin
+            size = (hi[0] - lo[0], hi[1] - lo[1], GROUND_THICKNESS)
+            X = np.eye(4)
+            X[:3, 3] = [0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), -0.5 * GROUND_THICKNESS]
+            Xv = X.copy()
+            Xv[2, 3] -= GROUND_VISUAL_DROP
+            links.append(f'<link name="ground">{self._box("ground", size, X, GROUND_COLOR, Xv)}'
+                         "</link>")
+        for i, p in enumerate(self.patches):
+            link = f"patch_{i:02d}"
+            color = SURFACE_COLORS[p.surface_type]
+            c = " ".join(f"{v:.3g}" for v in color)
+            body = []
+            entry = sidecar["patches"][i]
+            entry["visual_names"], entry["collision_names"] = [], []
+            if p.mesh is not None:
+                vis_rel = f"meshes/{link}.obj"
+                with atomic_path(root / vis_rel) as tmp:
+                    p.mesh.export(tmp, file_type="obj", include_normals=False,
+                                  include_texture=False)
+                entry["mesh"] = vis_rel
+                body.append(f'<visual name="{link}_visual"><geometry><mesh><uri>{vis_rel}'
+                            f"</uri></mesh></geometry><material><diffuse>{c}</diffuse>"
+                            f"<ambient>{c}</ambient></material></visual>")
+                entry["visual_names"].append(f"{link}_visual")
+                col_mesh = p.mesh
+                if p.mesh_kind == "surface":
+                    tri_z = p.mesh.triangles[:, :, 2]
+                    raised = np.any(tri_z > 1e-9, axis=1)
+                    col_mesh = None
+                    if raised.any():
+                        col_mesh = p.mesh.submesh([np.nonzero(raised)[0]], append=True)
+                if col_mesh is not None:
+                    col_rel = vis_rel if col_mesh is p.mesh else f"meshes/{link}_collision.obj"
+                    if col_mesh is not p.mesh:
+                        with atomic_path(root / col_rel) as tmp:
+                            col_mesh.export(tmp, file_type="obj", include_normals=False,
+                                            include_texture=False)
+                    entry["collision_mesh"] = col_rel
+                    body.append(f'<collision name="{link}_collision"><geometry><mesh><uri>'
+                                f"{col_rel}</uri></mesh></geometry>{self._proximity()}"
+                                "</collision>")
+                    entry["collision_names"].append(f"{link}_collision")
+            for k, (size, X) in enumerate(p.solids):
+                name = f"{link}_box_{k:02d}"
+                body.append(self._box(name, size, np.asarray(X), color))
+                entry["visual_names"].append(f"{name}_visual")
+                entry["collision_names"].append(f"{name}_collision")
+            links.append(f'<link name="{link}">{"".join(body)}</link>')
+        sdf = ('<?xml version="1.0"?>\n<sdf version="1.9" xmlns:drake="http://drake.mit.edu">\n'
+               f'<model name="{escape(self.name)}"><static>true</static>\n'
+               + "\n".join(links) + "\n</model>\n</sdf>\n")
+        atomic_write_text(root / "model.sdf", sdf)
+        atomic_write_json(root / "course.json", sidecar)   # last: marks completeness
+
+    def write(self, directory: str | os.PathLike) -> Path:
+        """Write the course into ``directory``; return the path of model.sdf.
+
+        The files are written into a temporary sibling folder which then
+        replaces ``directory`` (an existing one is moved aside first and
+        deleted after the swap), so readers never see a half-written course.
+        """
+        directory = Path(directory)
+        directory.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{directory.name}.", dir=directory.parent))
+        try:
+            self._write_tree(tmp)
+            try:
+                os.replace(tmp, directory)
+            except OSError:
+                trash = Path(tempfile.mkdtemp(prefix=f".{directory.name}.old.",
+                                              dir=directory.parent))
+                os.replace(directory, trash / "old")
+                os.replace(tmp, directory)
+                shutil.rmtree(trash, ignore_errors=True)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return directory / "model.sdf"
+
+
+# ---------------------------------------------------------------------- sidecar, labels
+def load_sidecar(path: str | os.PathLike) -> dict[str, Any]:
+    """Read ``course.json`` (``path`` may be it, model.sdf, or their folder)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "course.json"
+    elif path.suffix == ".sdf":
+        path = path.with_name("course.json")
+    return json.loads(path.read_text())
+
+
+def assign_render_labels(plant: Any, scene_graph: Any,
+                         sidecar: dict[str, Any] | str | os.PathLike,
+                         model_instance: Any = None) -> dict[int, str]:
+    """Give each patch of a parsed course its own render label.
+
+    Call after ``Parser(plant).AddModels(model.sdf)`` (before or after
+    ``plant.Finalize()``) and before creating a Context. For every link named
+    in the sidecar (``ground``, ``patch_XX``) the perception geometries of its
+    body get ``("label", "id") = RenderLabel(label)``: SceneGraph refuses
+    ``RoleAssign.kReplace`` for perception properties, so the role is removed
+    and assigned anew. ``model_instance`` defaults to the instance named
+    ``sidecar["model_name"]``. Returns {label: link name}.
+    """
+    from pydrake.geometry import PerceptionProperties, RenderLabel, Role
+
+    data = sidecar if isinstance(sidecar, dict) else load_sidecar(sidecar)
+    if model_instance is None:
+        model_instance = plant.GetModelInstanceByName(data["model_name"])
+    inspector = scene_graph.model_inspector()
+    source_id = plant.get_source_id()
+    targets = [(data["ground"]["link"], data["ground"]["label"])] if data["ground"]["present"] \
+        else []
+    targets += [(p["link"], p["label"]) for p in data["patches"]]
+    assigned = {}
+    for link, label in targets:
+        body = plant.GetBodyByName(link, model_instance)
+        frame_id = plant.GetBodyFrameIdOrThrow(body.index())
+        for gid in inspector.GetGeometries(frame_id, Role.kPerception):
+            props = PerceptionProperties(inspector.GetPerceptionProperties(gid))
+            props.UpdateProperty("label", "id", RenderLabel(int(label)))
+            scene_graph.RemoveRole(source_id, gid, Role.kPerception)
+            scene_graph.AssignRole(source_id, gid, props)
+        assigned[int(label)] = link
+    return assigned
+
+
+# ---------------------------------------------------------------------- cache
+def generate_cached(spec_or_preset_name: str | Callable[..., Course],
+                    params_dict: dict[str, Any] | None,
+                    cache_dir: str | os.PathLike) -> Path:
+    """Write a course once per parameter set; return its model.sdf path.
+
+    ``spec_or_preset_name``: a preset name (see :data:`~.presets.PRESETS`;
+    ``params_dict`` goes to :func:`~.presets.preset` as keywords, e.g.
+    ``{"seed": 3}``) or a callable returning a :class:`Course` from
+    ``**params_dict`` (its ``__module__.__qualname__`` is part of the key). The
+    folder is ``cache_dir/<sha256 of the canonical JSON of {format, spec,
+    params}>[:16]``; it is generated only if its ``course.json`` is missing.
+    Concurrent processes are safe: each writes a private temporary folder and
+    the first ``os.replace`` wins; a loser discards its copy.
+    """
+    params = dict(params_dict or {})
+    if isinstance(spec_or_preset_name, str):
+        from .presets import PRESETS, preset
+        if spec_or_preset_name not in PRESETS:
+            raise ValueError(f"spec_or_preset_name = {spec_or_preset_name!r}: must be one "
+                             f"of {PRESETS} or a callable")
+        spec_name = f"preset:{spec_or_preset_name}"
+        build = lambda: preset(spec_or_preset_name, **params)  # noqa: E731
+    elif callable(spec_or_preset_name):
+        fn = spec_or_preset_name
+        spec_name = f"{fn.__module__}.{getattr(fn, '__qualname__', repr(fn))}"
+        build = lambda: fn(**params)  # noqa: E731
+    else:
+        raise ValueError(f"spec_or_preset_name = {spec_or_preset_name!r}: must be a preset "
+                         "name or a callable returning a Course")
+    key = hashlib.sha256(canonical_json({"format": FORMAT, "spec": spec_name,
+                                         "params": params}).encode()).hexdigest()[:16]
+    cache_dir = Path(cache_dir)
+    target = cache_dir / key
+    if (target / "course.json").is_file():
+        return target / "model.sdf"
+    course = build()
+    if not isinstance(course, Course):
+        raise ValueError(f"{spec_name} returned {type(course).__name__}, not a Course")
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{key}.", dir=cache_dir))
+    try:
+        course._write_tree(tmp)
+        atomic_write_json(tmp / "cache_key.json", {"format": FORMAT, "spec": spec_name,
+                                                   "params": _json_ready(params)})
+        try:
+            os.replace(tmp, target)
+        except OSError:
+            if not (target / "course.json").is_file():
+                raise
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            shutil.rmtree(tmp)
+    return target / "model.sdf"

@@ -1,0 +1,100 @@
+"""Named courses sized for a ~0.6 m modular robot of 0.1 m modules.
+
+The robot walks along +x from x = 0. Every preset has a flat start zone on the
+ground for x ∈ [0, 1) m (``stairs_down`` starts on its top landing instead,
+x ∈ [0, 1) at z = n·h) and the feature from x = 1 m; features are 1 m wide
+(y ∈ [−0.5, 0.5]). Ground-truth groups (report Table 4) of each preset's
+feature patches:
+
+==================  ===========================================  ==========
+preset              feature                                      group(s)
+==================  ===========================================  ==========
+flat                horizontal plane on the ground, 2 m          (1,1)
+incline_10          10 deg ramp (1 m run) up to a 1.5 m plateau  (1,1) (1,1)
+incline_20          20 deg ramp (0.8 m run) up to a plateau      (1,1) (1,1)
+rough_small         2 m plane, height variation H = 2 cm         (1,2)
+rough_large         2 m plane, H = 6 cm                          (1,3)
+arc_hump_small      arc a=0.1, b=0.4, Cut=0.08: rise 2 cm        (2,2)
+arc_hump_large      arc a=0.2, b=0.5, Cut=0.14: rise 6 cm        (2,3)
+stairs_up_small     4 steps h = 2 cm, D = 0.2 m, 1 m landing     (1,2)
+stairs_up_large     4 steps h = 6 cm, D = 0.2 m, 1 m landing     (1,3)
+stairs_down         1 m top landing, 3 steps h = 6 cm down       (1,3)
+mixed               rough 2 cm, arc 2 cm, 3 steps up, 3 down     (1,2) (2,2) (1,2) (1,2)
+==================  ===========================================  ==========
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .course import Course
+from .generators import arc_patch, planar_patch, stairs
+from .patch import Sectors
+
+PRESETS = ("flat", "incline_10", "incline_20", "rough_small", "rough_large",
+           "arc_hump_small", "arc_hump_large", "stairs_up_small", "stairs_up_large",
+           "stairs_down", "mixed")
+
+#: Feature width across the route (m) and where features start (m).
+WIDTH = 1.0
+START = 1.0
+#: Sector density of the rough presets: dense enough that bumps cover the
+#: patch (about half the sectors are pits that flatten onto the ground).
+ROUGH_SECTORS = Sectors(per_m2=(30.0, 40.0))
+
+
+def _plane(length: float, *, z: float = 0.0, tilt_deg: float = 0.0,
+           height_amplitude: float = 0.0, seed: int = 0):
+    """A WIDTH-wide rectangle rising along +x by ``tilt_deg`` (run ``length``)."""
+    t = math.radians(tilt_deg)
+    normal = (-math.sin(t), 0.0, math.cos(t))
+    slope_len = length / math.cos(t)
+    # P1 -> P2 along -y puts the surface frame's y up the slope along +x.
+    return planar_patch(normal, (0.0, WIDTH / 2, z), (0.0, -WIDTH / 2, z),
+                        [(WIDTH, slope_len), (0.0, slope_len)],
+                        height_amplitude=height_amplitude, sectors=ROUGH_SECTORS, seed=seed)
+
+
+def _ramp_plateau(tilt_deg: float, run: float, plateau: float) -> Course:
+    rise = run * math.tan(math.radians(tilt_deg))
+    return Course.along_x([_plane(run, tilt_deg=tilt_deg), _plane(plateau, z=rise)],
+                          start=START)
+
+
+def preset(name: str, seed: int = 0) -> Course:
+    """The course ``name`` (one of :data:`PRESETS`); ``seed`` drives height variation."""
+    if name not in PRESETS:
+        raise ValueError(f"name = {name!r}: must be one of {PRESETS}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed = {seed!r}: must be an int >= 0")
+    if name == "flat":
+        return Course.along_x([_plane(2.0)], start=START)
+    if name == "incline_10":
+        return _ramp_plateau(10.0, 1.0, 1.5)
+    if name == "incline_20":
+        return _ramp_plateau(20.0, 0.8, 1.5)
+    if name == "rough_small":
+        return Course.along_x([_plane(2.0, height_amplitude=0.02, seed=seed)], start=START)
+    if name == "rough_large":
+        return Course.along_x([_plane(2.0, height_amplitude=0.06, seed=seed)], start=START)
+    if name == "arc_hump_small":
+        return Course.along_x([arc_patch(0.1, 0.4, WIDTH, 0.08)], start=START)
+    if name == "arc_hump_large":
+        return Course.along_x([arc_patch(0.2, 0.5, WIDTH, 0.14)], start=START)
+    if name == "stairs_up_small":
+        return Course.along_x([stairs(1, WIDTH, 4, 0.02, 0.2, landing_depth=1.0)],
+                              start=START)
+    if name == "stairs_up_large":
+        return Course.along_x([stairs(1, WIDTH, 4, 0.06, 0.2, landing_depth=1.0)],
+                              start=START)
+    if name == "stairs_down":
+        return Course.along_x([stairs(-1, WIDTH, 3, 0.06, 0.2, landing_depth=1.0)],
+                              start=0.0)
+    # mixed: rough, gap, arc, gap, stairs up onto a landing, straight down again.
+    return Course.along_x(
+        [_plane(1.0, height_amplitude=0.02, seed=seed), arc_patch(0.1, 0.4, WIDTH, 0.08),
+         stairs(1, WIDTH, 3, 0.02, 0.2, landing_depth=0.4),
+         stairs(-1, WIDTH, 3, 0.02, 0.2, landing_depth=0.0)],
+        start=START, gap=[0.3, 0.3, 0.0])

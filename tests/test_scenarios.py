@@ -1,0 +1,101 @@
+"""Every scenario in systems/ builds and simulates (Drake hardware_sim's pattern)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from modrob_drake import scenario as sc
+from modrob_drake.builder import build
+from modrob_drake.cli import repo_root
+from modrob_drake.simulate import SimulationDiverged, simulate
+
+SYSTEMS = sorted((repo_root() / "systems").glob("*.yaml"))
+CASES = [(path, name) for path in SYSTEMS for name in sc.scenario_names(path)]
+
+
+def test_systems_folder_has_the_required_scenarios():
+    stems = {p.stem for p in SYSTEMS}
+    assert {"caterpillar_flat", "snake_flat", "quadruped_flat", "manipulator_wave"} <= stems
+
+
+@pytest.mark.parametrize("path,name", CASES, ids=[f"{p.stem}:{n}" for p, n in CASES])
+def test_scenario_builds_and_simulates(path, name):
+    scenario = sc.load_scenario(path, name=name)
+    built = build(scenario)
+    result = simulate(built, 0.1, progress=False)
+    assert result.com_t[0] == 0.0 and result.com_t[-1] == pytest.approx(0.1, abs=0.021)
+    assert np.all(np.isfinite(result.state))
+    assert math.isfinite(result.score.val)
+
+
+def test_dump_and_reload_round_trip():
+    for path, name in CASES:
+        s = sc.load_scenario(path, name=name)
+        again = sc.load_scenario(data=sc.dump_scenario(s, name), name=name)
+        assert sc.dump_scenario(again, name) == sc.dump_scenario(s, name)
+        assert type(again.controller) is type(s.controller)
+
+
+def test_default_caterpillar_really_moves_forward():
+    """The embedded default must crawl >= 1.0 m along its route in 20 s (issue: spine)."""
+    built = build(sc.default_scenario())
+    result = simulate(built, 20.0, progress=False)
+    assert result.progress() >= 1.0
+    assert abs(result.com_p[-1, 1] - result.com_p[0, 1]) < 0.1  # and straight
+
+
+def test_partial_plant_config_keeps_sap():
+    s = sc.load_scenario(data="a:\n  plant_config: {time_step: 0.002}\n")
+    assert s.plant_config.time_step == 0.002
+    assert s.plant_config.discrete_contact_approximation == "sap"
+
+
+@pytest.mark.parametrize("text,key", [
+    ("a:\n  formaton: {}\n", "formaton"),
+    ("a:\n  formation: {preset: snake-0}\n", "formation.preset"),
+    ("a:\n  formation: {preset: worm-3}\n", "formation.preset"),
+    ("a:\n  formation: {module: {mass: -1}}\n", "formation.module.mass"),
+    ("a:\n  formation: {module: {size: 0}}\n", "formation.module.size"),
+    ("a:\n  controller: !IjspeertCpg {frequency: 0}\n", "controller.frequency"),
+    ("a:\n  controller: !IjspeertCpg {amplitude: [1, 2]}\n", "controller.amplitude"),
+    ("a:\n  controller: !Foo {}\n", "Foo"),
+    ("a:\n  controller: !GaitTable {keyframes: [[0, 0]]}\n", "controller.keyframes"),
+    ("a:\n  controller: !MatsuokaCpg {inhibition: 9}\n", "controller.inhibition"),
+    ("a:\n  duration: -1\n", "duration"),
+    ("a:\n  route: {points: [[0, 0]]}\n", "route.points"),
+    ("a:\n  score: {num_windows: 0}\n", "score.num_windows"),
+    ("a:\n  plant_config: {discrete_contact_approximation: tamsi}\n",
+     "plant_config.discrete_contact_approximation"),
+])
+def test_bad_scenarios_name_the_key(text, key):
+    with pytest.raises(ValueError, match=key.replace(".", r"\.")):
+        sc.load_scenario(data=text)
+
+
+def test_file_errors(tmp_path):
+    with pytest.raises(ValueError, match="not found"):
+        sc.load_scenario(tmp_path / "missing.yaml")
+    two = tmp_path / "two.yaml"
+    two.write_text("a: {duration: 1}\nb: {duration: 2}\n")
+    with pytest.raises(ValueError, match="--name"):
+        sc.load_scenario(two)
+    assert sc.load_scenario(two, name="b").duration == 2
+    with pytest.raises(ValueError, match="no scenario named"):
+        sc.load_scenario(two, name="c")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("a: [unclosed\n")
+    with pytest.raises(ValueError, match="YAML"):
+        sc.load_scenario(bad)
+
+
+def test_divergence_is_reported_with_time_and_what():
+    built = build(sc.default_scenario())
+
+    def poison(plant, ctx):
+        # Bypass the plant's finiteness checks: write the state vector directly.
+        x = ctx.get_mutable_discrete_state_vector()
+        x.SetAtIndex(plant.num_positions() + 6, np.nan)  # the first joint's rate
+
+    with pytest.raises(SimulationDiverged, match=r"t = 0\.000 s.*non-finite .*m0_joint_w"):
+        simulate(built, 0.5, progress=False, initial_state=poison)

@@ -176,8 +176,12 @@ def plot_confusion(result: Mapping[str, Any], path: str | os.PathLike, *,
     rows.append(["mean", "", "", "", "", fmt(g["accuracy"]), fmt(g["recall"]),
                  fmt(g["precision"])])
     ax_t.axis("off")
-    ax_t.table(cellText=rows, colLabels=["class", "TP", "FP", "FN", "TN", "A", "R", "Pr"],
-               loc="center").scale(1, 1.4)
+    tbl = ax_t.table(cellText=rows, colLabels=["class", "TP", "FP", "FN", "TN", "A", "R", "Pr"],
+                     loc="center")
+    tbl.auto_set_font_size(False)
+    tbl.set_fontsize(9)
+    tbl.auto_set_column_width(list(range(8)))
+    tbl.scale(1, 1.5)
     fig.suptitle(title or f"{grouping} type (n = {result['n_surfaces']})")
     return _save(fig, path)
 

@@ -139,6 +139,13 @@ def points_from_depth(depth: Any, camera_info: Any, X_WC: Any, *, model: str = "
     Returns
     -------
     (N, 3) float64 array of world points, in row-major pixel order.
+
+    The report's model vs the pinhole (``CameraInfo(424, 240, fov_y=58°)``,
+    fov_x = 88.8°): with α = fov_x both agree at the centre and at the image
+    edge and in between the angle-linear law puts points too close to the
+    axis, by up to 8.6 % of z laterally (column 82 of 424) and 1.9 % of z
+    vertically — 8.8 cm at 1 m.
+    Time (2-core development VM, 84 k valid pixels of 424×240): 2–4 ms.
     """
     z_img = _as_depth_array(depth)
     if model not in MODELS:

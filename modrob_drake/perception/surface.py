@@ -16,23 +16,30 @@ Pipeline for a patch Surf = {P_i} of world points (z up):
 
 The decision rules (ours; SPEC §2 stage 3 leaves them to us)
 ------------------------------------------------------------
-The plane residuals are reduced to a grid of cells in the plane frame (cell
-medians: robust to sensor noise and flying pixels). A quadratic trend
-h(s, t) = β·(s², st, t², s, t, 1) is fitted to the cell medians.
+The plane residuals are reduced to a grid of cells in the plane frame
+(trimmed cell means: sensor noise averages out, gross outliers and flying
+pixels are dropped). A quadratic trend h(s, t) = β·(s², st, t², s, t, 1) is
+fitted to the cell means.
 
 - **variable** slope if the tangent angle of the trend changes by at least
   ``variable_min_tangent_change_deg`` across the patch (along its principal
   curvature direction) *and* the trend explains at least
-  ``variable_min_trend_r2`` of the cell-median variance (stairs and bumps
+  ``variable_min_trend_r2`` of the cell-mean variance (stairs and bumps
   give a curvature by chance but the quadratic explains little of them);
 - otherwise **horizontal** if the plane's slope (angle of its normal to the
   vertical) is ≤ ``horizontal_max_deg``, else **inclined** (stairs included,
   as the ground truth has it);
 - height feature ``height_m`` = max(rise of the quadratic trend, robust
-  amplitude of the cell medians after removing the trend), in vertical metres
-  (stair step height, arc rise, bump amplitude — the larger feature wins as
-  in the ground truth); **flat** if < ``small_min_m``, **small** if
-  < ``significant_min_m``, else **significant**.
+  amplitude of the cell means after removing the trend, less the expected
+  noise-only spread), in vertical metres (stair step height, arc rise, bump
+  amplitude — the larger feature wins as in the ground truth); **flat** if
+  < ``small_min_m``, **small** if < ``significant_min_m``, else
+  **significant**.
+
+Speed: at most ``feature_params.max_points`` (8192) points are used, taken
+by a deterministic stride. Measured on the shared 2-core development VM
+(best of 30 calls of :func:`estimate_surface` on a 25 440-point stair
+patch = 424×240/4): 3.6 ms at low load, 4.5 ms at load average 3.
 """
 
 from __future__ import annotations
@@ -89,7 +96,7 @@ _PARAM_DEFAULTS = {
 # result types
 # --------------------------------------------------------------------------
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SurfaceGeometry:
     """Stage-2 geometry of a patch (report eq. 3–9).
 
@@ -107,7 +114,7 @@ class SurfaceGeometry:
     num_points: int
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SurfaceEstimate:
     """Result of :func:`estimate_surface` (SPEC §2 outputs).
 
@@ -131,6 +138,12 @@ class SurfaceEstimate:
     profiles: np.ndarray
     features: dict[str, float] = field(default_factory=dict)
     num_points: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("plane", "edge_points", "center", "profiles"):
+            arr = np.array(getattr(self, name), dtype=np.float64)
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
 
 
 def group_of(slope_type: str, height_type: str) -> tuple[int, int]:
@@ -237,11 +250,11 @@ def _clean_points(points_W: Any, max_points: int) -> np.ndarray:
     Q = P - (np.ones(len(P)) @ P) / len(P)
     M = Q.T @ Q / len(P)
     ev = np.linalg.eigvalsh(M)                    # ascending variances
-    if ev[2] <= 1e-24 or ev[1] <= 1e-18 * ev[2]:
+    if ev[2] <= 1e-24 or ev[1] <= 1e-8 * ev[2]:
         raise ValueError("points_W: the points are (nearly) all equal or collinear; "
                          "a surface needs a 2-D spread")
     exy = np.linalg.eigvalsh(M[:2, :2])
-    if exy[1] <= 1e-24 or exy[0] <= 1e-12 * exy[1]:
+    if exy[1] <= 1e-24 or exy[0] <= 1e-8 * exy[1]:
         raise ValueError("points_W: the points are collinear in the horizontal plane "
                          "(a vertical surface?); a surface needs a horizontal extent")
     return P
@@ -283,7 +296,7 @@ def fit_plane_lsq(points: np.ndarray, weights: np.ndarray | None = None) -> np.n
 
 def fit_plane_l1(points: np.ndarray, *, max_iter: int = 50, rel_tol: float = 1e-5,
                  eps: float = 1e-7, warm_start_points: int = 2048,
-                 final_iter: int = 1) -> np.ndarray:
+                 final_iter: int = 2) -> np.ndarray:
     """Plane A x + B y + C z + D = 0 minimising the mean absolute point–plane
     distance, report eq. (3)–(4) (an L1 fit, robust to outliers).
 
@@ -692,8 +705,10 @@ def estimate_surface(points_W: Any, *, K: int = 10, rules: Any = None) -> Surfac
     ``rules``: None (package defaults), a dict or a JSON path.
 
     Raises ValueError, never returns a silent class, when fewer than
-    ``MIN_POINTS`` (50) finite points remain, the points are collinear (in 3-D
-    or in the horizontal plane) or the fitted plane is steeper than 85°.
+    ``MIN_POINTS`` (50) finite points remain, the points are (nearly)
+    collinear in 3-D or in the horizontal plane (second principal standard
+    deviation < 1e-4 × the first) or the fitted plane is steeper than 85°.
+    The arrays of the result are read-only.
     """
     r = load_rules(rules)
     feats, g = _surface_features(points_W, K, r)
@@ -748,9 +763,10 @@ def calibrate_rules(features_list: Sequence[Mapping[str, float]],
     (:func:`_best_threshold`):
 
     - variable vs constant slope: ``variable_min_tangent_change_deg`` on
-      tangent_change_deg among the samples with trend_r2 above its threshold,
-      then ``variable_min_trend_r2`` on trend_r2 among those above the
-      tangent threshold, alternating ``rounds`` times (coordinate ascent);
+      tangent_change_deg over all samples; then, ``rounds`` times
+      (coordinate ascent), ``variable_min_trend_r2`` on trend_r2 among the
+      samples above the tangent threshold and the tangent threshold again
+      among those above the trend_r2 threshold;
     - ``horizontal_max_deg`` on slope_deg among the true constant-slope samples;
     - ``small_min_m`` on height_m (flat vs small ∪ significant), then
       ``significant_min_m`` among the true non-flat samples (small vs
@@ -775,15 +791,18 @@ def calibrate_rules(features_list: Sequence[Mapping[str, float]],
     true_sl = np.array([sl for sl, _ in labels])
     true_he = np.array([he for _, he in labels])
     is_var = true_sl == "variable"
+    th = _best_threshold(F["tangent_change_deg"], is_var)
+    if th is not None:
+        rules["variable_min_tangent_change_deg"] = float(np.clip(th, 0.0, 180.0))
     for _ in range(max(1, int(rounds))):
-        sel = F["trend_r2"] >= rules["variable_min_trend_r2"]
-        th = _best_threshold(F["tangent_change_deg"][sel], is_var[sel]) if sel.any() else None
-        if th is not None:
-            rules["variable_min_tangent_change_deg"] = float(np.clip(th, 0.0, 180.0))
         sel = F["tangent_change_deg"] >= rules["variable_min_tangent_change_deg"]
         th = _best_threshold(F["trend_r2"][sel], is_var[sel]) if sel.any() else None
         if th is not None:
             rules["variable_min_trend_r2"] = float(np.clip(th, 0.0, 1.0))
+        sel = F["trend_r2"] >= rules["variable_min_trend_r2"]
+        th = _best_threshold(F["tangent_change_deg"][sel], is_var[sel]) if sel.any() else None
+        if th is not None:
+            rules["variable_min_tangent_change_deg"] = float(np.clip(th, 0.0, 180.0))
     const = ~is_var
     th = _best_threshold(F["slope_deg"][const], true_sl[const] == "inclined") if const.any() else None
     if th is not None:

@@ -1,0 +1,143 @@
+"""Benchmark of the learned IK (SPEC §3): network vs LM refinement vs Drake's InverseKinematics.
+
+For every formation with a weights file ``<models>/<name>.pt`` (``train_ik``)
+it draws ``--targets`` random reachable targets (FK of random joint tuples,
+the evaluation stream of ``evaluate_ik``) and prints, as JSON, per method the
+success rate (end-point error ≤ 1e-6 m) and the wall time per target:
+
+* ``network``: the raw network, one batch;
+* ``refined_batch``: network + LM refinement, one batch;
+* ``refined_single``: the same, one call per target (the control-loop case);
+* ``lm_random_start``: LM from a random joint tuple, one batch;
+* ``drake_<solver>_random_start`` / ``drake_<solver>_network_start``:
+  ``pydrake.multibody.inverse_kinematics.InverseKinematics`` with a position
+  constraint (lower = upper = target) and the joint limits, solved by every
+  available solver of SNOPT and IPOPT from a random start and from the
+  network's answer (time of ``Solve`` only; the program is built once and
+  its bounds are updated per target);
+
+plus the training figures stored in the weights file (chosen epochs,
+training MAE, training time) and the Table 3 figures of ``evaluate_ik``.
+
+Run: ``python bench/ik.py --models out/ik --targets 200``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _drake_ik_rows(fk, targets, starts: dict[str, np.ndarray]) -> dict:
+    from pydrake.multibody.inverse_kinematics import InverseKinematics
+    from pydrake.solvers import IpoptSolver, SnoptSolver
+
+    plant = fk.plant
+    ik = InverseKinematics(plant, with_joint_limits=True)
+    frame_end = plant.GetFrameByName(f"m{fk.num_modules - 1}_end", fk.instance)
+    frame_m0 = plant.GetFrameByName("m0", fk.instance)
+    binding = ik.AddPositionConstraint(frame_end, np.zeros(3), frame_m0, targets[0], targets[0])
+    prog = ik.prog()
+    q_index = np.array([plant.GetJointByName(n, fk.instance).position_start()
+                        for n in fk.formation.joint_names])
+    rows = {}
+    for solver in (SnoptSolver(), IpoptSolver()):
+        if not (solver.available() and solver.enabled()):
+            continue
+        name = solver.solver_id().name().lower()
+        for start_name, q0 in starts.items():
+            ok = 0
+            total = 0.0
+            for p, q_start in zip(targets, q0):
+                binding.evaluator().set_bounds(p, p)
+                guess = np.zeros(plant.num_positions())
+                guess[q_index] = q_start
+                t0 = time.perf_counter()
+                result = solver.Solve(prog, guess, None)
+                total += time.perf_counter() - t0
+                q = result.GetSolution(ik.q())[q_index]
+                err = float(np.linalg.norm(fk.end_point(q)[0] - p))
+                ok += bool(result.is_success() and err <= 1e-6)
+            rows[f"drake_{name}_{start_name}"] = {
+                "success_rate": ok / len(targets), "time_per_target_ms": 1e3 * total / len(targets)}
+    return rows
+
+
+def bench_formation(name: str, model: Path, targets: int, seed: int) -> dict:
+    from modrob_drake.kinematics import (DrakeChainFk, LearnedIk, evaluate_ik, evaluation_tuples,
+                                         refine_ik, sample_joint_tuples)
+
+    ik = LearnedIk.load(model, name)
+    f = ik.formation
+    q_true = evaluation_tuples(f, targets, seed)
+    p = ik.chain.end_point(q_true)
+    ik.solve(p[:2], refine=True)  # warm-up
+    rows: dict[str, dict] = {}
+
+    t0 = time.perf_counter()
+    q_net = ik.predict(p)
+    t_net = time.perf_counter() - t0
+    err_net = np.linalg.norm(ik.chain.end_point(q_net) - p, axis=1)
+    rows["network"] = {"success_rate": float((err_net <= 1e-6).mean()),
+                       "time_per_target_ms": 1e3 * t_net / targets,
+                       "position_mae_m": float(err_net.mean())}
+    t0 = time.perf_counter()
+    res = ik.solve(p, refine=True)
+    t_ref = time.perf_counter() - t0
+    rows["refined_batch"] = {"success_rate": float(res.converged.mean()),
+                             "time_per_target_ms": 1e3 * t_ref / targets,
+                             "mean_iterations": float(res.iterations.mean())}
+    t0 = time.perf_counter()
+    ok = sum(bool(ik.solve(pt, refine=True).converged[0]) for pt in p)
+    t_single = time.perf_counter() - t0
+    rows["refined_single"] = {"success_rate": ok / targets,
+                              "time_per_target_ms": 1e3 * t_single / targets}
+    q_rand = sample_joint_tuples(f, targets, np.random.default_rng([seed, 99]))
+    t0 = time.perf_counter()
+    res_rand = refine_ik(ik.chain, p, q_rand)
+    t_rand = time.perf_counter() - t0
+    rows["lm_random_start"] = {"success_rate": float(res_rand.converged.mean()),
+                               "time_per_target_ms": 1e3 * t_rand / targets}
+    rows.update(_drake_ik_rows(DrakeChainFk(f), p, {"random_start": q_rand,
+                                                    "network_start": q_net}))
+    train = ik.training
+    return {
+        "formation": name,
+        "targets": targets,
+        "methods": rows,
+        "training": {k: train.get(k) for k in ("num_samples", "tuples_drawn", "chosen_epochs",
+                                               "training_mae_deg", "cv_time_s",
+                                               "training_time_s", "torch_threads")},
+        "table3": evaluate_ik(f, model, tuples=1000, seed=seed),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--models", type=Path, default=Path("out/ik"),
+                    help="folder of <formation>.pt weights files")
+    ap.add_argument("--formations", nargs="+",
+                    default=["manipulator-1", "manipulator-2", "manipulator-3"])
+    ap.add_argument("--targets", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    if args.targets < 1:
+        ap.error(f"--targets must be >= 1; got {args.targets}")
+    out = []
+    for name in args.formations:
+        model = args.models / f"{name}.pt"
+        if not model.exists():
+            print(f"skipping {name}: no {model}", file=sys.stderr)
+            continue
+        out.append(bench_formation(name, model, args.targets, args.seed))
+    print(json.dumps(out, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

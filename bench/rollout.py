@@ -1,0 +1,66 @@
+"""Rollout benchmark: realtime factor of snake-8 (Ijspeert CPG, flat ground), and a time-step study.
+
+    python bench/rollout.py [--duration 30] [--scenario systems/snake_flat.yaml] [--repeats 3]
+
+Prints one JSON object: ``realtime_factor`` (best of ``--repeats`` runs at the
+scenario's default time step, no recording, single process), ``time_step``,
+``distance`` (CoM path length), ``progress`` (along the route), and ``study``:
+distance / progress / Val / realtime factor at dt = 0.5, 1, 2, 4 ms and the
+default, with each distance's relative difference to the dt = 0.5 ms run.
+Issue target: >= 21x realtime at the default step, with that step's distance
+within 10 % of the 0.5 ms run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from modrob_drake.builder import build  # noqa: E402
+from modrob_drake.scenario import load_scenario  # noqa: E402
+from modrob_drake.simulate import simulate  # noqa: E402
+
+
+def rollout(path: Path, duration: float, time_step: float | None = None) -> dict:
+    scenario = load_scenario(path)
+    if time_step is not None:
+        scenario.plant_config.time_step = time_step
+    result = simulate(build(scenario), duration, progress=False)
+    return {"time_step": scenario.plant_config.time_step,
+            "distance": result.score.distance, "progress": result.progress(),
+            "displacement": result.displacement(), "val": result.score.val,
+            "realtime_factor": result.realtime_factor, "wall_time": result.wall_time}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default=str(ROOT / "systems" / "snake_flat.yaml"))
+    ap.add_argument("--duration", type=float, default=30.0)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--no-study", action="store_true")
+    args = ap.parse_args()
+    path = Path(args.scenario)
+    runs = [rollout(path, args.duration) for _ in range(max(1, args.repeats))]
+    best = max(runs, key=lambda r: r["realtime_factor"])
+    out = {"scenario": path.stem, "duration": args.duration,
+           "realtime_factor": best["realtime_factor"],
+           "realtime_factor_runs": [r["realtime_factor"] for r in runs],
+           "time_step": best["time_step"], "distance": best["distance"],
+           "progress": best["progress"], "val": best["val"]}
+    if not args.no_study:
+        steps = sorted({0.0005, 0.001, 0.002, 0.004, best["time_step"]})
+        study = [rollout(path, args.duration, dt) for dt in steps]
+        ref = study[0]["distance"]
+        for row in study:
+            row["distance_rel_diff_to_0.5ms"] = abs(row["distance"] - ref) / ref
+        out["study"] = study
+    print(json.dumps(out, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -19,6 +19,8 @@ The builder reads no YAML and holds no algorithm: it wires the systems of
 from __future__ import annotations
 
 import math
+import os
+from pathlib import Path
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -59,6 +61,8 @@ class BuiltDiagram:
     scenario: sc.Scenario
     meshcat: Meshcat | None = None
     visualizer: MeshcatVisualizer | None = None
+    course_sdf: Path | None = None
+    course_sidecar: dict | None = None
     extras: dict = field(default_factory=dict)
 
 
@@ -129,15 +133,38 @@ def _add_flat_ground(plant: MultibodyPlant, mu: float) -> None:
                                  np.array([0.55, 0.55, 0.52, 1.0]))
 
 
-def formation_start_pose(formation: Formation, spec: sc.FormationSpec) -> RigidTransform:
+def terrain_cache_dir(spec: sc.TerrainSpec) -> Path:
+    """Folder of generated courses: the scenario's, $MODROB_CACHE, or ~/.cache/modrob_drake."""
+    if spec.cache_dir:
+        return Path(spec.cache_dir).expanduser()
+    root = os.environ.get("MODROB_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "modrob_drake")
+    return Path(root) / "terrain"
+
+
+def terrain_course(scenario: sc.Scenario) -> tuple[Path, dict] | None:
+    """Generate (or reuse from the cache) the scenario's course: (model.sdf, sidecar)."""
+    from .terrain import generate_cached, load_sidecar
+
+    spec = scenario.terrain
+    if not spec.preset:
+        return None
+    seed = scenario.random_seed if spec.seed < 0 else spec.seed
+    sdf = generate_cached(spec.preset, {"seed": int(seed)}, terrain_cache_dir(spec))
+    return sdf, load_sidecar(sdf)
+
+
+def formation_start_pose(formation: Formation, spec: sc.FormationSpec,
+                         ground_z: float = 0.0) -> RigidTransform:
     """Pose X_WM0 of the root module frame at t = 0.
 
-    Floating formations rest on the ground: z = size/2 + base_xyz[2] + a 1 mm
-    clearance. Fixed-base formations are welded at ``base_xyz``.
+    Floating formations rest on the ground: z = ground_z + size/2 + base_xyz[2]
+    + a 1 mm clearance, ``ground_z`` being the terrain height under the root
+    module. Fixed-base formations are welded at ``base_xyz``.
     """
     x, y, z = spec.base_xyz
     if not formation.fixed_base:
-        z += formation.module.size / 2.0 + DROP_CLEARANCE
+        z += ground_z + formation.module.size / 2.0 + DROP_CLEARANCE
     return RigidTransform(RollPitchYaw(0.0, 0.0, math.radians(spec.base_yaw_deg)), [x, y, z])
 
 
@@ -150,6 +177,28 @@ def add_formation(plant: MultibodyPlant, formation: Formation, X_WM0: RigidTrans
     else:
         plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("m0_a", instance), X_WM0)
     return instance
+
+
+def _nonconvex_patch(patch: dict) -> bool:
+    """Whether a course patch is a non-convex mesh (point contact would use its hull).
+
+    Planar patches without height variation are convex slabs (a polygon on the
+    ground, or a ramp wedge); arcs and rough patches are not.
+    """
+    if not patch.get("mesh_kind"):
+        return False  # boxes only (stairs)
+    params = patch.get("params", {})
+    planar = patch.get("surface_type") in ("horizontal", "inclined")
+    return not (planar and not params.get("height_amplitude", 0.0))
+
+
+def _start_height(sidecar: dict, formation: Formation, spec: sc.FormationSpec) -> float:
+    """Highest terrain point under the formation's start footprint (from the course route)."""
+    route = np.asarray(sidecar["route"], dtype=float)
+    x0 = spec.base_xyz[0]
+    length = formation.module.size * formation.num_modules
+    near = (route[:, 0] >= x0 - length) & (route[:, 0] <= x0 + length)
+    return float(route[near, 2].max()) if np.any(near) else 0.0
 
 
 def route_in_world(route: sc.RouteSpec, p_WScm0: np.ndarray, yaw: float) -> np.ndarray:
@@ -178,15 +227,29 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
     builder = DiagramBuilder()
     # 1. Plant and scene graph.
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
-    # 2. Ground.
-    _add_flat_ground(plant, scenario.ground.mu)
-    contact = "points"
-    # 3. Formation.
+    # 2. Ground, or a generated terrain course (its own ground included).
+    course = terrain_course(scenario)
     formation = make_formation(scenario.formation)
-    X_WM0 = formation_start_pose(formation, scenario.formation)
+    ground_z = 0.0
+    if course is None:
+        _add_flat_ground(plant, scenario.ground.mu)
+        contact = "points"
+    else:
+        sdf, sidecar = course
+        (course_instance,) = Parser(plant).AddModels(str(sdf))
+        # Non-convex meshes collide correctly only against compliant hydroelastic
+        # geometry; boxes (stairs, ground) and convex slabs work with point contact.
+        contact = "hydroelastic" if any(map(_nonconvex_patch, sidecar["patches"])) else "points"
+        ground_z = _start_height(sidecar, formation, scenario.formation)
+    # 3. Formation.
+    X_WM0 = formation_start_pose(formation, scenario.formation, ground_z)
     instance = add_formation(plant, formation, X_WM0, contact=contact)
     # 4. Finalize.
     plant.Finalize()
+    if course is not None:
+        from .terrain import assign_render_labels
+
+        assign_render_labels(plant, scene_graph, course[1], course_instance)
     # 5. Controller.
     controller = builder.AddSystem(make_controller(scenario.controller, formation.num_joints))
     controller.set_name("controller")
@@ -196,7 +259,11 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
     com.set_name("com_probe")
     builder.Connect(plant.get_state_output_port(), com.get_plant_state_input_port())
     p_WScm0 = plant.CalcCenterOfMassPositionInWorld(plant.CreateDefaultContext(), [instance])
-    route_W = route_in_world(scenario.route, p_WScm0, math.radians(scenario.formation.base_yaw_deg))
+    if course is not None and scenario.terrain.route == "course":
+        route_W = np.asarray(course[1]["route"], dtype=float)
+    else:
+        route_W = route_in_world(scenario.route, p_WScm0,
+                                 math.radians(scenario.formation.base_yaw_deg))
     s = scenario.score
     sink = builder.AddSystem(MotionMetricSink(
         route_W, scenario.route.target_speed, d_max=s.d_max, piece_duration=s.piece_duration,
@@ -223,4 +290,6 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
     return BuiltDiagram(diagram=diagram, plant=plant, scene_graph=scene_graph,
                         formation=formation, model_instance=instance, controller=controller,
                         com_probe=com, sink=sink, state_logger=logger, route_W=route_W,
-                        scenario=scenario, meshcat=meshcat, visualizer=visualizer)
+                        scenario=scenario, meshcat=meshcat, visualizer=visualizer,
+                        course_sdf=None if course is None else course[0],
+                        course_sidecar=None if course is None else course[1])

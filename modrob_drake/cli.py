@@ -8,8 +8,14 @@ simulation), and no partial output files.
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
 import sys
 from pathlib import Path
+
+#: Modules adding subcommands with ``register(subparsers)``.
+_EXTENSIONS = ("modrob_drake.perception.cli", "modrob_drake.kinematics.cli",
+               "modrob_drake.optimize.cli", "modrob_drake.study.cli")
 
 EXIT_BAD_INPUT = 2
 EXIT_FAILED = 1
@@ -123,6 +129,33 @@ def _cmd_models(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------- terrain
+def _cmd_terrain(args: argparse.Namespace) -> int:
+    from .terrain import PRESETS, preset, preview_png
+    from .terrain.spec import load_course_spec
+
+    if args.list:
+        for name in PRESETS:
+            print(name)
+        return 0
+    if not args.source or not args.out:
+        raise CliError("modrob terrain needs PRESET|FILE and --out DIR (or --list)")
+    try:
+        if args.source in PRESETS:
+            course = preset(args.source, seed=args.seed)
+        else:
+            course = load_course_spec(args.source)
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    sdf = course.write(args.out)
+    print(f"wrote {sdf} ({len(course.patches)} patches; sidecar {sdf.with_name('course.json')})")
+    if args.preview:
+        png = Path(args.out) / "preview.png"
+        preview_png(course, png)
+        print(f"wrote {png}")
+    return 0
+
+
 def make_parser() -> argparse.ArgumentParser:
     """The argument parser of ``modrob``."""
     parser = argparse.ArgumentParser(
@@ -145,6 +178,23 @@ def make_parser() -> argparse.ArgumentParser:
     models.add_argument("--check", action="store_true",
                         help="only check that the files equal the generator's output")
     models.set_defaults(func=_cmd_models)
+
+    terrain = sub.add_parser("terrain", help="generate a terrain course (SDFormat + meshes)")
+    terrain.add_argument("source", nargs="?", help="a preset name or a course spec YAML file")
+    terrain.add_argument("--out", help="output folder")
+    terrain.add_argument("--seed", type=int, default=0, help="seed of the height variation")
+    terrain.add_argument("--preview", action="store_true", help="also write preview.png")
+    terrain.add_argument("--list", action="store_true", help="list the presets")
+    terrain.set_defaults(func=_cmd_terrain)
+
+    for module in _EXTENSIONS:
+        try:
+            present = importlib.util.find_spec(module) is not None
+        except ModuleNotFoundError:  # its parent package is absent
+            present = False
+        if not present:
+            continue  # an area not present in this checkout
+        importlib.import_module(module).register(sub)
     return parser
 
 

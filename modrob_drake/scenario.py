@@ -136,6 +136,27 @@ class FlatGround:
 
 
 @dataclass
+class TerrainSpec:
+    """Generated terrain (report §4): a named course preset, written to a cache.
+
+    When ``preset`` is set the course (its own ground included) replaces the
+    flat ground, the formation's collision geometry becomes compliant
+    hydroelastic wherever the course has meshes (non-convex terrain collides
+    correctly only as rigid-vs-compliant hydroelastic), and the route defaults
+    to the course's own (along +x through the patches, at surface height).
+    """
+
+    # Course preset (`modrob terrain --list`); "" = flat ground (see `ground`).
+    preset: str = ""
+    # Seed of the course's random height variation; -1 = the scenario's random_seed.
+    seed: int = -1
+    # "course": score along the course's route; "scenario": use `route.points`.
+    route: str = "course"
+    # Cache folder of generated courses; "" = $MODROB_CACHE or ~/.cache/modrob_drake.
+    cache_dir: str = ""
+
+
+@dataclass
 class RouteSpec:
     """The reference route of the report's score (SPEC §5)."""
 
@@ -191,8 +212,10 @@ class Scenario:
     formation: FormationSpec = field(default_factory=FormationSpec)
     # Gait controller: !IjspeertCpg, !MatsuokaCpg or !GaitTable.
     controller: ControllerSpec = field(default_factory=IjspeertCpg)
-    # Ground the formation moves on.
+    # Ground the formation moves on (when no terrain preset is given).
     ground: FlatGround = field(default_factory=FlatGround)
+    # Generated terrain course (replaces the flat ground when set).
+    terrain: TerrainSpec = field(default_factory=TerrainSpec)
     # Drake plant configuration (time step, SAP, contact model).
     plant_config: MultibodyPlantConfig = field(default_factory=_default_plant_config)
     # Simulated duration [s].
@@ -309,6 +332,16 @@ def _validate(s: Scenario) -> None:
         _fail("controller", c, "must be !IjspeertCpg, !MatsuokaCpg or !GaitTable")
 
     _non_negative("ground.mu", s.ground.mu)
+    t = s.terrain
+    if t.preset:
+        from .terrain import PRESETS
+
+        if t.preset not in PRESETS:
+            _fail("terrain.preset", t.preset, f"must be one of {list(PRESETS)}")
+    if isinstance(t.seed, bool) or not isinstance(t.seed, int) or t.seed < -1:
+        _fail("terrain.seed", t.seed, "must be an integer >= -1")
+    if t.route not in ("course", "scenario"):
+        _fail("terrain.route", t.route, "must be 'course' or 'scenario'")
     pc = s.plant_config
     _positive("plant_config.time_step", pc.time_step)
     if pc.discrete_contact_approximation not in ("sap", "similar", "lagged"):

@@ -101,7 +101,7 @@ def test_unclipped_mesh_covers_exactly_the_polygon(tilt_deg, azimuth, z1, headin
 
 
 @settings(**SETTINGS)
-@given(z1=st.floats(-0.04, 0.3), amp=st.floats(0.001, 0.08), seed=st.integers(0, 2**31))
+@given(z1=st.floats(0.0, 0.3), amp=st.floats(0.001, 0.08), seed=st.integers(0, 2**31))
 def test_height_variation_peak_equals_amplitude_and_grows(z1, amp, seed):
     normal = (0.1, -0.05, 1.0)
     args = (normal, (0, 0, z1), (1, 0, z1), [(1, 0.8), (0, 0.8)])
@@ -134,6 +134,10 @@ def test_no_sectors_without_amplitude_and_seed_determinism():
     assert a.sectors == b.sectors
     assert a.sectors != c.sectors
     assert not np.array_equal(a.points, c.points)
+    arcs = [arc_patch(0.1, 0.4, 1.0, 0.08, height_amplitude=0.02, seed=s) for s in (5, 5, 6)]
+    assert np.array_equal(arcs[0].mesh.vertices, arcs[1].mesh.vertices)
+    assert np.array_equal(arcs[0].mesh.faces, arcs[1].mesh.faces)
+    assert arcs[0].sectors == arcs[1].sectors != arcs[2].sectors
 
 
 def test_V_is_validated_and_cancels_in_the_normalised_peak():
@@ -211,6 +215,10 @@ heights = st.one_of(st.floats(0.01, 0.03), st.floats(0.05, 0.2))
 @given(d=st.sampled_from([1, -1]), w=st.floats(0.2, 2.0), n=st.integers(1, 6), h=heights,
        D=st.floats(0.1, 0.5), landing=st.one_of(st.just(0.0), st.floats(0.05, 1.0)))
 def test_stairs_treads(d, w, n, h, D, landing):
+    if d == 1 and n == 1 and landing == 0:
+        with pytest.raises(ValueError, match="no solid"):
+            stairs(d, w, n, h, D, landing_depth=landing)
+        return
     patch = stairs(d, w, n, h, D, landing_depth=landing)
     z0 = 0.0 if d == 1 else n * h
     assert patch.points[:, 2].min() >= -1e-9

@@ -168,9 +168,12 @@ class Course:
     last patch plus ``run_out``); ``route_step`` its spacing. ``label_base``:
     render label of the ground; patch i gets ``label_base + 1 + i`` (well above
     the body indices MultibodyPlant uses as labels for robot geometries).
+    ``placements``: the offset applied to each patch by :meth:`along_x`
+    (recorded in the sidecar; zeros for patches given in place).
     """
 
     patches: list[TerrainPatch]
+    _: dataclasses.KW_ONLY
     ground: bool = True
     mu: float = 0.8
     margin: float = 1.0
@@ -360,7 +363,7 @@ class Course:
             if p.mesh is not None:
                 vis_rel = f"meshes/{link}.obj"
                 with atomic_path(root / vis_rel) as tmp:
-                    p.mesh.export(tmp, file_type="obj", include_normals=False,
+                    p.mesh.export(tmp, file_type="obj", include_normals=True,
                                   include_texture=False)
                 entry["mesh"] = vis_rel
                 body.append(f'<visual name="{link}_visual"><geometry><mesh><uri>{vis_rel}'
@@ -378,7 +381,7 @@ class Course:
                     col_rel = vis_rel if col_mesh is p.mesh else f"meshes/{link}_collision.obj"
                     if col_mesh is not p.mesh:
                         with atomic_path(root / col_rel) as tmp:
-                            col_mesh.export(tmp, file_type="obj", include_normals=False,
+                            col_mesh.export(tmp, file_type="obj", include_normals=True,
                                             include_texture=False)
                     entry["collision_mesh"] = col_rel
                     body.append(f'<collision name="{link}_collision"><geometry><mesh><uri>'
@@ -407,6 +410,7 @@ class Course:
         directory = Path(directory)
         directory.parent.mkdir(parents=True, exist_ok=True)
         tmp = Path(tempfile.mkdtemp(prefix=f".{directory.name}.", dir=directory.parent))
+        os.chmod(tmp, 0o755)          # mkdtemp makes 0700; the course is for everyone
         try:
             self._write_tree(tmp)
             try:
@@ -415,7 +419,12 @@ class Course:
                 trash = Path(tempfile.mkdtemp(prefix=f".{directory.name}.old.",
                                               dir=directory.parent))
                 os.replace(directory, trash / "old")
-                os.replace(tmp, directory)
+                try:
+                    os.replace(tmp, directory)
+                except BaseException:
+                    os.replace(trash / "old", directory)    # put the old course back
+                    shutil.rmtree(trash, ignore_errors=True)
+                    raise
                 shutil.rmtree(trash, ignore_errors=True)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -491,6 +500,10 @@ def generate_cached(spec_or_preset_name: str | Callable[..., Course],
         if spec_or_preset_name not in PRESETS:
             raise ValueError(f"spec_or_preset_name = {spec_or_preset_name!r}: must be one "
                              f"of {PRESETS} or a callable")
+        unknown = set(params) - {"seed"}
+        if unknown:
+            raise ValueError(f"params_dict: unknown keys {sorted(unknown)} for a preset "
+                             "(allowed: 'seed')")
         spec_name = f"preset:{spec_or_preset_name}"
         build = lambda: preset(spec_or_preset_name, **params)  # noqa: E731
     elif callable(spec_or_preset_name):
@@ -511,6 +524,7 @@ def generate_cached(spec_or_preset_name: str | Callable[..., Course],
         raise ValueError(f"{spec_name} returned {type(course).__name__}, not a Course")
     cache_dir.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{key}.", dir=cache_dir))
+    os.chmod(tmp, 0o755)
     try:
         course._write_tree(tmp)
         atomic_write_json(tmp / "cache_key.json", {"format": FORMAT, "spec": spec_name,

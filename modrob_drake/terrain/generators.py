@@ -141,8 +141,10 @@ def planar_patch(normal: Sequence[float], p1: Sequence[float], p2: Sequence[floa
     D = −A·P1x − B·P1y − C·P1z (step 2). Surface frame (step 3): origin
     ``p1``, x along P1→P2 projected into the plane, z the unit normal,
     y = z × x. ``outline`` are the further edge points P3..PN as (x, y) in that
-    frame relative to P1; the polygon is P1 = (0, 0), P2 = (|P1P2|, 0), P3..PN
-    (a clockwise polygon is reversed, which keeps the same region). Eq. (13)
+    frame relative to P1; the polygon is P1 = (0, 0), P2 = (|P1P2|, 0) with
+    |P1P2| measured after projecting P2 into the plane (P2 off the plane is
+    projected, not rejected), P3..PN (a clockwise polygon is reversed, which
+    keeps the same region). Eq. (13)
     maps them to the base frame; the polygon is clipped to z >= 0 (steps 6-7),
     sampled on a grid of spacing ``resolution`` plus its boundary (step 8) and
     given height variation (step 9, eq. 14: see
@@ -152,8 +154,9 @@ def planar_patch(normal: Sequence[float], p1: Sequence[float], p2: Sequence[floa
     reaches z = 0 along the normal (so a plane on the ground gets bumps, and
     pits flatten onto the ground); the peak still equals the amplitude.
 
-    Mesh: a closed slab down to z = 0, or the top surface only when the plane
-    lies on the ground (z = 0 everywhere; the course's ground box is below).
+    Mesh: a closed slab down to z = 0, or top surface and walls without a
+    bottom when the plane lies on the ground (z = 0 everywhere; the course's
+    ground box is below).
     Ground truth: slope from the tilt, height from ``height_amplitude``
     (SPEC §2). ``group`` (U, V), if given, must be in Table 4 and match.
     """
@@ -250,7 +253,7 @@ def planar_patch(normal: Sequence[float], p1: Sequence[float], p2: Sequence[floa
     base = to_base(uv_mesh, np.zeros(len(uv_mesh)))
     base[:, 2] = np.maximum(base[:, 2], 0.0)
     top = points if H > 0 else base.copy()
-    faces = orient_faces(top, faces, n_hat)
+    faces = orient_faces(base, faces, n_hat)   # on the plane: folds cannot flip faces
     on_ground = float(base[:, 2].max()) <= 1e-9
     mesh = slab_mesh(top, faces, closed=not on_ground)
     params = {"algorithm": 1, "normal": n_raw.tolist(), "p1": P1.tolist(),
@@ -401,7 +404,7 @@ def arc_patch(a: float, b: float, length: float, cut: float, *,
     m_faces = m_faces[np.all(m_keep[m_faces], axis=1)]
     if len(m_faces) == 0:
         raise ValueError("the arc lies entirely below the ground z = 0 after the pose")
-    m_faces = orient_faces(m_top, m_faces, m_nrm[m_faces].mean(axis=1))
+    m_faces = orient_faces(m_world, m_faces, m_nrm[m_faces].mean(axis=1))  # before offsets
     base = m_world.copy()
     base[:, 2] = np.maximum(base[:, 2], 0.0)
     on_ground = float(base[m_keep][:, 2].max()) <= 1e-9
@@ -480,6 +483,10 @@ def stairs(direction: int, width: float, steps: int, step_height: float,
             boxes.append((n * D, n * D + landing, n * h))
         else:
             boxes.append((-landing, 0.0, n * h))
+
+    if not boxes:
+        raise ValueError("landing_depth = 0 with steps = 1 going up leaves no solid above "
+                         "the ground; use steps >= 2 or landing_depth > 0")
 
     def rect(x0, x1, y0, y1, z0_, z1_, axis):  # sample a rectangle in XOY or XOZ
         nx = max(2, int(np.ceil((x1 - x0) / res)) + 1)

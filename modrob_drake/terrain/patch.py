@@ -87,8 +87,8 @@ class TerrainPatch:
         zeros without height variation.
     mesh: collision/visual mesh (``None`` for stairs, which are solids).
     mesh_kind: "slab" (closed volume: top surface, walls, flat bottom at z = 0),
-        "surface" (top surface only, for patches that lie on the ground, whose
-        box closes them from below) or ``None``.
+        "surface" (top surface and walls, no bottom: patches that lie on the
+        ground, whose box closes them from below) or ``None``.
     solids: boxes as (size (3,), pose X_WB (4, 4)) — stairs.
     params: the generator inputs, JSON-able.
     sectors: the step-9 sectors drawn (centre, size, ξ), JSON-able.
@@ -264,33 +264,36 @@ def boundary_edges(faces: np.ndarray) -> np.ndarray:
 def slab_mesh(top: np.ndarray, faces: np.ndarray, *, closed: bool = True) -> trimesh.Trimesh:
     """Mesh of a terrain patch from its upward-oriented top triangulation.
 
-    ``closed=True`` gives a closed slab (for rigid hydroelastic contact Drake
-    uses the surface triangles; a closed volume also keeps point-contact
-    fallbacks and mesh tools sane): the top surface, vertical walls along every
-    boundary edge and a flat bottom at z = 0 — the top connectivity reversed on
-    the top vertices projected to z = 0. Coincident vertices are merged and
-    zero-area faces dropped, so where the top touches the ground (an arc's
-    feet, a ramp's foot) walls vanish and the mesh stays closed. Under strong
+    Always: the top surface plus vertical walls from every boundary edge down to
+    z = 0 (outward normals), so a raised edge is a wall, not a free edge a
+    robot could get under. ``closed=True`` adds a flat bottom at z = 0 (the top
+    connectivity reversed on the top vertices projected to z = 0), giving a
+    closed slab: Drake's rigid hydroelastic contact uses the surface triangles,
+    and a closed volume keeps mesh tools and any fallback sane. Coincident
+    vertices are merged and zero-area faces dropped, so where the top touches
+    the ground (an arc's feet, a ramp's foot) walls vanish and the slab stays
+    closed (two raised regions may touch along a ground edge). Under strong
     height variation the bottom may fold; it faces down onto the ground and
-    never takes part in contact. Top faces lying on the ground (clamped pits)
-    are dropped with their bottom twins (the ground box is there). ``closed=False`` gives the top surface only.
+    never takes part in contact. Top faces lying on the ground (flattened pits)
+    are dropped with their bottom twins. ``closed=False`` (patches lying on
+    the ground, whose box closes them from below) omits the bottom.
     """
     top = np.asarray(top, dtype=float)
     faces = np.asarray(faces, dtype=np.int64)
+    n = top.shape[0]
+    bottom = top.copy()
+    bottom[:, 2] = 0.0
+    edges = boundary_edges(faces)
+    i, j = edges[:, 0], edges[:, 1]
+    walls = np.vstack([np.column_stack([i, i + n, j + n]),
+                       np.column_stack([i, j + n, j])])
+    vertices = np.vstack([top, bottom])
     if closed:
-        n = top.shape[0]
-        bottom = top.copy()
-        bottom[:, 2] = 0.0
-        edges = boundary_edges(faces)
-        i, j = edges[:, 0], edges[:, 1]
-        walls = np.vstack([np.column_stack([i, i + n, j + n]),
-                           np.column_stack([i, j + n, j])])
-        vertices = np.vstack([top, bottom])
         # Top faces lying on the ground coincide with their bottom twin: drop both.
         raised = faces[np.any(top[faces][:, :, 2] > 1e-12, axis=1)]
         all_faces = np.vstack([raised, raised[:, ::-1] + n, walls])
     else:
-        vertices, all_faces = top, faces
+        all_faces = np.vstack([faces, walls])
     mesh = trimesh.Trimesh(vertices=vertices, faces=all_faces, process=True)
     mesh.update_faces(mesh.nondegenerate_faces(height=1e-9))
     mesh.remove_unreferenced_vertices()

@@ -1,0 +1,71 @@
+"""Courses from a declarative spec (YAML/JSON): a preset, or patches placed along x.
+
+    preset: mixed          # a named preset (see PRESETS) ...
+    seed: 3
+    # ... or a list of patches, each the keyword arguments of its generator:
+    patches:
+      - {kind: planar, normal: [0, 0, 1], p1: [0, 0.5, 0], p2: [0, -0.5, 0],
+         outline: [[1.0, 2.0], [0.0, 2.0]], height_amplitude: 0.02}
+      - {kind: arc, a: 0.1, b: 0.4, length: 1.0, cut: 0.08}
+      - {kind: stairs, direction: 1, width: 1.0, steps: 4, step_height: 0.02, step_depth: 0.2}
+    start: 1.0             # where the first patch begins along x [m]
+    gap: 0.3               # gap between patches [m]
+    mu: 0.8
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from .course import Course
+from .generators import arc_patch, planar_patch, stairs
+from .presets import PRESETS, preset
+
+GENERATORS = {"planar": planar_patch, "arc": arc_patch, "stairs": stairs}
+
+
+def course_from_spec(spec: dict[str, Any]) -> Course:
+    """Build a :class:`Course` from a spec mapping (see the module docstring)."""
+    if not isinstance(spec, dict):
+        raise ValueError(f"course spec must be a mapping; got {type(spec).__name__}")
+    unknown = set(spec) - {"preset", "seed", "patches", "start", "gap", "mu"}
+    if unknown:
+        raise ValueError(f"course spec: unknown keys {sorted(unknown)}")
+    if "preset" in spec:
+        if "patches" in spec:
+            raise ValueError("course spec: give either 'preset' or 'patches', not both")
+        if spec["preset"] not in PRESETS:
+            raise ValueError(f"course spec 'preset': {spec['preset']!r} is not one of {PRESETS}")
+        return preset(spec["preset"], seed=int(spec.get("seed", 0)))
+    patches = spec.get("patches")
+    if not isinstance(patches, list) or not patches:
+        raise ValueError("course spec 'patches': must be a non-empty list")
+    built = []
+    for i, p in enumerate(patches):
+        if not isinstance(p, dict) or p.get("kind") not in GENERATORS:
+            raise ValueError(f"course spec 'patches[{i}].kind': must be one of "
+                             f"{sorted(GENERATORS)}; got {p.get('kind') if isinstance(p, dict) else p!r}")
+        kwargs = {k: v for k, v in p.items() if k != "kind"}
+        if "seed" in spec and "seed" not in kwargs and p["kind"] != "stairs":
+            kwargs["seed"] = int(spec["seed"]) + i
+        try:
+            built.append(GENERATORS[p["kind"]](**kwargs))
+        except TypeError as e:
+            raise ValueError(f"course spec 'patches[{i}]': {e}") from None
+    return Course.along_x(built, start=float(spec.get("start", 1.0)),
+                          gap=float(spec.get("gap", 0.0)), mu=float(spec.get("mu", 0.8)))
+
+
+def load_course_spec(path: str | Path) -> Course:
+    """Read a YAML (or JSON) course spec file and build its course."""
+    import yaml
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"course spec file not found: {path}")
+    try:
+        spec = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as e:
+        raise ValueError(f"{path}: not valid YAML: {e}") from None
+    return course_from_spec(spec)

@@ -4,7 +4,8 @@
 
 Prints one JSON object: ``realtime_factor`` (best of ``--repeats`` runs at the
 scenario's default time step, no recording, single process), ``time_step``,
-``distance`` (CoM path length), ``progress`` (along the route), and ``study``:
+``cpu_realtime_factor`` (simulated time over this process's CPU time — the
+figure to trust when other jobs share the cores), ``distance`` (CoM path length), ``progress`` (along the route), and ``study``:
 distance / progress / Val / realtime factor at dt = 0.5, 1, 2, 4 ms and the
 default, with each distance's relative difference to the dt = 0.5 ms run.
 Issue target: >= 21x realtime at the default step, with that step's distance
@@ -34,7 +35,8 @@ def rollout(path: Path, duration: float, time_step: float | None = None) -> dict
     return {"time_step": scenario.plant_config.time_step,
             "distance": result.score.distance, "progress": result.progress(),
             "displacement": result.displacement(), "val": result.score.val,
-            "realtime_factor": result.realtime_factor, "wall_time": result.wall_time}
+            "realtime_factor": result.realtime_factor, "wall_time": result.wall_time,
+            "cpu_realtime_factor": duration / result.cpu_time}
 
 
 def main() -> None:
@@ -50,6 +52,7 @@ def main() -> None:
     out = {"scenario": path.stem, "duration": args.duration,
            "realtime_factor": best["realtime_factor"],
            "realtime_factor_runs": [r["realtime_factor"] for r in runs],
+           "cpu_realtime_factor": max(r["cpu_realtime_factor"] for r in runs),
            "time_step": best["time_step"], "distance": best["distance"],
            "progress": best["progress"], "val": best["val"]}
     if not args.no_study:

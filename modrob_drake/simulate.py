@@ -38,6 +38,7 @@ class RunResult:
     sim_time: float
     wall_time: float
     realtime_factor: float
+    cpu_time: float
     com_t: np.ndarray
     com_p: np.ndarray
     com_v: np.ndarray
@@ -71,6 +72,7 @@ class RunResult:
             "progress": self.progress(), "displacement": self.displacement(),
             "sim_time": self.sim_time, "wall_time": self.wall_time,
             "realtime_factor": self.realtime_factor,
+            "cpu_time": self.cpu_time,
         }
 
 
@@ -126,11 +128,13 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
                disable=not progress or None, leave=False,
                bar_format="{desc}: {n:.2f}/{total:.2f} s sim |{bar}| {elapsed} [{rate_fmt}]")
     wall = 0.0
+    cpu = 0.0
     t = 0.0
     try:
         while t < duration - 1e-12:
             t_next = min(duration, t + chunk)
             start = time.perf_counter()
+            start_cpu = time.process_time()
             try:
                 sim.AdvanceTo(t_next)
             except RuntimeError as e:
@@ -141,6 +145,7 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
                     f"simulation failed between t = {t:.3f} s and t = {t_next:.3f} s"
                     f"{what}: {e}") from None
             wall += time.perf_counter() - start
+            cpu += time.process_time() - start_cpu
             x = built.plant.GetPositionsAndVelocities(plant_context)
             if not np.all(np.isfinite(x)):
                 raise SimulationDiverged(
@@ -158,7 +163,7 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     com_t, com_p, com_v = built.sink.log()
     log = built.state_logger.FindLog(context)
     score = built.sink.score()
-    return RunResult(score=score, sim_time=duration, wall_time=wall,
+    return RunResult(score=score, sim_time=duration, wall_time=wall, cpu_time=cpu,
                      realtime_factor=duration / wall if wall > 0 else float("inf"),
                      com_t=np.asarray(com_t), com_p=np.asarray(com_p), com_v=np.asarray(com_v),
                      state_t=log.sample_times().copy(), state=log.data().T.copy(),

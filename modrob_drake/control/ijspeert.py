@@ -42,8 +42,10 @@ __all__ = [
 ]
 
 #: Largest RK4 substep [s] used by the ``step`` methods of the CPG cores.
-# RK4 substep bound. 10 ms: for the default gains (a_r = a_x = 20 1/s) the
-# output after 5 s matches 2 ms substeps to 1e-8 rad, at a fifth of the cost.
+# RK4 substep bound. 10 ms (two RK4 steps per 50 Hz control update): for the
+# default gains (a_r = a_x = 20 1/s) the output after 5 s matches 2 ms substeps
+# to 1e-8 rad, at a fifth of the cost; `tests/test_cpg.py` checks the accuracy
+# against a DOP853 solution.
 MAX_SUBSTEP = 0.01
 
 

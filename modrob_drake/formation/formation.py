@@ -348,7 +348,7 @@ class Formation:
                                               sz * (hz / 2 - r), 1.0])
                             corners.append((X_BH @ local)[:3])
             if contact in ("points", "both"):
-                for k, p in enumerate(_merge_close(corners, 2.5 * r)):
+                for k, p in enumerate(_outer_corners(corners, 2.5 * r)):
                     lines.append(
                         f'      <collision name="{body}_sphere{k}"><pose>{_fmt(*p, 0, 0, 0)}</pose>'
                         f"<geometry><sphere><radius>{_fmt(r)}</radius></sphere></geometry>"
@@ -442,8 +442,14 @@ def _combine_inertia(poses: Iterable[np.ndarray], mass: float, I_c: np.ndarray):
     return total, com, inertia
 
 
-def _merge_close(points: list[np.ndarray], tol: float) -> list[np.ndarray]:
-    """Merge points closer than ``tol`` into their mean (contact spheres of touching halves)."""
+def _outer_corners(points: list[np.ndarray], tol: float) -> list[np.ndarray]:
+    """Corner points of a body's halves, less those where two halves touch.
+
+    Where the halves of a merged body meet face to face, their corner spheres
+    sit in pairs (``tol`` apart) inside the body's support polygon: they carry
+    no load the outer corners do not, but each would be one more contact for
+    the solver, so they are dropped.
+    """
     groups: list[list[np.ndarray]] = []
     for p in points:
         for g in groups:
@@ -452,7 +458,7 @@ def _merge_close(points: list[np.ndarray], tol: float) -> list[np.ndarray]:
                 break
         else:
             groups.append([p])
-    return [np.mean(g, axis=0) for g in groups]
+    return [g[0] for g in groups if len(g) == 1]
 
 
 # ---------------------------------------------------------------------- presets

@@ -59,6 +59,8 @@ class _CpgSystemBase(LeafSystem):
 
     def __init__(self, params, *, update_period: float = 0.02, initial_state=None) -> None:
         super().__init__()
+        self._cached_key: bytes | None = None
+        self._cached_params = None
         if not isinstance(params, self._params_type):
             raise ValueError(
                 f"params must be {self._params_type.__name__}, got {type(params).__name__}")
@@ -191,7 +193,13 @@ class _CpgSystemBase(LeafSystem):
             vec = self._params_port.Eval(context)
         else:
             vec = context.get_numeric_parameter(self._param_index).get_value()
-        p = self._params_from_vector(vec)
+        # Building (and validating) the parameter object costs more than one
+        # oscillator step: reuse it while the vector is unchanged.
+        key = np.asarray(vec, dtype=float).tobytes()
+        if key != self._cached_key:
+            self._cached_params = self._params_from_vector(vec)
+            self._cached_key = key
+        p = self._cached_params
         x = context.get_discrete_state(self._osc_group).get_value()
         theta, dtheta = self._core.output(x, p)
         discrete_state.get_mutable_vector(self._desired_group).SetFromVector(

@@ -1,0 +1,213 @@
+"""The report's aim as data: which formation and gait for which surface group (SPEC §6).
+
+A :class:`GaitPolicy` maps a surface group (U, V) of the report's
+classification (U: 1 constant slope, 2 variable; V: 1 flat, 2 small, 3
+significant height differences — SPEC §2 stage 3, report Table 4) to the
+formations the study found able to cross it, each with its optimised gait
+parameters and its score Val (eq. 21, smaller is better). ``modrob study``
+writes it as ``policy.yaml``; the :class:`~modrob_drake.systems.supervisor.GaitSupervisor`
+reads it online.
+
+File layout (plain YAML)::
+
+    version: 1
+    entries:
+      - group: [1, 1]
+        terrain: flat                 # the terrain class the entry was found on
+        formation: caterpillar-6
+        controller: IjspeertCpg       # which parameter vector layout
+        parameters: [1.0, 0.5, ...]   # the controller's `parameters` port vector
+        val: 25.4                     # mean Val on unseen instances
+        success: 1.0                  # share of unseen instances crossed
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+from ._io import atomic_write_text
+
+#: Surface groups of the report's classification (Table 4 columns).
+GROUPS: tuple[tuple[int, int], ...] = tuple((u, v) for u in (1, 2) for v in (1, 2, 3))
+CONTROLLERS = ("IjspeertCpg", "MatsuokaCpg")
+
+
+@dataclass(frozen=True)
+class PolicyEntry:
+    """One (group, formation) cell of the study: the gait to use and how well it did."""
+
+    group: tuple[int, int]
+    formation: str
+    controller: str
+    parameters: tuple[float, ...]
+    val: float
+    terrain: str = ""
+    success: float = 1.0
+
+    def __post_init__(self) -> None:
+        from .formation import from_name
+
+        g = tuple(int(v) for v in self.group)
+        if g not in GROUPS:
+            raise ValueError(f"policy entry group {list(self.group)!r}: must be one of "
+                             f"{[list(x) for x in GROUPS]} (U in 1..2, V in 1..3)")
+        object.__setattr__(self, "group", g)
+        try:
+            formation = from_name(self.formation)
+        except ValueError as e:
+            raise ValueError(f"policy entry formation {self.formation!r}: {e}") from None
+        if self.controller not in CONTROLLERS:
+            raise ValueError(f"policy entry controller {self.controller!r}: must be one of "
+                             f"{list(CONTROLLERS)}")
+        p = tuple(float(v) for v in self.parameters)
+        n = formation.num_joints
+        expected = 2 * n + 2 if self.controller == "IjspeertCpg" else 2 * n + 3
+        if len(p) != expected or not all(math.isfinite(v) for v in p):
+            raise ValueError(f"policy entry parameters for {self.formation} "
+                             f"({self.controller}): need {expected} finite numbers; got {len(p)}")
+        object.__setattr__(self, "parameters", p)
+        if not math.isfinite(float(self.val)):
+            raise ValueError(f"policy entry val {self.val!r}: must be finite")
+        if not 0.0 <= float(self.success) <= 1.0:
+            raise ValueError(f"policy entry success {self.success!r}: must be in [0, 1]")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"group": list(self.group), "terrain": self.terrain, "formation": self.formation,
+                "controller": self.controller, "parameters": list(self.parameters),
+                "val": float(self.val), "success": float(self.success)}
+
+
+@dataclass(frozen=True)
+class GaitPolicy:
+    """Surface group → formations with their gaits (SPEC §6)."""
+
+    entries: tuple[PolicyEntry, ...] = field(default_factory=tuple)
+
+    def groups(self) -> list[tuple[int, int]]:
+        """The groups the policy has an entry for."""
+        return sorted({e.group for e in self.entries})
+
+    def best(self, group: Iterable[int], formation: str | None = None,
+             min_success: float = 0.8) -> PolicyEntry | None:
+        """The entry with the lowest Val for ``group`` (optionally for one formation).
+
+        Entries that crossed fewer than ``min_success`` of the unseen instances
+        are skipped unless none is left.
+        """
+        g = tuple(int(v) for v in group)
+        cands = [e for e in self.entries if e.group == g
+                 and (formation is None or e.formation == formation)]
+        good = [e for e in cands if e.success >= min_success] or cands
+        return min(good, key=lambda e: e.val) if good else None
+
+    def recommend_formation(self, group: Iterable[int]) -> str | None:
+        """The formation the policy recommends for ``group`` (the report's aim)."""
+        e = self.best(group)
+        return None if e is None else e.formation
+
+    def to_yaml(self) -> str:
+        import yaml
+
+        return yaml.safe_dump({"version": 1, "entries": [e.to_dict() for e in self.entries]},
+                              sort_keys=False)
+
+    def write(self, path: str | Path) -> Path:
+        """Write the policy file whole."""
+        return atomic_write_text(path, self.to_yaml())
+
+    @classmethod
+    def from_dict(cls, data: Any, where: str = "policy") -> "GaitPolicy":
+        if not isinstance(data, dict) or data.get("version") != 1 \
+                or not isinstance(data.get("entries"), list):
+            raise ValueError(f"{where}: expected a mapping with version: 1 and a list 'entries'")
+        entries = []
+        for i, item in enumerate(data["entries"]):
+            if not isinstance(item, dict):
+                raise ValueError(f"{where}: entries[{i}] must be a mapping")
+            unknown = set(item) - {"group", "terrain", "formation", "controller", "parameters",
+                                   "val", "success"}
+            if unknown:
+                raise ValueError(f"{where}: entries[{i}] has unknown keys {sorted(unknown)}")
+            try:
+                entries.append(PolicyEntry(
+                    group=tuple(item["group"]), formation=item["formation"],
+                    controller=item.get("controller", "IjspeertCpg"),
+                    parameters=tuple(item["parameters"]), val=item["val"],
+                    terrain=item.get("terrain", ""), success=item.get("success", 1.0)))
+            except KeyError as e:
+                raise ValueError(f"{where}: entries[{i}] lacks {e.args[0]!r}") from None
+            except ValueError as e:
+                raise ValueError(f"{where}: entries[{i}]: {e}") from None
+        return cls(tuple(entries))
+
+    @classmethod
+    def load(cls, path: str | Path) -> "GaitPolicy":
+        """Read and validate a policy file (unknown formation or group: ``ValueError``)."""
+        import yaml
+
+        path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"policy file not found: {path}")
+        try:
+            data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        except yaml.YAMLError as e:
+            raise ValueError(f"{path}: not valid YAML: {e}") from None
+        return cls.from_dict(data, str(path))
+
+
+def hysteresis_step(active: Any, candidate: Any, since: float, t: float, observed: Any,
+                    hold_time: float) -> tuple[Any, Any, float]:
+    """One step of the supervisor's hysteresis: ``(active, candidate, since)`` after ``observed`` at ``t``.
+
+    A candidate replaces ``active`` once it has been observed without
+    interruption for ``hold_time`` seconds; an invalid observation (None)
+    neither confirms nor resets the candidate; observing ``active`` again
+    cancels a pending candidate.
+    """
+    if observed is None:
+        return active, candidate, since
+    if observed == active:
+        return active, observed, t
+    if observed != candidate:
+        candidate, since = observed, t
+    if t - since >= hold_time - 1e-12:
+        active = observed
+    return active, candidate, since
+
+
+class HysteresisSwitch:
+    """Switch to a new discrete value only after it has persisted for ``hold_time``.
+
+    The supervisor's guard against chattering gaits (SPEC §6): a candidate
+    group replaces the active one once it has been observed without
+    interruption for ``hold_time`` seconds; an invalid observation (None)
+    neither confirms nor resets the candidate.
+    """
+
+    def __init__(self, initial: Any, hold_time: float):
+        if not (math.isfinite(hold_time) and hold_time >= 0):
+            raise ValueError(f"hold_time must be a non-negative number of seconds; got {hold_time!r}")
+        self.hold_time = float(hold_time)
+        self.active = initial
+        self.candidate = initial
+        self.since = -math.inf
+
+    def update(self, t: float, observed: Any) -> Any:
+        """Feed the observation at time ``t``; return the active value."""
+        self.active, self.candidate, self.since = hysteresis_step(
+            self.active, self.candidate, self.since, t, observed, self.hold_time)
+        return self.active
+
+
+def group_from_vector(estimate: np.ndarray) -> tuple[int, int] | None:
+    """The (U, V) group of a classifier vector ``(slope_deg, U, V, A, B, C, D)``; None if invalid."""
+    est = np.asarray(estimate, dtype=float)
+    if est.size < 3 or not np.all(np.isfinite(est[1:3])):
+        return None
+    g = (int(round(est[1])), int(round(est[2])))
+    return g if g in GROUPS else None

@@ -1,0 +1,103 @@
+"""GaitSupervisor: the surface class seen ahead → the CPG's gait parameters (SPEC §6)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from ..policy import GROUPS, GaitPolicy, group_from_vector, hysteresis_step
+
+
+class GaitSupervisor(LeafSystem):
+    """Chooses the gait from the policy for the surface group the camera reports.
+
+    SPEC §6: "the robot's camera classifies the surface ahead and a supervisor
+    selects the gait (and, as a recommendation, the formation) from that
+    table". Input ``estimate`` is the
+    :class:`~modrob_drake.systems.surface_classifier.SurfaceClassifier`'s vector
+    ``(slope_deg, U, V, A, B, C, D)``; every ``period`` seconds the observed
+    group (U, V) goes through a hysteresis (:func:`~modrob_drake.policy.hysteresis_step`):
+    a new group must persist for ``hold_time`` seconds before the gait
+    switches, so the gait does not chatter on a flickering class. Outputs:
+    ``parameters`` — the active gait's parameter vector for the CPG's
+    ``parameters`` input (the CPG's state converges, so the joint set-points stay
+    continuous through a switch); ``active_group`` — (U, V) of the active gait,
+    (0, 0) while the default gait runs; ``recommended_formation`` — index into
+    :attr:`formations` of the formation the policy recommends for the active group.
+
+    Groups without an entry for this formation keep the current gait.
+    """
+
+    def __init__(self, policy: GaitPolicy, formation: str, default_parameters, *,
+                 hold_time: float = 1.0, period: float = 0.1):
+        super().__init__()
+        if not (math.isfinite(period) and period > 0):
+            raise ValueError(f"period must be positive; got {period!r}")
+        if not (math.isfinite(hold_time) and hold_time >= 0):
+            raise ValueError(f"hold_time must be >= 0; got {hold_time!r}")
+        default = np.asarray(default_parameters, dtype=float)
+        self._table: dict[tuple[int, int], np.ndarray] = {}
+        for g in GROUPS:
+            e = policy.best(g, formation)
+            if e is not None:
+                p = np.asarray(e.parameters)
+                if p.size != default.size:
+                    raise ValueError(f"policy gait for {formation} group {g} has {p.size} "
+                                     f"parameters; the controller takes {default.size}")
+                self._table[g] = p
+        if not self._table:
+            raise ValueError(f"the policy has no entry for formation {formation!r}")
+        self.formations = sorted({e.formation for e in policy.entries})
+        self._recommend = {g: self.formations.index(policy.recommend_formation(g))
+                           for g in GROUPS if policy.recommend_formation(g) is not None}
+        self._hold = float(hold_time)
+        self._period = float(period)
+        self._default = default
+        self._estimate_port = self.DeclareVectorInputPort(name="estimate", size=7)
+        self._params_group = self.DeclareDiscreteState(default)
+        # [active U, active V, candidate U, candidate V, candidate since, recommended]
+        self._book_group = self.DeclareDiscreteState(
+            np.array([0.0, 0.0, 0.0, 0.0, -1e9, -1.0]))
+        self.DeclareStateOutputPort("parameters", self._params_group)
+        self.DeclareVectorOutputPort("active_group", 2, self._CalcActiveGroup,
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("recommended_formation", 1, self._CalcRecommended,
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._DoUpdate)
+
+    @property
+    def groups_with_gait(self) -> list[tuple[int, int]]:
+        """The groups for which this formation has a gait in the policy."""
+        return sorted(self._table)
+
+    def _DoUpdate(self, context, discrete_state):
+        book = context.get_discrete_state(self._book_group).get_value()
+        active = (int(book[0]), int(book[1]))
+        candidate = (int(book[2]), int(book[3]))
+        observed = group_from_vector(self._estimate_port.Eval(context)) \
+            if self._estimate_port.HasValue(context) else None
+        if observed is not None and observed not in self._table:
+            observed = None  # no gait for it: keep what runs
+        active, candidate, since = hysteresis_step(
+            active, candidate, float(book[4]), context.get_time(), observed, self._hold)
+        params = self._table.get(active, self._default)
+        discrete_state.get_mutable_vector(self._params_group).SetFromVector(params)
+        discrete_state.get_mutable_vector(self._book_group).SetFromVector(
+            [active[0], active[1], candidate[0], candidate[1], since,
+             self._recommend.get(active, -1)])
+
+    def _CalcActiveGroup(self, context, output: BasicVector):
+        book = context.get_discrete_state(self._book_group).get_value()
+        output.SetFromVector(book[:2])
+
+    def _CalcRecommended(self, context, output: BasicVector):
+        book = context.get_discrete_state(self._book_group).get_value()
+        output.SetFromVector(book[5:6])
+
+    def get_estimate_input_port(self):
+        return self._estimate_port
+
+    def get_parameters_output_port(self):
+        return self.GetOutputPort("parameters")

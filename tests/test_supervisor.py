@@ -1,0 +1,107 @@
+"""The gait supervisor and its policy file (issue: the report's aim, §2, §5)."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from modrob_drake.policy import GaitPolicy, HysteresisSwitch, PolicyEntry, group_from_vector
+from modrob_drake.systems.supervisor import GaitSupervisor
+
+N = 6  # caterpillar-6: Ijspeert vector size 2n + 2 = 14
+
+
+def _params(freq):
+    return [freq] + [0.5] * N + [0.0] * N + [1.0]
+
+
+def _policy():
+    return GaitPolicy((
+        PolicyEntry((1, 1), "caterpillar-6", "IjspeertCpg", _params(1.0), val=25.0),
+        PolicyEntry((1, 3), "caterpillar-6", "IjspeertCpg", _params(0.5), val=40.0),
+        PolicyEntry((1, 3), "quadruped", "IjspeertCpg", [0.8] + [0.3] * 18 + [1.0], val=30.0),
+    ))
+
+
+def test_policy_round_trip_and_best(tmp_path):
+    p = _policy()
+    path = p.write(tmp_path / "policy.yaml")
+    again = GaitPolicy.load(path)
+    assert again == p
+    assert again.best((1, 3)).formation == "quadruped"
+    assert again.best((1, 3), "caterpillar-6").parameters[0] == 0.5
+    assert again.recommend_formation((2, 2)) is None
+
+
+@pytest.mark.parametrize("patch,message", [
+    ({"formation": "worm-3"}, "formation"),
+    ({"group": [3, 1]}, "group"),
+    ({"group": [1, 4]}, "group"),
+    ({"parameters": [1.0, 2.0]}, "parameters"),
+    ({"controller": "Spline"}, "controller"),
+    ({"colour": "red"}, "unknown keys"),
+])
+def test_bad_policy_is_rejected(tmp_path, patch, message):
+    entry = {"group": [1, 1], "formation": "caterpillar-6", "controller": "IjspeertCpg",
+             "parameters": _params(1.0), "val": 1.0}
+    entry.update(patch)
+    import yaml
+    f = tmp_path / "p.yaml"
+    f.write_text(yaml.safe_dump({"version": 1, "entries": [entry]}))
+    with pytest.raises(ValueError, match=message):
+        GaitPolicy.load(f)
+
+
+def test_hysteresis_switches_after_hold_and_not_before():
+    h = HysteresisSwitch("a", hold_time=1.0)
+    seq = [(0.0, "a"), (0.1, "b"), (0.5, "b"), (1.0, "b"), (1.1, "b"), (1.2, None), (1.3, "a")]
+    got = [h.update(t, o) for t, o in seq]
+    assert got == ["a", "a", "a", "a", "b", "b", "b"]
+    # An interruption restarts the clock.
+    h = HysteresisSwitch("a", hold_time=1.0)
+    got = [h.update(t, o) for t, o in [(0, "b"), (0.6, "a"), (0.9, "b"), (1.5, "b"), (1.95, "b")]]
+    assert got == ["a", "a", "a", "a", "b"]
+
+
+def test_group_from_vector():
+    assert group_from_vector([3.0, 1, 2, 0, 0, 1, 0]) == (1, 2)
+    assert group_from_vector([np.nan] * 7) is None
+    assert group_from_vector([0.0, 3, 1, 0, 0, 1, 0]) is None
+
+
+def test_supervisor_in_a_diagram_switches_after_hold_time():
+    hold = 0.5
+    # The estimate says (1,1) until t = 1, then (1,3).
+    est_a = [0.0, 1, 1, 0, 0, 1, 0]
+    est_b = [0.0, 1, 3, 0, 0, 1, 0]
+    times = [0.0, 0.999, 1.0, 3.0]
+    values = np.array([est_a, est_a, est_b, est_b]).T
+    traj = PiecewisePolynomial.ZeroOrderHold(times, values)
+    builder = DiagramBuilder()
+    src = builder.AddSystem(TrajectorySource(traj))
+    sup = builder.AddSystem(GaitSupervisor(_policy(), "caterpillar-6", _params(2.0),
+                                           hold_time=hold, period=0.1))
+    builder.Connect(src.get_output_port(), sup.get_estimate_input_port())
+    log = LogVectorOutput(sup.GetOutputPort("parameters"), builder, 0.05)
+    glog = LogVectorOutput(sup.GetOutputPort("active_group"), builder, 0.05)
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    sim.AdvanceTo(2.5)
+    data = log.FindLog(sim.get_context())
+    t, freq = data.sample_times(), data.data()[0]
+    groups = glog.FindLog(sim.get_context()).data()
+    # Before the first update the default gait (2 Hz) runs; then (1,1)'s 1 Hz gait
+    # is confirmed only after the hold time (the first observation starts the clock).
+    assert freq[0] == 2.0
+    assert np.all(freq[(t > 0.65) & (t < 1.45)] == 1.0)
+    # (1,3) appears at t = 1; the switch comes at 1.5 (+ one period), not before.
+    assert np.all(freq[(t > 0.65) & (t < 1.5 - 1e-9)] == 1.0)
+    assert np.all(freq[t > 1.65] == 0.5)
+    assert np.all(groups[:, t > 1.65] == np.array([[1], [3]]))
+
+
+def test_supervisor_rejects_a_policy_without_its_formation():
+    with pytest.raises(ValueError, match="no entry for formation"):
+        GaitSupervisor(_policy(), "snake-8", [1.0] * 18)

@@ -121,6 +121,58 @@ def make_controller(spec: sc.ControllerSpec, num_joints: int) -> LeafSystem:
     raise ValueError(f"unknown controller spec {type(spec).__name__}")
 
 
+def resolve_data_path(path: str) -> Path:
+    """A file named in a scenario: as given, else relative to the project folder."""
+    p = Path(path).expanduser()
+    if p.is_file() or p.is_absolute():
+        return p
+    candidate = Path(__file__).resolve().parents[1] / p
+    return candidate if candidate.is_file() else p
+
+
+def circle_target(spec: sc.LearnedIk, duration: float):
+    """The target trajectory p_target(t) of a ``!LearnedIk`` controller (m0 frame).
+
+    A circle of ``radius`` about ``center`` in the plane normal to ``normal``,
+    one turn per ``period``, as a cubic spline sampled at 50 points per turn.
+    """
+    from pydrake.trajectories import PiecewisePolynomial
+
+    n = np.asarray(spec.normal, dtype=float)
+    n /= np.linalg.norm(n)
+    a = np.cross(n, [0.0, 0.0, 1.0] if abs(n[2]) < 0.9 else [1.0, 0.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(n, a)
+    turns = duration / spec.period
+    t = np.linspace(0.0, duration + spec.period, int(50 * (turns + 1)) + 2)
+    w = 2 * np.pi * t / spec.period
+    pts = (np.asarray(spec.center)[:, None] + spec.radius * (np.outer(a, np.cos(w))
+                                                             + np.outer(b, np.sin(w))))
+    return PiecewisePolynomial.CubicShapePreserving(t, pts, zero_end_point_derivatives=False)
+
+
+def _make_learned_ik(builder: DiagramBuilder, spec: sc.LearnedIk, formation: Formation,
+                     duration: float):
+    from pydrake.systems.primitives import TrajectorySource
+
+    from .kinematics import LearnedIk as LearnedIkCore
+    from .systems.learned_ik import LearnedIkSystem
+
+    path = resolve_data_path(spec.model)
+    if not path.is_file():
+        raise ValueError(f"scenario key 'controller.model': weights file not found: {spec.model} "
+                         f"(make it with `modrob ik train --formation {formation.name} --out FILE`)")
+    ik = LearnedIkCore.load(path, formation)
+    controller = builder.AddSystem(LearnedIkSystem(
+        ik, update_period=spec.update_period, refine=spec.refine,
+        gravity_compensation=spec.gravity_compensation))
+    target = circle_target(spec, duration)
+    source = builder.AddSystem(TrajectorySource(target))
+    source.set_name("ik_target")
+    builder.Connect(source.get_output_port(), controller.get_p_target_input_port())
+    return controller, target
+
+
 def _add_flat_ground(plant: MultibodyPlant, mu: float) -> None:
     """A 200 m × 200 m slab whose top face is the plane z = 0 (rigid hydroelastic)."""
     X_WG = RigidTransform([0.0, 0.0, -0.5])
@@ -251,7 +303,13 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
 
         assign_render_labels(plant, scene_graph, course[1], course_instance)
     # 5. Controller.
-    controller = builder.AddSystem(make_controller(scenario.controller, formation.num_joints))
+    extras: dict = {}
+    if isinstance(scenario.controller, sc.LearnedIk):
+        controller, extras["ik_target"] = _make_learned_ik(
+            builder, scenario.controller, formation, scenario.duration)
+    else:
+        controller = builder.AddSystem(make_controller(scenario.controller,
+                                                       formation.num_joints))
     controller.set_name("controller")
     builder.Connect(controller.get_output_port(0), plant.get_desired_state_input_port(instance))
     # 6. Centre of mass → metric sink.
@@ -292,4 +350,5 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
                         com_probe=com, sink=sink, state_logger=logger, route_W=route_W,
                         scenario=scenario, meshcat=meshcat, visualizer=visualizer,
                         course_sdf=None if course is None else course[0],
-                        course_sidecar=None if course is None else course[1])
+                        course_sidecar=None if course is None else course[1],
+                        extras=extras)

@@ -102,6 +102,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
           f"path length {s['distance']:.3f} m, mean speed {s['mean_speed']:.3f} m/s, "
           f"Val {s['val']:.3f} (Tr {s['tr']:.3f} + V_tr {s['v_tr']:.3f} + "
           f"A_tr {s['a_tr']:.3f} + T {s['total_time']:.1f})")
+    if "tracking_error_mean_m" in s:
+        print(f"  IK tracking error: mean {1000 * s['tracking_error_mean_m']:.2f} mm, "
+              f"max {1000 * s['tracking_error_max_m']:.2f} mm (second half mean "
+              f"{1000 * s['tracking_error_final_half_mean_m']:.2f} mm)")
     for p in written:
         print(f"  wrote {p}")
     return 0

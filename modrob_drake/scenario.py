@@ -123,7 +123,32 @@ class GaitTable:
     update_period: float = 0.02
 
 
-ControllerSpec = Union[IjspeertCpg, MatsuokaCpg, GaitTable]
+@dataclass
+class LearnedIk:
+    """Learned inverse kinematics (SPEC §3) making the working point follow a circle.
+
+    For fixed-base chains (the manipulator): the working point (far end of the
+    last module) tracks a circle in the base module frame ``m0``.
+    """
+
+    # Weights file from `modrob ik train` (a relative path is tried against
+    # the working folder, then the project folder).
+    model: str = "models/ik/manipulator-3.pt"
+    # Circle of the target in the base frame m0: centre [m], radius [m],
+    # period [s]; the circle lies in the plane normal to `normal`.
+    center: list[float] = field(default_factory=lambda: [0.16, 0.0, 0.06])
+    radius: float = 0.05
+    period: float = 8.0
+    normal: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0])
+    # Refine the network's answer (Levenberg-Marquardt on the DH model).
+    refine: bool = True
+    # Shape the set-point so the PD equilibrium under gravity is the IK answer.
+    gravity_compensation: bool = True
+    # Control period [s].
+    update_period: float = 0.02
+
+
+ControllerSpec = Union[IjspeertCpg, MatsuokaCpg, GaitTable, LearnedIk]
 
 
 # ----------------------------------------------------------------- environment
@@ -328,8 +353,20 @@ def _validate(s: Scenario) -> None:
             _fail("controller.keyframes", c.keyframes, "must hold at least 2 keyframes")
         for k, row in enumerate(c.keyframes):
             _finite_list(f"controller.keyframes[{k}]", row, n)
+    elif isinstance(c, LearnedIk):
+        if not formation.fixed_base or not formation.is_chain():
+            _fail("controller", "!LearnedIk", "needs a fixed-base chain formation (manipulator-<n>)")
+        if not c.model:
+            _fail("controller.model", c.model, "must name a weights file")
+        _finite_list("controller.center", c.center, 3)
+        _finite_list("controller.normal", c.normal, 3)
+        if not any(c.normal):
+            _fail("controller.normal", c.normal, "must be a non-zero vector")
+        _non_negative("controller.radius", c.radius)
+        _positive("controller.period", c.period)
+        _positive("controller.update_period", c.update_period)
     else:
-        _fail("controller", c, "must be !IjspeertCpg, !MatsuokaCpg or !GaitTable")
+        _fail("controller", c, "must be !IjspeertCpg, !MatsuokaCpg, !GaitTable or !LearnedIk")
 
     _non_negative("ground.mu", s.ground.mu)
     t = s.terrain

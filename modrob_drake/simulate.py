@@ -48,6 +48,7 @@ class RunResult:
     recording_html: str | None = None
 
     route_W: np.ndarray | None = None
+    tracking_error: np.ndarray | None = None
 
     def progress(self) -> float:
         """Arc-length progress along the route from the first to the last sample [m]."""
@@ -73,6 +74,12 @@ class RunResult:
             "sim_time": self.sim_time, "wall_time": self.wall_time,
             "realtime_factor": self.realtime_factor,
             "cpu_time": self.cpu_time,
+            **({} if self.tracking_error is None else {
+                "tracking_error_mean_m": float(np.mean(self.tracking_error)),
+                "tracking_error_max_m": float(np.max(self.tracking_error)),
+                "tracking_error_final_half_mean_m": float(np.mean(
+                    self.tracking_error[len(self.tracking_error) // 2:])),
+            }),
         }
 
 
@@ -163,12 +170,28 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     com_t, com_p, com_v = built.sink.log()
     log = built.state_logger.FindLog(context)
     score = built.sink.score()
+    state_t, state = log.sample_times().copy(), log.data().T.copy()
+    tracking = None
+    if "ik_target" in built.extras:
+        tracking = _tracking_error(built, state_t, state)
     return RunResult(score=score, sim_time=duration, wall_time=wall, cpu_time=cpu,
+                     tracking_error=tracking,
                      realtime_factor=duration / wall if wall > 0 else float("inf"),
                      com_t=np.asarray(com_t), com_p=np.asarray(com_p), com_v=np.asarray(com_v),
-                     state_t=log.sample_times().copy(), state=log.data().T.copy(),
+                     state_t=state_t, state=state,
                      state_names=_state_names(built), recording_html=html,
                      route_W=built.route_W)
+
+
+def _tracking_error(built: BuiltDiagram, t: np.ndarray, state: np.ndarray) -> np.ndarray:
+    """Distance between the working point (FK of the logged joints) and the IK target [m]."""
+    from .kinematics import chain_fk
+
+    n = built.formation.num_joints
+    p_tip = chain_fk(built.formation, "drake").end_point(state[:, :n])
+    target = built.extras["ik_target"]
+    p_ref = np.array([target.value(ti).ravel() for ti in t])
+    return np.linalg.norm(p_tip - p_ref, axis=1)
 
 
 def trajectory_csv(result: RunResult) -> str:

@@ -11,7 +11,9 @@ success rate (end-point error ≤ 1e-6 m) and the wall time per target:
 * ``lm_random_start``: LM from a random joint tuple, one batch;
 * ``drake_<solver>_random_start`` / ``drake_<solver>_network_start``:
   ``pydrake.multibody.inverse_kinematics.InverseKinematics`` with a position
-  constraint (lower = upper = target) and the joint limits, solved by every
+  constraint (the target ± 1e-7 m per axis: an equality is over-determined
+  for the 1- and 2-module chains, which IPOPT refuses) and the joint
+  limits, solver options at their defaults, solved by every
   available solver of SNOPT and IPOPT from a random start and from the
   network's answer (time of ``Solve`` only; the program is built once and
   its bounds are updated per target);
@@ -19,7 +21,8 @@ success rate (end-point error ≤ 1e-6 m) and the wall time per target:
 plus the training figures stored in the weights file (chosen epochs,
 training MAE, training time) and the Table 3 figures of ``evaluate_ik``.
 
-Run: ``python bench/ik.py --models out/ik --targets 200``.
+Run: ``python bench/ik.py --models out/ik --targets 200`` (``--threads``:
+torch threads, default 1).
 """
 
 from __future__ import annotations
@@ -52,19 +55,27 @@ def _drake_ik_rows(fk, targets, starts: dict[str, np.ndarray]) -> dict:
         name = solver.solver_id().name().lower()
         for start_name, q0 in starts.items():
             ok = 0
+            reported = 0
             total = 0.0
+            errors = []
             for p, q_start in zip(targets, q0):
-                binding.evaluator().set_bounds(p, p)
+                binding.evaluator().set_bounds(p - 1e-7, p + 1e-7)
                 guess = np.zeros(plant.num_positions())
                 guess[q_index] = q_start
                 t0 = time.perf_counter()
                 result = solver.Solve(prog, guess, None)
                 total += time.perf_counter() - t0
                 q = result.GetSolution(ik.q())[q_index]
-                err = float(np.linalg.norm(fk.end_point(q)[0] - p))
+                err = float(np.linalg.norm(fk.end_point(q)[0] - p)) \
+                    if np.all(np.isfinite(q)) else np.inf
                 ok += bool(result.is_success() and err <= 1e-6)
+                reported += bool(result.is_success())
+                errors.append(err)
             rows[f"drake_{name}_{start_name}"] = {
-                "success_rate": ok / len(targets), "time_per_target_ms": 1e3 * total / len(targets)}
+                "success_rate": ok / len(targets),
+                "solver_reported_success_rate": reported / len(targets),
+                "median_position_error_m": float(np.median(errors)),
+                "time_per_target_ms": 1e3 * total / len(targets)}
     return rows
 
 
@@ -106,9 +117,12 @@ def bench_formation(name: str, model: Path, targets: int, seed: int) -> dict:
     rows.update(_drake_ik_rows(DrakeChainFk(f), p, {"random_start": q_rand,
                                                     "network_start": q_net}))
     train = ik.training
+    import torch
+
     return {
         "formation": name,
         "targets": targets,
+        "torch_threads": torch.get_num_threads(),
         "methods": rows,
         "training": {k: train.get(k) for k in ("num_samples", "tuples_drawn", "chosen_epochs",
                                                "training_mae_deg", "cv_time_s",
@@ -125,9 +139,17 @@ def main(argv: list[str] | None = None) -> int:
                     default=["manipulator-1", "manipulator-2", "manipulator-3"])
     ap.add_argument("--targets", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=1,
+                    help="torch.set_num_threads for the run (1: single-target inference "
+                         "is ~40x slower with 2 threads on a busy 2-core machine)")
     args = ap.parse_args(argv)
     if args.targets < 1:
         ap.error(f"--targets must be >= 1; got {args.targets}")
+    import torch
+
+    if args.threads < 1:
+        ap.error(f"--threads must be >= 1; got {args.threads}")
+    torch.set_num_threads(args.threads)
     out = []
     for name in args.formations:
         model = args.models / f"{name}.pt"

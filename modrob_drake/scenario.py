@@ -136,14 +136,17 @@ class LearnedIk:
     model: str = "models/ik/manipulator-3.pt"
     # Circle of the target in the base frame m0: centre [m], radius [m],
     # period [s]; the circle lies in the plane normal to `normal`.
-    center: list[float] = field(default_factory=lambda: [0.16, 0.0, 0.06])
-    radius: float = 0.05
+    center: list[float] = field(default_factory=lambda: [0.22, 0.0, 0.0])
+    radius: float = 0.03
     period: float = 8.0
     normal: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0])
     # Refine the network's answer (Levenberg-Marquardt on the DH model).
     refine: bool = True
     # Shape the set-point so the PD equilibrium under gravity is the IK answer.
     gravity_compensation: bool = True
+    # Desired joint rates: "finite_difference" of successive IK answers (for a
+    # smoothly moving target) or "zero" (a set-point regulator).
+    velocity: str = "finite_difference"
     # Control period [s].
     update_period: float = 0.02
 
@@ -363,6 +366,8 @@ def _validate(s: Scenario) -> None:
         if not any(c.normal):
             _fail("controller.normal", c.normal, "must be a non-zero vector")
         _non_negative("controller.radius", c.radius)
+        if c.velocity not in ("zero", "finite_difference"):
+            _fail("controller.velocity", c.velocity, "must be 'zero' or 'finite_difference'")
         _positive("controller.period", c.period)
         _positive("controller.update_period", c.update_period)
     else:

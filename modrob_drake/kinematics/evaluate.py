@@ -9,6 +9,7 @@ end-point error of FK(predicted angles). We add the refined answer
 
 from __future__ import annotations
 
+import math
 import numbers
 import os
 import time
@@ -20,14 +21,14 @@ from modrob_drake.formation import Formation
 from .fk import as_formation
 from .solve import LearnedIk
 
-__all__ = ["EVAL_STREAM", "evaluate_ik", "test_tuples"]
+__all__ = ["EVAL_STREAM", "evaluate_ik", "evaluation_tuples"]
 
 #: Extra entropy word of the test-tuple stream: ``default_rng([seed, EVAL_STREAM])``
 #: never repeats the training tuples drawn with ``default_rng(seed)``.
 EVAL_STREAM = 0x7E57
 
 
-def test_tuples(formation: Formation | str, count: int, seed: int) -> np.ndarray:
+def evaluation_tuples(formation: Formation | str, count: int, seed: int) -> np.ndarray:
     """Test joint tuples (count, n), uniform in the limits, from the stream ``[seed, EVAL_STREAM]``."""
     f = as_formation(formation)
     rng = np.random.default_rng([int(seed), EVAL_STREAM])
@@ -53,7 +54,7 @@ def evaluate_ik(formation_name: Formation | str, model_path: str | os.PathLike, 
     ``refined_position_max_m``, ``refined_success_rate`` (fraction with
     error ≤ 1e-6 m), ``refined_mean_iterations``, ``time_per_target_ms`` =
     ``{"raw": …, "refined": …}`` (one batch of all targets, wall time per
-    target; refined includes the network), and the training figures stored
+    target, best of three runs; refined includes the network), and the training figures stored
     in the file (``training``: chosen epochs, training MAE, training time).
     """
     f = as_formation(formation_name)
@@ -62,16 +63,18 @@ def evaluate_ik(formation_name: Formation | str, model_path: str | os.PathLike, 
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
         raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
     ik = LearnedIk.load(model_path, f)
-    q_true = test_tuples(f, tuples, seed)
+    q_true = evaluation_tuples(f, tuples, seed)
     p = ik.chain.end_point(q_true)
     ik.solve(p[:2], refine=True)  # warm-up (first torch call)
 
-    t0 = time.perf_counter()
-    raw = ik.solve(p, refine=False)
-    t_raw = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    ref = ik.solve(p, refine=True, max_iters=max_iters)
-    t_ref = time.perf_counter() - t0
+    t_raw = t_ref = math.inf
+    for _ in range(3):  # best of three: the figures are the code's, not the machine's load
+        t0 = time.perf_counter()
+        raw = ik.solve(p, refine=False)
+        t_raw = min(t_raw, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        ref = ik.solve(p, refine=True, max_iters=max_iters)
+        t_ref = min(t_ref, time.perf_counter() - t0)
     train = ik.training
     return {
         "formation": f.name,

@@ -354,6 +354,19 @@ class DrakeChainFk:
         """The working point (frame ``m<n-1>_end``) in ``m0``, shape (B, 3)."""
         return self.module_ends(q)[:, -1]
 
+    def gravity_torques(self, q) -> np.ndarray:
+        """Joint torques of gravity ``τ_g(q)`` (B, n), ``CalcGravityGeneralizedForces``.
+
+        Gravity is the plant's (``plant.mutable_gravity_field()``), expressed
+        in ``m0`` since ``m0`` is welded to the world with the identity pose.
+        """
+        q, _ = check_joint_batch(q, self.num_joints)
+        out = np.empty_like(q)
+        for b in range(q.shape[0]):
+            self._set(q[b])
+            out[b] = self.plant.CalcGravityGeneralizedForces(self._context)[self._v_index]
+        return out
+
     def jacobian(self, q) -> np.ndarray:
         """Drake's translational Jacobian (B, 3, n) of the working point in ``m0``."""
         from pydrake.multibody.tree import JacobianWrtVariable

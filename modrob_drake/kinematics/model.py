@@ -23,6 +23,7 @@ training figures (CV curve, chosen epochs, training MAE, times).
 from __future__ import annotations
 
 import os
+import pickle
 from pathlib import Path
 from typing import Any
 
@@ -139,7 +140,7 @@ def load_model_file(path: str | os.PathLike) -> tuple[IkMlp, dict[str, Any]]:
     """Read a weights file safely (``weights_only=True``); return the network (eval mode) and metadata."""
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
-    except (OSError, RuntimeError, EOFError) as exc:
+    except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:
         raise ValueError(f"{path}: cannot read a learned-IK weights file ({exc})") from exc
     if not isinstance(blob, dict) or blob.get("format") != MODEL_FORMAT:
         raise ValueError(f"{path}: not a learned-IK weights file (format tag "

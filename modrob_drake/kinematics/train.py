@@ -276,8 +276,9 @@ def train_ik(formation_name: Formation | str, *, samples: int = 5000, seed: int 
     Args:
         formation_name: chain preset (``"manipulator-3"``) or a chain Formation.
         samples: joint tuples drawn (report: 5000); after de-duplication
-            fewer remain (with 0.1 m modules: about 21 / 840 / 3980 for 1 /
-            2 / 3 manipulator modules at the report's 0.01 m rounding).
+            fewer remain (with 0.1 m modules: 21 / 835 / 3976 for 1 / 2 / 3
+            manipulator modules at the report's 0.01 m rounding, seed 0 —
+            ``len(generate_samples(name, children=False)[name])``).
         seed: seed of the tuples and of the training.
         out: weights file to write (``.pt``).
         epochs_max: longest CV run.
@@ -357,7 +358,7 @@ def train_ik(formation_name: Formation | str, *, samples: int = 5000, seed: int 
             "final_time_s": fit.final_time_s,
             "training_time_s": training_time,
             "torch_threads": torch.get_num_threads() if num_threads is None else num_threads,
-            "torch_version": torch.__version__,
+            "torch_version": str(torch.__version__),
         },
     }
     save_model_file(out, fit.model, meta)

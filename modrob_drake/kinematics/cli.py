@@ -1,0 +1,93 @@
+"""``modrob ik train|eval|samples``: the learned IK from the command line (SPEC §3)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add the ``ik`` subcommand to ``modrob``."""
+    ik = subparsers.add_parser("ik", help="learned inverse kinematics (train, evaluate)")
+    sub = ik.add_subparsers(dest="ik_command", required=True)
+
+    train = sub.add_parser("train", help="sample FK, 5-fold CV, train and save an IK network")
+    train.add_argument("--formation", required=True, help="chain preset, e.g. manipulator-3")
+    train.add_argument("--samples", type=int, default=5000, help="joint tuples drawn")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--epochs-max", type=int, default=200)
+    train.add_argument("--out", required=True, help="weights file (.pt)")
+    train.add_argument("--quiet", action="store_true", help="no progress bar")
+    train.set_defaults(func=_cmd_train)
+
+    ev = sub.add_parser("eval", help="re-measure the report's Table 3 for a weights file")
+    ev.add_argument("--formation", required=True)
+    ev.add_argument("--model", required=True, help="weights file from `modrob ik train`")
+    ev.add_argument("--tuples", type=int, default=1000)
+    ev.add_argument("--seed", type=int, default=1)
+    ev.add_argument("--json", help="also write the figures to this file")
+    ev.set_defaults(func=_cmd_eval)
+
+    samples = sub.add_parser("samples", help="write FK samples of a parent and its children")
+    samples.add_argument("--formation", required=True)
+    samples.add_argument("--tuples", type=int, default=5000)
+    samples.add_argument("--seed", type=int, default=0)
+    samples.add_argument("--method", choices=("dh", "drake"), default="dh")
+    samples.add_argument("--out", required=True, help="folder")
+    samples.set_defaults(func=_cmd_samples)
+    return ik
+
+
+def _error(e: Exception):
+    from ..cli import CliError
+
+    return CliError(str(e))
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    from . import train_ik
+
+    out = Path(args.out)
+    try:
+        report = train_ik(args.formation, samples=args.samples, seed=args.seed, out=out,
+                          epochs_max=args.epochs_max, progress=not args.quiet,
+                          learning_curve_png=out.with_suffix(".cv.png"))
+    except ValueError as e:
+        raise _error(e) from None
+    print(json.dumps({"model": str(report.path), "formation": report.formation,
+                      "num_samples": report.num_samples, "chosen_epochs": report.chosen_epochs,
+                      "training_mae_deg": report.training_mae_deg,
+                      "training_time_s": report.training_time_s,
+                      "learning_curve_png": str(report.learning_curve_png)}, indent=2))
+    return 0
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from .._io import atomic_write_json
+    from . import evaluate_ik
+
+    if not Path(args.model).is_file():
+        raise _error(ValueError(f"weights file not found: {args.model}"))
+    try:
+        figures = evaluate_ik(args.formation, args.model, tuples=args.tuples, seed=args.seed)
+    except ValueError as e:
+        raise _error(e) from None
+    text = json.dumps(figures, indent=2, default=float)
+    if args.json:
+        atomic_write_json(args.json, json.loads(text))
+    print(text)
+    return 0
+
+
+def _cmd_samples(args: argparse.Namespace) -> int:
+    from . import make_samples
+
+    try:
+        written = make_samples(args.formation, args.out, tuples=args.tuples, seed=args.seed,
+                               method=args.method)
+    except ValueError as e:
+        raise _error(e) from None
+    for name, path in written.items():
+        print(f"{name}: {path}")
+    return 0

@@ -250,6 +250,41 @@ def _nonconvex_patch(patch: dict) -> bool:
     return not (planar and not params.get("height_amplitude", 0.0))
 
 
+def _pair_contact_geometry(plant: MultibodyPlant, scene_graph, robot, course_instance,
+                           sidecar: dict) -> None:
+    """Pair the formation's two contact geometries with the terrain they are right for.
+
+    The compliant-hydroelastic boxes touch only the non-convex mesh patches
+    (the only correct contact with them); the corner spheres (cheap point
+    contact) touch everything else: the ground box, stair boxes and convex
+    slabs. On a course that is mostly flat ground the solver then handles a
+    few point contacts instead of a hydroelastic contact surface per half.
+    """
+    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+
+    inspector = scene_graph.model_inspector()
+
+    def ids(bodies):
+        out = []
+        for body in bodies:
+            frame = plant.GetBodyFrameIdOrThrow(body.index())
+            out += list(inspector.GetGeometries(frame, Role.kProximity))
+        return out
+
+    robot_ids = ids(plant.GetBodyByName(n, robot) for n in
+                    {plant.get_body(b).name() for b in plant.GetBodyIndices(robot)})
+    boxes = [g for g in robot_ids if inspector.GetName(g).endswith("_box")]
+    spheres = [g for g in robot_ids if not inspector.GetName(g).endswith("_box")]
+    nonconvex_links = {p["link"] for p in sidecar["patches"] if _nonconvex_patch(p)}
+    course_bodies = [plant.get_body(b) for b in plant.GetBodyIndices(course_instance)]
+    meshes = ids(b for b in course_bodies if b.name() in nonconvex_links)
+    others = ids(b for b in course_bodies if b.name() not in nonconvex_links)
+    manager = scene_graph.collision_filter_manager()
+    manager.Apply(CollisionFilterDeclaration()
+                  .ExcludeBetween(GeometrySet(boxes), GeometrySet(others))
+                  .ExcludeBetween(GeometrySet(spheres), GeometrySet(meshes)))
+
+
 def _start_height(sidecar: dict, formation: Formation, spec: sc.FormationSpec) -> float:
     """Highest terrain point under the formation's start footprint (from the course route)."""
     route = np.asarray(sidecar["route"], dtype=float)
@@ -297,7 +332,9 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
         (course_instance,) = Parser(plant).AddModels(str(sdf))
         # Non-convex meshes collide correctly only against compliant hydroelastic
         # geometry; boxes (stairs, ground) and convex slabs work with point contact.
-        contact = "hydroelastic" if any(map(_nonconvex_patch, sidecar["patches"])) else "points"
+        # With non-convex patches the formation carries both (corner spheres and
+        # compliant boxes) and collision filters pair each with its terrain.
+        contact = "both" if any(map(_nonconvex_patch, sidecar["patches"])) else "points"
         ground_z = _start_height(sidecar, formation, scenario.formation)
     # 3. Formation.
     X_WM0 = formation_start_pose(formation, scenario.formation, ground_z)
@@ -308,6 +345,8 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
         from .terrain import assign_render_labels
 
         assign_render_labels(plant, scene_graph, course[1], course_instance)
+        if contact == "both":
+            _pair_contact_geometry(plant, scene_graph, instance, course_instance, course[1])
     # 5. Controller.
     extras: dict = {}
     if isinstance(scenario.controller, sc.LearnedIk):

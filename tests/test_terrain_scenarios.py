@@ -34,10 +34,27 @@ def test_course_contact_mode_follows_the_terrain(tmp_path):
     stairs = build(_scenario("stairs_up_small", tmp_path))
     assert "compliant_hydroelastic" not in stairs.formation.to_sdf()  # points on boxes
     inspector = rough.scene_graph.model_inspector()
-    names = [inspector.GetName(g) for g in inspector.GetAllGeometryIds(Role.kProximity)]
-    assert any("box" in n for n in names) and not any("sphere" in n for n in names)
+    ids = inspector.GetAllGeometryIds(Role.kProximity)
+    names = {g: inspector.GetName(g) for g in ids}
+    boxes = [g for g, n in names.items() if n.endswith("_box")]
+    spheres = [g for g, n in names.items() if "sphere" in n]
+    plant = rough.plant
+    course = plant.GetModelInstanceByName("course")
+
+    def geoms(link):
+        frame = plant.GetBodyFrameIdOrThrow(plant.GetBodyByName(link, course).index())
+        return list(inspector.GetGeometries(frame, Role.kProximity))
+
+    (mesh,) = geoms("patch_00")
+    ground = geoms("ground")[0]
+    assert boxes and spheres
+    # Compliant boxes meet only the non-convex mesh; corner spheres everything else.
+    assert all(not inspector.CollisionFiltered(b, mesh) for b in boxes)
+    assert all(inspector.CollisionFiltered(b, ground) for b in boxes)
+    assert all(inspector.CollisionFiltered(s_, mesh) for s_ in spheres)
+    assert all(not inspector.CollisionFiltered(s_, ground) for s_ in spheres)
     # The course brings its own ground: no second flat ground is added.
-    assert not any(n.endswith("ground") and "course" not in n for n in names)
+    assert not any(n == "ground" for n in names.values())
 
 
 def test_route_is_the_course_route_and_labels_are_distinct(tmp_path):

@@ -1,0 +1,53 @@
+"""``modrob study``: which formation for which surface (SPEC §6)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from .run import DEFAULT_FORMATIONS, DEFAULT_TERRAINS
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add the ``study`` subcommand to ``modrob``."""
+    p = subparsers.add_parser("study", help="optimise and score every formation on every "
+                              "terrain class; write the table and the policy")
+    p.add_argument("--formations", default=",".join(DEFAULT_FORMATIONS))
+    p.add_argument("--terrains", default=",".join(DEFAULT_TERRAINS))
+    p.add_argument("--budget", type=int, default=40, help="evaluations per cell")
+    p.add_argument("--instances", type=int, default=3,
+                   help="unseen terrain instances each best gait is re-scored on")
+    p.add_argument("--train-instances", type=int, default=1,
+                   help="terrain instances averaged per evaluation during optimisation")
+    p.add_argument("--optimizer", choices=("cmaes", "powell", "ga"), default="cmaes")
+    p.add_argument("--duration", type=float, default=40.0, help="simulated seconds per rollout")
+    p.add_argument("--workers", type=int, help="processes / Ray actors")
+    p.add_argument("--executor", choices=("serial", "process", "ray"), default="process")
+    p.add_argument("--address", help="Ray cluster address (with --executor ray)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True)
+    p.add_argument("--resume", action="store_true")
+    p.add_argument("--no-recording", action="store_true")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=_cmd_study)
+    return p
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    from ..cli import CliError
+    from .run import StudySettings, study
+
+    st = StudySettings(formations=tuple(s for s in args.formations.split(",") if s),
+                       terrains=tuple(s for s in args.terrains.split(",") if s),
+                       budget=args.budget, instances=args.instances,
+                       train_instances=args.train_instances, optimizer=args.optimizer,
+                       duration=args.duration, seed=args.seed)
+    try:
+        summary = study(st, args.out, workers=args.workers, executor=args.executor,
+                        address=args.address, resume=args.resume, progress=not args.quiet,
+                        record=not args.no_recording)
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    print(json.dumps(summary, indent=2))
+    print((__import__("pathlib").Path(args.out) / "table.md").read_text())
+    return 0

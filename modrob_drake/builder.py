@@ -237,6 +237,48 @@ def add_formation(plant: MultibodyPlant, formation: Formation, X_WM0: RigidTrans
     return instance
 
 
+def _add_perception(builder: DiagramBuilder, plant: MultibodyPlant, scene_graph,
+                    scenario: sc.Scenario, formation: Formation, instance, controller,
+                    meshcat) -> dict:
+    """Camera on the chosen module → SurfaceClassifier (→ GaitSupervisor → CPG parameters)."""
+    from .perception.camera import D435Config, X_BC_horizontal
+    from .systems.surface_classifier import add_camera_and_classifier
+
+    cam = scenario.camera
+    module = cam.module % formation.num_modules
+    config = D435Config(width=cam.width, height=cam.height, fov_x_deg=cam.fov_x_deg,
+                        fov_y_deg=cam.fov_y_deg, noise=cam.noise, seed=scenario.random_seed)
+    handles = add_camera_and_classifier(
+        builder, plant, scene_graph, parent_body=plant.GetBodyByName(f"m{module}_b", instance),
+        X_BC=X_BC_horizontal(cam.xyz, math.radians(cam.yaw_deg)), config=config,
+        classifier_kwargs={"period": cam.period, "model": cam.model, "mask_source": cam.mask,
+                           **({"meshcat": meshcat} if meshcat is not None else {})})
+    out = {"camera": handles}
+    period = min(cam.period, 0.1)
+    out["timeline_loggers"] = {"surface": LogVectorOutput(handles["vector_port"], builder, period)}
+    if scenario.supervisor.policy:
+        from .policy import GaitPolicy
+        from .systems.supervisor import GaitSupervisor
+
+        path = resolve_data_path(scenario.supervisor.policy)
+        try:
+            policy = GaitPolicy.load(path)
+        except ValueError as e:
+            raise ValueError(f"scenario key 'supervisor.policy': {e}") from None
+        sup = builder.AddSystem(GaitSupervisor(
+            policy, formation.name, controller.params.to_vector(),
+            hold_time=scenario.supervisor.hold_time, period=scenario.supervisor.period))
+        sup.set_name("gait_supervisor")
+        builder.Connect(handles["vector_port"], sup.get_estimate_input_port())
+        builder.Connect(sup.get_parameters_output_port(), controller.get_parameters_input_port())
+        out["supervisor"] = sup
+        out["timeline_loggers"]["active_group"] = LogVectorOutput(
+            sup.GetOutputPort("active_group"), builder, period)
+        out["timeline_loggers"]["parameters"] = LogVectorOutput(
+            sup.get_parameters_output_port(), builder, period)
+    return out
+
+
 def _nonconvex_patch(patch: dict) -> bool:
     """Whether a course patch is a non-convex mesh (point contact would use its hull).
 
@@ -377,6 +419,10 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
     logger = LogVectorOutput(plant.get_state_output_port(instance), builder,
                              log_period or s.sample_period)
     logger.set_name("state_logger")
+    # 7b. Camera, surface classifier and gait supervisor (SPEC §2, §6).
+    if scenario.camera.enabled:
+        extras.update(_add_perception(builder, plant, scene_graph, scenario, formation,
+                                      instance, controller, meshcat))
     # 8. Visualisation.
     visualizer = None
     if meshcat is not None:

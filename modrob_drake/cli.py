@@ -102,6 +102,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
           f"path length {s['distance']:.3f} m, mean speed {s['mean_speed']:.3f} m/s, "
           f"Val {s['val']:.3f} (Tr {s['tr']:.3f} + V_tr {s['v_tr']:.3f} + "
           f"A_tr {s['a_tr']:.3f} + T {s['total_time']:.1f})")
+    if s["route_completed"]:
+        print(f"  route completed at t = {s['completion_time']:.2f} s (the score stops there)")
+    else:
+        print(f"  route not completed; Val with T extrapolated to the route's end at the target "
+              f"speed: {s['val_to_route_end']:.3f}")
     if "tracking_error_mean_m" in s:
         print(f"  IK tracking error: mean {1000 * s['tracking_error_mean_m']:.2f} mm, "
               f"max {1000 * s['tracking_error_max_m']:.2f} mm (second half mean "

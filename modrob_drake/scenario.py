@@ -185,6 +185,46 @@ class TerrainSpec:
 
 
 @dataclass
+class CameraSpec:
+    """A D435-like depth camera on a module, and the surface classifier (SPEC §2)."""
+
+    # Add the camera and the classifier.
+    enabled: bool = False
+    # Module carrying the camera (its far half); -1 = the last module.
+    module: int = -1
+    # Camera origin in that half's body frame (module frame) [m]; default: on
+    # the module's front face, at its mid-height.
+    xyz: list[float] = field(default_factory=lambda: [0.055, 0.0, 0.0])
+    # Optical-axis heading in the module frame [deg] (0 = the module's +x); the
+    # axis is horizontal when the module is level (the report's mounting).
+    yaw_deg: float = 0.0
+    # Resolution and fields of view of the depth stream.
+    width: int = 424
+    height: int = 240
+    fov_x_deg: float = 87.0
+    fov_y_deg: float = 58.0
+    # Apply the D435 depth-noise model (seeded by the scenario's random_seed).
+    noise: bool = True
+    # Classifier update period [s] (5 Hz by default), back-projection model
+    # ("pinhole" exact, "report" = eq. 1–2) and mask source ("label" image).
+    period: float = 0.2
+    model: str = "pinhole"
+    mask: str = "label"
+
+
+@dataclass
+class SupervisorSpec:
+    """The gait supervisor (SPEC §6): surface class seen ahead → CPG parameters."""
+
+    # Policy file written by `modrob study` (policy.yaml); "" = no supervisor.
+    policy: str = ""
+    # A new class must persist this long before the gait switches [s].
+    hold_time: float = 1.0
+    # Supervisor update period [s].
+    period: float = 0.1
+
+
+@dataclass
 class RouteSpec:
     """The reference route of the report's score (SPEC §5)."""
 
@@ -254,6 +294,10 @@ class Scenario:
     score: ScoreSpec = field(default_factory=ScoreSpec)
     # Visualisation.
     visualization: VisualizationSpec = field(default_factory=VisualizationSpec)
+    # Depth camera + surface classifier on the formation.
+    camera: CameraSpec = field(default_factory=CameraSpec)
+    # Gait supervisor (needs the camera and a CPG controller).
+    supervisor: SupervisorSpec = field(default_factory=SupervisorSpec)
     # Seed for everything random in the scenario.
     random_seed: int = 0
 
@@ -412,6 +456,30 @@ def _validate(s: Scenario) -> None:
             or sc.num_windows < 1:
         _fail("score.num_windows", sc.num_windows, "must be an integer >= 1")
     _positive("visualization.fps", s.visualization.fps)
+    cam = s.camera
+    if cam.enabled:
+        if not -formation.num_modules <= cam.module < formation.num_modules:
+            _fail("camera.module", cam.module,
+                  f"must index a module (-{formation.num_modules}..{formation.num_modules - 1})")
+        _finite_list("camera.xyz", cam.xyz, 3)
+        for key in ("width", "height"):
+            v = getattr(cam, key)
+            if isinstance(v, bool) or not isinstance(v, int) or not 8 <= v <= 4096:
+                _fail(f"camera.{key}", v, "must be an integer in [8, 4096]")
+        for key in ("fov_x_deg", "fov_y_deg", "period"):
+            _positive(f"camera.{key}", getattr(cam, key))
+        if cam.model not in ("pinhole", "report"):
+            _fail("camera.model", cam.model, "must be 'pinhole' or 'report'")
+        if cam.mask not in ("label", "none"):
+            _fail("camera.mask", cam.mask, "must be 'label' or 'none'")
+    sup = s.supervisor
+    if sup.policy:
+        if not cam.enabled:
+            _fail("supervisor.policy", sup.policy, "needs camera.enabled: true")
+        if not isinstance(c, (IjspeertCpg, MatsuokaCpg)):
+            _fail("supervisor.policy", sup.policy, "needs an !IjspeertCpg or !MatsuokaCpg controller")
+        _non_negative("supervisor.hold_time", sup.hold_time)
+        _positive("supervisor.period", sup.period)
     if isinstance(s.random_seed, bool) or not isinstance(s.random_seed, int) or s.random_seed < 0:
         _fail("random_seed", s.random_seed, "must be a non-negative integer")
 

@@ -49,6 +49,34 @@ class RunResult:
 
     route_W: np.ndarray | None = None
     tracking_error: np.ndarray | None = None
+    timeline: dict | None = None
+    completion_time: float | None = None
+    target_speed: float = 0.0
+
+    @property
+    def route_completed(self) -> bool:
+        """Whether the robot reached the route's end (then ``score`` stops there)."""
+        return self.completion_time is not None
+
+    def val_to_route_end(self) -> float:
+        """Val with T = the time to the route's end (SPEC §5: "T the total time of
+        motion along the route").
+
+        If the run reached the end, this is ``score.val`` (scored up to that
+        moment). If not, T is extrapolated: the remaining route length at the
+        target speed V is added (``inf`` when V = 0), so a slower robot always
+        scores worse than a faster one on the same route.
+        """
+        if self.route_completed:
+            return self.score.val
+        if self.route_W is None or self.target_speed <= 0:
+            return float("inf")
+        from .metrics import distance_to_route
+
+        seg = np.diff(np.asarray(self.route_W)[:, :2], axis=0)
+        length = float(np.sum(np.linalg.norm(seg, axis=1)))
+        _, s = distance_to_route(self.com_p[[-1]], self.route_W)
+        return self.score.val + max(0.0, length - float(s[0])) / self.target_speed
 
     def progress(self) -> float:
         """Arc-length progress along the route from the first to the last sample [m]."""
@@ -71,6 +99,8 @@ class RunResult:
             "val": s.val, "distance": s.distance, "mean_speed": s.mean_speed,
             "num_excursions": s.num_excursions,
             "progress": self.progress(), "displacement": self.displacement(),
+            "route_completed": self.route_completed, "completion_time": self.completion_time,
+            "val_to_route_end": self.val_to_route_end(),
             "sim_time": self.sim_time, "wall_time": self.wall_time,
             "realtime_factor": self.realtime_factor,
             "cpu_time": self.cpu_time,
@@ -169,18 +199,47 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
         html = built.meshcat.StaticHtml()
     com_t, com_p, com_v = built.sink.log()
     log = built.state_logger.FindLog(context)
-    score = built.sink.score()
+    completed_at = route_completion_index(np.asarray(com_p), built.sink.route)
+    score = built.sink.score(until_index=completed_at)
     state_t, state = log.sample_times().copy(), log.data().T.copy()
     tracking = None
     if "ik_target" in built.extras:
         tracking = _tracking_error(built, state_t, state)
+    timeline = None
+    if "timeline_loggers" in built.extras:
+        timeline = {}
+        for name, logger in built.extras["timeline_loggers"].items():
+            lg = logger.FindLog(context)
+            timeline[name] = (lg.sample_times().copy(), lg.data().T.copy())
     return RunResult(score=score, sim_time=duration, wall_time=wall, cpu_time=cpu,
-                     tracking_error=tracking,
+                     tracking_error=tracking, timeline=timeline,
+                     completion_time=None if completed_at is None else float(com_t[completed_at]),
+                     target_speed=built.sink.target_speed,
                      realtime_factor=duration / wall if wall > 0 else float("inf"),
                      com_t=np.asarray(com_t), com_p=np.asarray(com_p), com_v=np.asarray(com_v),
                      state_t=state_t, state=state,
                      state_names=_state_names(built), recording_html=html,
                      route_W=built.route_W)
+
+
+#: The route counts as completed when the CoM is this close (along it) to its end [m].
+ROUTE_END_TOLERANCE = 0.02
+
+
+def route_completion_index(p: np.ndarray, route: np.ndarray) -> int | None:
+    """First sample whose nearest route point is within ROUTE_END_TOLERANCE of the route's end.
+
+    Used to stop the score there: the report's T is "the total time of
+    motion along the route" (SPEC §5).
+    """
+    from .metrics import distance_to_route
+
+    route = np.asarray(route, dtype=float)
+    seg = np.diff(route[:, :2], axis=0)
+    length = float(np.sum(np.linalg.norm(seg, axis=1)))
+    _, s = distance_to_route(p, route)
+    hit = np.flatnonzero(s >= length - ROUTE_END_TOLERANCE)
+    return int(hit[0]) if hit.size and hit[0] >= 1 else None
 
 
 def _tracking_error(built: BuiltDiagram, t: np.ndarray, state: np.ndarray) -> np.ndarray:
@@ -214,12 +273,75 @@ def trajectory_csv(result: RunResult) -> str:
     return buf.getvalue()
 
 
+def timeline_csv(result: RunResult) -> str:
+    """CSV of the perception/supervisor timeline: time, class seen, active gait, CoM speed."""
+    tl = result.timeline or {}
+    t, surf = tl["surface"]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    cols = ["t", "slope_deg", "U_seen", "V_seen"]
+    if "active_group" in tl:
+        cols += ["U_active", "V_active", "frequency"]
+    w.writerow(cols + ["speed"])
+    speed = np.linalg.norm(result.com_v[:, :2], axis=1)
+    for k, tk in enumerate(t):
+        row = [f"{tk:.4g}", f"{surf[k, 0]:.4g}", f"{surf[k, 1]:.0f}", f"{surf[k, 2]:.0f}"]
+        if "active_group" in tl:
+            g = tl["active_group"][1][k]
+            row += [f"{g[0]:.0f}", f"{g[1]:.0f}", f"{tl['parameters'][1][k, 0]:.4g}"]
+        j = min(int(np.searchsorted(result.com_t, tk)), len(speed) - 1)
+        w.writerow(row + [f"{speed[j]:.4g}"])
+    return buf.getvalue()
+
+
+def plot_timeline(result: RunResult, path: Path) -> Path:
+    """Timeline plot: the surface group seen, the gait used, and the speed over time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ._io import atomic_path
+
+    tl = result.timeline or {}
+    t, surf = tl["surface"]
+    fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+    seen = np.where(np.isfinite(surf[:, 1]), 10 * surf[:, 1] + surf[:, 2], np.nan)
+    axes[0].step(t, seen, where="post", label="seen (10·U + V)")
+    if "active_group" in tl:
+        g = tl["active_group"][1]
+        axes[0].step(t, np.where(g[:, 0] > 0, 10 * g[:, 0] + g[:, 1], np.nan), where="post",
+                     label="active gait's group")
+        axes[1].step(t, tl["parameters"][1][:, 0], where="post")
+        axes[1].set_ylabel("CPG frequency [Hz]")
+    else:
+        axes[1].set_visible(False)
+    axes[0].set_ylabel("group U;V")
+    axes[0].set_yticks([11, 12, 13, 21, 22, 23], ["1;1", "1;2", "1;3", "2;1", "2;2", "2;3"])
+    axes[0].legend(loc="upper left", fontsize=8)
+    axes[2].plot(result.com_t, np.linalg.norm(result.com_v[:, :2], axis=1), lw=0.6)
+    axes[2].set_ylabel("CoM speed [m/s]")
+    axes[2].set_xlabel("t [s]")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)
+    return path
+
+
 def write_outputs(result: RunResult, out_dir: str | Path, *, extra: dict | None = None
                   ) -> list[Path]:
-    """Write ``score.json``, ``trajectory.csv`` and (if recorded) ``recording.html`` whole."""
+    """Write ``score.json``, ``trajectory.csv`` and (if recorded) ``recording.html`` whole.
+
+    With a camera: also ``timeline.csv`` and ``timeline.png`` (class seen, gait
+    used, speed).
+    """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written = []
+    if result.timeline and "surface" in result.timeline:
+        written.append(atomic_write_text(out / "timeline.csv", timeline_csv(result)))
+        written.append(plot_timeline(result, out / "timeline.png"))
     summary = result.summary()
     if extra:
         summary.update(extra)

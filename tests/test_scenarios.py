@@ -99,3 +99,19 @@ def test_divergence_is_reported_with_time_and_what():
 
     with pytest.raises(SimulationDiverged, match=r"t = 0\.000 s.*non-finite .*m0_joint_w"):
         simulate(built, 0.5, progress=False, initial_state=poison)
+
+
+def test_score_stops_where_the_route_ends():
+    """SPEC §5: T is the time of motion along the route — the score ends at the route's end."""
+    s = sc.load_scenario(data="s:\n  route: {points: [[0, 0], [0.4, 0]], target_speed: 0.08}\n")
+    result = simulate(build(s), 12.0, progress=False)
+    assert result.route_completed
+    assert 2.0 < result.completion_time < 12.0
+    assert result.score.total_time == pytest.approx(result.completion_time)
+    assert result.val_to_route_end() == result.score.val
+    # A longer route is not completed in the same time: T is then extrapolated.
+    s2 = sc.load_scenario(data="s:\n  route: {points: [[0, 0], [5, 0]], target_speed: 0.08}\n")
+    r2 = simulate(build(s2), 12.0, progress=False)
+    assert not r2.route_completed and r2.score.total_time == pytest.approx(12.0)
+    remaining = 5.0 - r2.progress()
+    assert r2.val_to_route_end() == pytest.approx(r2.score.val + remaining / 0.08, rel=1e-3)

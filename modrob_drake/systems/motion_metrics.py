@@ -115,14 +115,19 @@ class MotionMetricSink(LeafSystem):
         v = np.array(self._v, dtype=float).reshape(n, 3)
         return t, p, v
 
-    def score(self) -> MotionScore:
+    def score(self, until_index: int | None = None) -> MotionScore:
         """``motion_score`` of the logged motion (SPEC §5, eqs. 16–21).
 
         The acceleration magnitudes passed as ``accel`` are
         ``|np.gradient(v, t)|`` of the sampled velocities (see the class
-        docstring). Raises ``ValueError`` if fewer than 2 samples were logged.
+        docstring). ``until_index``: score only samples ``0..until_index``
+        (e.g. up to the moment the robot reached the route's end, so that T is
+        the time of motion along the route). Raises ``ValueError`` if fewer
+        than 2 samples were logged.
         """
         t, p, v = self.log()
+        if until_index is not None:
+            t, p, v = t[:until_index + 1], p[:until_index + 1], v[:until_index + 1]
         if t.shape[0] < 2:
             raise ValueError(
                 f"MotionMetricSink.score needs at least 2 logged samples, got {t.shape[0]}; "
@@ -133,3 +138,13 @@ class MotionMetricSink(LeafSystem):
             t, p, self._route, prm["target_speed"], d_max=prm["d_max"],
             piece_duration=prm["piece_duration"], v_max=prm["v_max"],
             num_windows=prm["num_windows"], a_max=prm["a_max"], accel=accel)
+
+    @property
+    def route(self) -> np.ndarray:
+        """The route polyline (M, 2) the score measures against."""
+        return self._route
+
+    @property
+    def target_speed(self) -> float:
+        """The target speed V [m/s]."""
+        return float(self._params["target_speed"])

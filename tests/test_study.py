@@ -36,8 +36,10 @@ def test_tiny_study_writes_a_consistent_table_and_policy(tiny_study):
         assert float(r["val_mean"]) == pytest.approx(cell["val_mean"], rel=1e-5)
         # Val = Tr + V_tr + A_tr + T for every re-scored instance.
         for inst in cell["instances"]:
-            assert inst["val"] == pytest.approx(inst["tr"] + inst["v_tr"] + inst["a_tr"]
-                                                + inst["total_time"])
+            assert inst["val_scored"] == pytest.approx(inst["tr"] + inst["v_tr"] + inst["a_tr"]
+                                                       + inst["total_time"])
+            # Unfinished in 0.6 s: T is extrapolated to the route's end.
+            assert not inst["success"] and inst["val"] > inst["val_scored"]
         # Held-out seeds are not the training seeds.
         assert min(cell["holdout_seeds"]) >= 1000
         e = policy.best(tuple(cell["group"]), r["formation"])

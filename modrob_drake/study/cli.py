@@ -20,7 +20,7 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--train-instances", type=int, default=1,
                    help="terrain instances averaged per evaluation during optimisation")
     p.add_argument("--optimizer", choices=("cmaes", "powell", "ga"), default="cmaes")
-    p.add_argument("--duration", type=float, default=40.0, help="simulated seconds per rollout")
+    p.add_argument("--duration", type=float, default=60.0, help="simulated seconds per rollout")
     p.add_argument("--workers", type=int, help="processes / Ray actors")
     p.add_argument("--executor", choices=("serial", "process", "ray"), default="process")
     p.add_argument("--address", help="Ray cluster address (with --executor ray)")

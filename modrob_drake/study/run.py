@@ -97,20 +97,17 @@ def terrain_group(terrain: str) -> tuple[int, int]:
     return (u, v)
 
 
-def _course_end_x(built) -> float:
-    """x where the last terrain patch ends (crossing it = reaching the route's end)."""
-    side = built.course_sidecar
-    if not side or not side["patches"]:
-        return float(built.route_W[-1, 0])
-    return max(float(p["bounds"][1][0]) for p in side["patches"])
-
-
 def rescore(scenario: sc.Scenario, seeds: Sequence[int], *, duration: float | None = None
             ) -> list[dict]:
     """Run ``scenario`` on each terrain seed; Val and its terms, speed, success per instance.
 
-    Success (SPEC §6): the centre of mass got past the end of the course's last
-    patch within the duration, without the simulation diverging.
+    Success (SPEC §6: "reached the route's end without falling or diverging"):
+    the centre of mass reached the end of the course's route within the
+    duration (then the score stops there, T = the time it took). ``val`` is the
+    report's Val with T the time of motion along the whole route
+    (:meth:`~modrob_drake.simulate.RunResult.val_to_route_end`: extrapolated at
+    the target speed for a run that did not finish); ``val_scored`` is Val of
+    the simulated part alone.
     """
     from ..builder import build
     from ..simulate import SimulationDiverged, simulate
@@ -126,15 +123,16 @@ def rescore(scenario: sc.Scenario, seeds: Sequence[int], *, duration: float | No
         except SimulationDiverged as e:
             rows.append({"seed": int(seed), "success": False, "reason": f"diverged: {e}"[:200]})
             continue
-        end_x = _course_end_x(built)
-        reached = float(r.com_p[-1, 0]) >= end_x
         sc_ = r.score
-        row = {"seed": int(seed), "val": sc_.val, "tr": sc_.tr, "v_tr": sc_.v_tr,
-               "a_tr": sc_.a_tr, "total_time": sc_.total_time, "speed": r.progress() / d,
-               "progress": r.progress(), "end_x": float(r.com_p[-1, 0]), "goal_x": end_x,
-               "success": bool(reached and np.all(np.isfinite(r.com_p)))}
+        t_end = r.completion_time if r.route_completed else d
+        row = {"seed": int(seed), "val": r.val_to_route_end(), "val_scored": sc_.val,
+               "tr": sc_.tr, "v_tr": sc_.v_tr, "a_tr": sc_.a_tr, "total_time": sc_.total_time,
+               "speed": r.progress() / t_end, "progress": r.progress(),
+               "completion_time": r.completion_time,
+               "success": bool(r.route_completed and np.all(np.isfinite(r.com_p)))}
         if not row["success"]:
-            row["reason"] = (f"reached x = {row['end_x']:.2f} m of {end_x:.2f} m in {d:g} s")
+            length = float(np.sum(np.linalg.norm(np.diff(built.route_W[:, :2], axis=0), axis=1)))
+            row["reason"] = f"{row['progress']:.2f} m of the {length:.2f} m route in {d:g} s"
         rows.append(row)
     return rows
 
@@ -156,7 +154,7 @@ class StudySettings:
     instances: int = 3
     train_instances: int = 1
     optimizer: str = "cmaes"
-    duration: float = 40.0
+    duration: float = 60.0
     seed: int = 0
 
     def key(self) -> dict:

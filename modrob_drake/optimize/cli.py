@@ -1,0 +1,170 @@
+"""``modrob optimize``: optimise a scenario's CPG gait (SPEC §1). Parses, then calls :func:`optimize`.
+
+``register(subparsers)`` adds the subcommand to ``modrob``'s parser (the lead
+wires it into :mod:`modrob_drake.cli`); ``main(argv)`` runs it standalone:
+``python -m modrob_drake.optimize.cli optimize SCENARIO ...``.
+
+Every user error is a :class:`modrob_drake.cli.CliError` (one line, exit
+code 2) raised before anything is written: bad bounds or parameter names,
+budget < 1, an objective the scenario cannot compute, an existing journal
+without ``--resume``, or a journal of another scenario / other settings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+__all__ = ["register", "main"]
+
+
+def _cli():
+    from .. import cli  # lazy: modrob_drake.cli imports this module
+
+    return cli
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add the ``optimize`` subcommand to ``subparsers`` (from ``add_subparsers``)."""
+    from .executors import default_workers
+
+    p = subparsers.add_parser(
+        "optimize", help="optimise a scenario's CPG gait parameters (Powell, CMA-ES, GA)",
+        description="Optimise the CPG gait of SCENARIO over closed-loop rollouts. Writes "
+                    "DIR/best.yaml (a scenario `modrob run` accepts), journal.jsonl, "
+                    "history.csv, convergence.png, best_recording.html and result.json.")
+    p.add_argument("file", metavar="SCENARIO", help="scenario YAML file, or a name in systems/")
+    p.add_argument("--name", help="which scenario of the file")
+    p.add_argument("--optimizer", choices=("powell", "cmaes", "ga"), default="cmaes",
+                   help="powell (scipy), cmaes (pycma) or ga (scipy differential evolution); "
+                        "default cmaes")
+    p.add_argument("--objective", choices=("speed", "val"), default="speed",
+                   help="speed: mean forward speed along the route (maximised); val: the "
+                        "report's score Val (minimised). Default speed")
+    p.add_argument("--budget", type=int, help="evaluations (>= 1), the preset included")
+    p.add_argument("--workers", type=int, default=None,
+                   help=f"worker processes / Ray actors (default {default_workers()})")
+    p.add_argument("--executor", choices=("serial", "process", "ray"), default="process",
+                   help="where rollouts run (default process)")
+    p.add_argument("--address", help="Ray cluster address (with --executor ray)")
+    p.add_argument("--seed", type=int, default=0, help="optimiser seed (default 0)")
+    p.add_argument("--duration", type=float, help="simulated seconds per rollout "
+                   "(default: the scenario's)")
+    p.add_argument("--instances", type=int, default=1,
+                   help="K scenario seeds averaged per evaluation (default 1)")
+    p.add_argument("--holdout", type=int, default=None,
+                   help="held-out seeds to re-score the best gait on (default K)")
+    p.add_argument("--params", help="comma-separated parameter names (default: the "
+                   "controller's default set; see --list-params)")
+    p.add_argument("--bound", action="append", default=[], metavar="NAME=LO:HI",
+                   help="bounds of one parameter (repeatable)")
+    p.add_argument("--popsize", type=int, help="CMA-ES population / GA population multiplier")
+    p.add_argument("--out", help="output folder")
+    p.add_argument("--resume", action="store_true", help="continue the journal in --out")
+    p.add_argument("--no-recording", action="store_true", help="skip best_recording.html")
+    p.add_argument("--list-params", action="store_true",
+                   help="list the scenario's parameter names and default bounds, then exit")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_optimize)
+    return p
+
+
+def _load(args):
+    cli = _cli()
+    from .. import scenario as sc
+
+    path = cli.resolve_scenario_file(args.file)
+    try:
+        scenario = sc.load_scenario(path, name=args.name)
+    except ValueError as e:
+        raise cli.CliError(str(e)) from None
+    label = args.name or sc.scenario_names(path)[0]
+    return scenario, label
+
+
+def cmd_optimize(args: argparse.Namespace) -> int:
+    """Handler of ``modrob optimize``."""
+    cli = _cli()
+    from .space import available_parameters, default_parameter_names, parse_bound
+
+    scenario, label = _load(args)
+    if args.list_params:
+        try:
+            info = available_parameters(scenario)
+            defaults = default_parameter_names(scenario)
+        except ValueError as e:
+            raise cli.CliError(str(e)) from None
+        for k, p in info.items():
+            mark = "*" if k in defaults else " "
+            print(f"{mark} {k:18s} [{p.lower:g}, {p.upper:g}] {p.unit:4s} {p.description}")
+        print("(* = default set)")
+        return 0
+    if args.budget is None:
+        raise cli.CliError("--budget is required (evaluations, >= 1)")
+    if args.budget < 1:
+        raise cli.CliError(f"--budget must be >= 1; got {args.budget}")
+    if args.out is None:
+        raise cli.CliError("--out is required (output folder)")
+    try:
+        bounds = {}
+        for text in args.bound:
+            name, lo, hi = parse_bound(text)
+            if name in bounds:
+                raise ValueError(f"--bound {name} given twice")
+            bounds[name] = (lo, hi)
+        params = None
+        if args.params:
+            params = [k.strip() for k in args.params.split(",") if k.strip()]
+    except ValueError as e:
+        raise cli.CliError(str(e)) from None
+
+    from .run import optimize
+
+    try:
+        result = optimize(
+            scenario, optimizer=args.optimizer, objective=args.objective, budget=args.budget,
+            workers=args.workers, executor=args.executor, seed=args.seed, out=args.out,
+            resume=args.resume, duration=args.duration, instances=args.instances,
+            progress=not args.quiet, params=params, bounds=bounds, address=args.address,
+            popsize=args.popsize, holdout_instances=args.holdout,
+            record=not args.no_recording, label=f"{label}_optimized")
+    except ValueError as e:
+        raise cli.CliError(str(e)) from None
+    unit = " m/s" if result.objective == "speed" else ""
+    print(f"{label}: {result.optimizer}, {result.evaluations} evaluations "
+          f"({result.simulated} simulated, {result.replayed} replayed)")
+    for w in result.warnings:
+        print(f"  warning: {w}")
+    print(f"  preset {result.objective} {result.start_value():.4g}{unit} -> best "
+          f"{result.best_value():.4g}{unit} (evaluation {result.best_index}, "
+          f"{result.best_status})")
+    if result.holdout:
+        h = result.holdout
+        print(f"  held-out seeds {h['seeds']}: preset {h['start']['value']:.4g}, best "
+              f"{h['best']['value']:.4g} ({h['best']['status']})")
+    params_txt = ", ".join(f"{k}={v:.4g}" for k, v in result.best_parameters.items())
+    print(f"  best parameters: {params_txt}")
+    for p in result.files.values():
+        print(f"  wrote {p}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Standalone entry point (same behaviour as ``modrob optimize``)."""
+    cli = _cli()
+    parser = argparse.ArgumentParser(prog="modrob")
+    sub = parser.add_subparsers(dest="command", required=True)
+    register(sub)
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except cli.CliError as e:
+        print(f"modrob: error: {e}", file=sys.stderr)
+        return e.code
+    except KeyboardInterrupt:
+        print("modrob: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

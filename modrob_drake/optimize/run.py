@@ -1,0 +1,418 @@
+"""``optimize()``: CPG gait optimisation over closed-loop Drake rollouts (SPEC §1).
+
+Ties the parts together: the scenario's named gait parameters
+(:mod:`.space`) in unit coordinates → one of the three optimisers
+(:mod:`.optimizers`) → batches of evaluations on an executor
+(:mod:`.executors`), each appended to the journal (:mod:`.journal`) as it
+finishes → the best gait as a Scenario again, re-scored on instance seeds
+never used during the search, with its outputs written whole.
+
+Evaluation 0 is always the preset gait (the start point), so the result is
+never worse than the preset on the training seeds; the budget counts it.
+
+Resume: the optimisers are seeded and deterministic, so replaying the
+journal — handing the optimiser the journaled objective of each evaluation
+it asks for, in order, instead of simulating it — brings a killed run back
+to where it stopped; from there it continues, and it ends exactly where an
+uninterrupted run ends. A replayed point must equal the journaled one
+bit for bit, otherwise the run stops with a :class:`JournalError`.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from .. import scenario as sc
+from .._io import atomic_write_json, atomic_write_text
+from .evaluation import OBJECTIVES, EvalConfig, check_objective
+from .executors import EXECUTORS, default_workers, make_executor
+from .journal import FORMAT, Journal, JournalError, scenario_hash
+from .optimizers import OPTIMIZERS, minimize
+from .report import best_so_far, history_csv, natural, plot_convergence
+from .space import ParameterSpace
+
+__all__ = ["optimize", "OptimizeResult", "OUTPUT_FILES"]
+
+#: Files ``optimize(out=DIR)`` writes into DIR.
+OUTPUT_FILES = ("journal.jsonl", "best.yaml", "history.csv", "convergence.png",
+                "best_recording.html", "result.json")
+
+
+@dataclass
+class OptimizeResult:
+    """What :func:`optimize` found.
+
+    Attributes:
+        best_scenario: the preset scenario with the best gait (``best.yaml``).
+        best_parameters: ``{name: value}`` of the best gait.
+        best_unit: its unit coordinates.
+        best_index: its evaluation index.
+        best_objective: its minimised objective on the training seeds
+            (``speed``: −m/s; ``val``: Val).
+        best_figures / best_status: its figures and status.
+        start_objective / start_figures: evaluation 0, the preset gait.
+        holdout: re-scores of the best and the start gait on held-out seeds:
+            ``{"seeds", "best": {...}, "start": {...}}`` (objective, status,
+            figures), or None when ``holdout_instances == 0``.
+        history: every journal entry, in index order.
+        evaluations: number of evaluations (<= budget).
+        simulated / replayed: of them, run now / read from the journal.
+        objective, optimizer, seed, names, lower, upper: the run's settings.
+        stopped: "budget" or "stalled" (see :mod:`.optimizers`).
+        restarts: optimiser restarts.
+        eval_wall_s: wall time spent waiting for simulated evaluations.
+        startup_s: time to start the executor (pool, Ray, builds).
+        files: ``{name: path}`` of what was written (empty without ``out``).
+        reproduced_objective: ``f`` of the rebuilt best scenario on the first
+            training seed (the recording run), or None without a recording.
+        warnings: e.g. preset values clipped into the bounds.
+    """
+
+    best_scenario: sc.Scenario
+    best_parameters: dict[str, float]
+    best_unit: np.ndarray
+    best_index: int
+    best_objective: float
+    best_status: str
+    best_figures: dict
+    start_objective: float
+    start_figures: dict
+    holdout: dict | None
+    history: list[dict]
+    evaluations: int
+    simulated: int
+    replayed: int
+    objective: str
+    optimizer: str
+    seed: int
+    names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    stopped: str
+    restarts: int
+    eval_wall_s: float
+    startup_s: float
+    files: dict[str, Path] = field(default_factory=dict)
+    reproduced_objective: float | None = None
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def evals_per_s(self) -> float:
+        """Simulated evaluations per second of waiting (NaN if none were simulated)."""
+        return self.simulated / self.eval_wall_s if self.simulated and self.eval_wall_s > 0 \
+            else float("nan")
+
+    def best_value(self) -> float:
+        """Best objective in natural units (speed m/s, or Val)."""
+        return float(natural(self.objective, self.best_objective))
+
+    def start_value(self) -> float:
+        """The preset gait's objective in natural units."""
+        return float(natural(self.objective, self.start_objective))
+
+    def curve(self) -> np.ndarray:
+        """Running best in natural units, one value per evaluation."""
+        return best_so_far(self.objective, [e["objective"] for e in self.history])
+
+    def summary(self) -> dict:
+        """The JSON of ``result.json``."""
+        return {
+            "optimizer": self.optimizer, "objective": self.objective, "seed": self.seed,
+            "evaluations": self.evaluations, "simulated": self.simulated,
+            "replayed": self.replayed, "stopped": self.stopped, "restarts": self.restarts,
+            "names": list(self.names), "lower": [float(x) for x in self.lower],
+            "upper": [float(x) for x in self.upper],
+            "best_index": self.best_index, "best_objective": self.best_objective,
+            "best_value": self.best_value(), "best_status": self.best_status,
+            "best_parameters": self.best_parameters,
+            "best_figures": _strip_instances(self.best_figures),
+            "start_objective": self.start_objective, "start_value": self.start_value(),
+            "start_figures": _strip_instances(self.start_figures),
+            "holdout": self.holdout, "reproduced_objective": self.reproduced_objective,
+            "eval_wall_s": self.eval_wall_s, "startup_s": self.startup_s,
+            "evals_per_s": None if math.isnan(self.evals_per_s) else self.evals_per_s,
+            "warnings": self.warnings,
+        }
+
+
+def _strip_instances(figures: Mapping) -> dict:
+    return {k: v for k, v in figures.items() if k != "instances"}
+
+
+class _Engine:
+    """Batch objective for :func:`minimize`: replay, simulate, journal, report progress."""
+
+    def __init__(self, space: ParameterSpace, executor, journal: Journal, s_hash: str,
+                 budget: int, objective: str, progress: bool, desc: str,
+                 on_evaluation: Callable[[dict], None] | None) -> None:
+        from tqdm import tqdm
+
+        self.space, self.executor, self.journal = space, executor, journal
+        self.s_hash, self.objective = s_hash, objective
+        self.on_evaluation = on_evaluation
+        self.replay = list(journal.entries)
+        self.next_index = 0
+        self.simulated = 0
+        self.replayed = 0
+        self.wall = 0.0
+        self.best = math.inf
+        for e in self.replay[:budget]:
+            self.best = min(self.best, e["objective"])
+        initial = min(len(self.replay), budget)
+        self.bar = tqdm(total=budget, initial=initial, unit="eval", desc=desc, leave=True,
+                        disable=not progress or None)
+        self._postfix()
+
+    def _postfix(self) -> None:
+        if math.isfinite(self.best):
+            value = float(natural(self.objective, self.best))
+            self.bar.set_postfix_str(f"best {self.objective} {value:.4g}", refresh=False)
+
+    def close(self) -> None:
+        self.bar.close()
+
+    def __call__(self, U: np.ndarray) -> np.ndarray:
+        U = np.asarray(U, dtype=float)
+        first = self.next_index
+        indices = list(range(first, first + len(U)))
+        values: dict[int, float] = {}
+        tasks, units = [], {}
+        for i, u in zip(indices, U):
+            if i < len(self.replay):
+                e = self.replay[i]
+                if e["u"] != [float(x) for x in u]:
+                    raise JournalError(
+                        f"the journal diverges from this run at evaluation {i}: it holds "
+                        f"u = {e['u']}, the optimiser asks for {[float(x) for x in u]}")
+                values[i] = float(e["objective"])
+                self.replayed += 1
+            else:
+                tasks.append((i, self.space.controller_vector(u), None))
+                units[i] = u
+        if tasks:
+            buffer: dict[int, dict] = {}
+            write = tasks[0][0]
+            start = time.perf_counter()
+            for i, res in self.executor.run(tasks):
+                buffer[i] = res
+                while write in buffer:  # journal strictly in index order
+                    self._record(write, units[write], buffer.pop(write), values)
+                    write += 1
+            self.wall += time.perf_counter() - start
+        self.next_index += len(U)
+        return np.array([values[i] for i in indices])
+
+    def _record(self, i: int, u: np.ndarray, res: dict, values: dict) -> None:
+        entry = {"kind": "evaluation", "index": i, "u": [float(x) for x in u],
+                 "parameters": self.space.named(u), "objective": float(res["objective"]),
+                 "status": res["status"], "figures": res["figures"],
+                 "scenario_hash": self.s_hash}
+        entry = self.journal.append(entry)
+        values[i] = entry["objective"]
+        self.simulated += 1
+        self.best = min(self.best, entry["objective"])
+        self.bar.update(1)
+        self._postfix()
+        if self.on_evaluation is not None:
+            self.on_evaluation(entry)
+
+
+def _check_int(name: str, value: Any, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}; got {value!r}")
+    return int(value)
+
+
+def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str = "speed",
+             budget: int = 100, workers: int | None = None, executor: str = "process",
+             seed: int = 0, out: str | Path | None = None, resume: bool = False,
+             duration: float | None = None, instances: int = 1, progress: bool = True,
+             params: Sequence[str] | None = None,
+             bounds: Mapping[str, tuple[float, float]] | None = None,
+             address: str | None = None, popsize: int | None = None,
+             holdout_instances: int | None = None, record: bool = True,
+             label: str = "optimized", stuck_speed: float = 0.001,
+             fall_drop: float | None = None, penalty: float | None = None,
+             on_evaluation: Callable[[dict], None] | None = None) -> OptimizeResult:
+    """Optimise the scenario's CPG gait parameters (SPEC §1, "Optimisation of gait parameters").
+
+    Args:
+        scenario: a scenario with an ``!IjspeertCpg`` or ``!MatsuokaCpg`` controller.
+        optimizer: "powell", "cmaes" or "ga" (scipy differential evolution).
+        objective: "speed" (mean forward speed along the route, maximised) or
+            "val" (the report's Val, eq. 21, minimised).
+        budget: evaluations (>= 1), evaluation 0 (the preset) included.
+        workers: processes / actors (default ``min(2, cpu count)``).
+        executor: "serial", "process" or "ray".
+        seed: seeds the optimiser; same seed → same journal on every executor.
+        out: folder for the outputs (:data:`OUTPUT_FILES`); None = nothing written.
+        resume: continue the journal in ``out`` (start afresh if there is none).
+        duration: simulated seconds per rollout (default the scenario's).
+        instances: K, the number of instance seeds averaged per evaluation:
+            ``scenario.random_seed + 0 .. K−1``.
+        progress: show a tqdm bar (evaluations, best so far, evaluations/s).
+        params: parameter names (default the controller's default set plus
+            the names in ``bounds``); see :mod:`.space`.
+        bounds: ``{name: (lo, hi)}`` overriding default bounds.
+        address: Ray cluster address (``executor="ray"``); None = local Ray.
+        popsize: CMA-ES λ or the GA's population multiplier.
+        holdout_instances: H held-out seeds ``random_seed + K .. K+H−1`` on
+            which the best and the preset gait are re-scored (default K; 0 = none).
+        record: write ``best_recording.html`` (Meshcat) when ``out`` is given.
+        label: scenario name in ``best.yaml``.
+        stuck_speed, fall_drop, penalty: see :mod:`.evaluation`.
+        on_evaluation: called with each new journal entry after it is written.
+
+    Raises:
+        ValueError (incl. :class:`JournalError`): bad arguments, unknown
+        parameter names or bounds, an objective the scenario cannot compute,
+        an existing journal without ``resume``, a journal of another scenario
+        or other settings. All are raised before anything is written.
+    """
+    # ---------------------------------------------------------------- validation
+    if optimizer not in OPTIMIZERS:
+        raise ValueError(f"optimizer must be one of {', '.join(OPTIMIZERS)}; got {optimizer!r}")
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}; got {objective!r}")
+    if executor not in EXECUTORS:
+        raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}; got {executor!r}")
+    budget = _check_int("budget", budget, 1)
+    seed = _check_int("seed", seed, 0)
+    instances = _check_int("instances", instances, 1)
+    holdout = instances if holdout_instances is None else _check_int(
+        "holdout_instances", holdout_instances, 0)
+    workers = default_workers() if workers is None else _check_int("workers", workers, 1)
+    if address and executor != "ray":
+        raise ValueError(f"address {address!r} is only for executor 'ray'")
+    if resume and out is None:
+        raise ValueError("resume needs an output folder (out)")
+    base = copy.deepcopy(scenario)
+    if duration is not None:
+        if isinstance(duration, bool) or not isinstance(duration, (int, float)) \
+                or not math.isfinite(duration) or duration <= 0:
+            raise ValueError(f"duration must be a positive number of seconds; got {duration!r}")
+        base.duration = float(duration)
+    base.validate()
+    check_objective(base, objective)
+    space = ParameterSpace(base, names=params, bounds=bounds)
+    warnings = []
+    if space.clipped:
+        warnings.append("preset value outside the bounds, start clipped into them: "
+                        + ", ".join(space.clipped))
+    if popsize is not None:
+        _check_int("popsize", popsize, 2 if optimizer == "cmaes" else 1)
+    train_seeds = tuple(base.random_seed + k for k in range(instances))
+    holdout_seeds = tuple(base.random_seed + instances + j for j in range(holdout))
+    config = EvalConfig(objective=objective, duration=base.duration, seeds=train_seeds,
+                        stuck_speed=stuck_speed, fall_drop=fall_drop, penalty=penalty)
+    yaml_text = sc.dump_scenario(base, name="scenario")
+    s_hash = scenario_hash(yaml_text)
+    header = {"kind": "header", "format": FORMAT, "scenario_hash": s_hash, "config": {
+        "optimizer": optimizer, "seed": seed, "popsize": popsize,
+        "space": space.describe(), "evaluation": config.to_dict()}}
+    out_dir = None if out is None else Path(out)
+    if out_dir is not None and out_dir.exists() and not out_dir.is_dir():
+        raise ValueError(f"output folder {out_dir} is a file")
+    journal = Journal.open(None if out_dir is None else out_dir / "journal.jsonl", header,
+                           resume=resume)
+
+    # ---------------------------------------------------------------- search
+    t0 = time.perf_counter()
+    ex = make_executor(executor, yaml_text, config, workers=workers, address=address)
+    startup = time.perf_counter() - t0
+    engine = None
+    try:
+        journal.ensure_header()
+        engine = _Engine(space, ex, journal, s_hash, budget, objective, progress,
+                         f"{optimizer} {objective}", on_evaluation)
+        trace = minimize(optimizer, engine, space.start_unit(), budget, seed=seed,
+                         popsize=popsize)
+        engine.close()
+        entries = journal.entries[:len(trace.f)]
+        best = entries[trace.best_index]
+        start = entries[0]
+        holdout_result = None
+        if holdout_seeds:
+            tasks = [(0, space.controller_vector(best["u"]), holdout_seeds),
+                     (1, space.controller_vector(start["u"]), holdout_seeds)]
+            got = dict(ex.run(tasks))
+            holdout_result = {"seeds": list(holdout_seeds)}
+            for k, key in ((0, "best"), (1, "start")):
+                r = got[k]
+                holdout_result[key] = {"objective": r["objective"], "status": r["status"],
+                                       "value": float(natural(objective, r["objective"])),
+                                       "figures": _strip_instances(r["figures"])}
+    finally:
+        if engine is not None:
+            engine.close()
+        journal.close()
+        ex.close()
+
+    best_u = np.array(best["u"])
+    result = OptimizeResult(
+        best_scenario=space.scenario_for(best_u), best_parameters=dict(best["parameters"]),
+        best_unit=best_u, best_index=int(best["index"]), best_objective=float(best["objective"]),
+        best_status=best["status"], best_figures=best["figures"],
+        start_objective=float(start["objective"]), start_figures=start["figures"],
+        holdout=holdout_result, history=list(entries), evaluations=len(entries),
+        simulated=engine.simulated, replayed=engine.replayed, objective=objective,
+        optimizer=optimizer, seed=seed, names=space.names, lower=space.lower.copy(),
+        upper=space.upper.copy(), stopped=trace.stopped, restarts=trace.restarts,
+        eval_wall_s=engine.wall, startup_s=startup, warnings=warnings)
+    if out_dir is not None:
+        _write_outputs(result, out_dir, label, record, config)
+    return result
+
+
+def _write_outputs(result: OptimizeResult, out: Path, label: str, record: bool,
+                   config: EvalConfig) -> None:
+    files = {"journal.jsonl": out / "journal.jsonl"}
+    files["best.yaml"] = atomic_write_text(out / "best.yaml",
+                                           sc.dump_scenario(result.best_scenario, name=label))
+    files["history.csv"] = atomic_write_text(
+        out / "history.csv", history_csv(result.history, result.names, result.objective))
+    plot_convergence({result.optimizer: result.history}, result.objective,
+                     out / "convergence.png",
+                     title=f"{result.optimizer}: {result.objective}, budget {result.evaluations}")
+    files["convergence.png"] = out / "convergence.png"
+    if record:
+        html, f = _record_best(result.best_scenario, config)
+        result.reproduced_objective = f
+        files["best_recording.html"] = atomic_write_text(out / "best_recording.html", html)
+    result.files = files
+    summary = result.summary()
+    summary["files"] = {k: str(v) for k, v in files.items()}
+    files["result.json"] = atomic_write_json(out / "result.json", summary)
+
+
+def _record_best(best: sc.Scenario, config: EvalConfig) -> tuple[str, float]:
+    """Rebuild the best scenario with a Meshcat visualiser and record one rollout.
+
+    Returns the static HTML and the rollout's ``f`` on the first training seed,
+    scored like an evaluation (the visualiser only publishes; it does not
+    change the dynamics): a check that ``best.yaml`` reproduces the journaled
+    gait.
+    """
+    from pydrake.geometry import Meshcat
+
+    from ..builder import build
+    from ..simulate import SimulationDiverged, simulate
+    from .evaluation import classify
+
+    s = copy.deepcopy(best)
+    s.random_seed = int(config.seeds[0])
+    s.duration = config.duration
+    meshcat = Meshcat()
+    built = build(s, meshcat=meshcat)
+    try:
+        r = simulate(built, config.duration, progress=False, record=True)
+    except SimulationDiverged:
+        return "<html><body>the best gait diverged when re-run</body></html>", config.penalty_f
+    return r.recording_html or "", float(classify(r, config, built.formation.module.size)["f"])

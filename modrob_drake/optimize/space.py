@@ -1,0 +1,405 @@
+"""Named, bounded gait parameters of a scenario's CPG, in normalised coordinates.
+
+SPEC §1, "Optimisation of gait parameters": the optimisers search the CPG's
+online-changeable parameter vector — for the Ijspeert CPG ``[ν, R_1..R_n,
+X_1..X_n, ϕ]`` (``IjspeertParams.to_vector``), for the Matsuoka CPG ``[τ, τ',
+g_1..g_n, X_1..X_n, c]`` (``MatsuokaParams.to_vector``) — through a small set
+of *named* parameters, each with bounds ``[lo, hi]``, mapped to a unit
+coordinate ``u ∈ [0, 1]``: ``value = lo + u · (hi − lo)``. Every optimiser
+works in the unit cube, so one step size fits all parameters.
+
+The structure of the CPG (coupling weight and adjacency, convergence gains,
+Matsuoka's β, w, s) is *not* searched: it is fixed when the diagram is built,
+and one built diagram is reused for every evaluation (only the numeric
+parameter vector changes per rollout).
+
+Ijspeert names (n joints; "preset" = the scenario's controller values):
+
+==================  ==================================================  ===============
+name                meaning                                             default bounds
+==================  ==================================================  ===============
+``frequency``       ν [Hz], shared by all oscillators                   [0.25, 2.5]
+``amplitude_scale`` s: ``R_i = s · R_i(preset)`` (keeps the joints'    [0.2, 2.0]
+                    amplitude ratios; does nothing if the preset is 0)
+``amplitude_<i>``   R_i [rad] of joint i (overrides the scaled value)   [0, joint limit]
+``offset``          δ [rad]: ``X_i = X_i(preset) + δ`` for every joint  [-0.5, 0.5]
+``offset_<i>``      X_i [rad] of joint i (overrides the shifted value)  ±joint limit / 2
+``phase_lag``       ϕ [rad], lag of joint i+1 behind joint i (chain     [0, π]
+                    coupling; scenarios without ``phase_offsets``)
+``phase_scale``     ϕ as a factor of the explicit ``phase_offsets``     [0, 2]
+                    (scenarios with ``phase_offsets``; 1 = preset)
+==================  ==================================================  ===============
+
+Default set: ``frequency, amplitude_scale, offset`` and ``phase_lag`` (or
+``phase_scale``) — four numbers whatever the number of joints.
+
+Matsuoka names: ``tau`` τ [s] [0.03, 0.18], ``tau_adapt`` τ' [s] [0.1, 0.6],
+``gain_scale`` (``g_i = s · g_i(preset)``) [0.2, 2.0], ``gain_<i>`` [rad]
+[0, joint limit], ``offset`` / ``offset_<i>`` as above, ``coupling`` c
+[-2, 2]. Default set: ``tau, gain_scale, offset, coupling``. A vector that
+breaks Matsuoka's oscillation condition ``1 + τ/τ' < w < 1 + β`` (the
+default τ range keeps it for the default τ' = 0.2 s, w = 2) is an *invalid*
+evaluation (penalised,
+see :mod:`modrob_drake.optimize.evaluation`), not an error.
+
+A preset value outside the (user's) bounds is clipped into them for the start
+point; :attr:`ParameterSpace.clipped` names those parameters.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import re
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from .. import scenario as sc
+
+__all__ = ["ParamInfo", "ParameterSpace", "available_parameters", "default_parameter_names",
+           "parse_bound"]
+
+
+@dataclass(frozen=True)
+class ParamInfo:
+    """One optimisable parameter: its name, default bounds, unit and meaning."""
+
+    name: str
+    lower: float
+    upper: float
+    unit: str
+    description: str
+    #: Smallest admissible lower bound (e.g. 0 for amplitudes), or None.
+    floor: float | None = None
+    #: True if the bound must stay strictly above ``floor`` (frequency, τ).
+    strict_floor: bool = False
+
+
+def _num_joints(scenario: sc.Scenario) -> int:
+    from ..builder import make_formation
+
+    return make_formation(scenario.formation).num_joints
+
+
+def _per_joint(values: Sequence[float], n: int) -> np.ndarray:
+    v = np.asarray(values, dtype=float)
+    return np.full(n, float(v[0])) if v.size == 1 else v.copy()
+
+
+def _controller_kind(scenario: sc.Scenario) -> str:
+    c = scenario.controller
+    if isinstance(c, sc.IjspeertCpg):
+        return "ijspeert"
+    if isinstance(c, sc.MatsuokaCpg):
+        return "matsuoka"
+    raise ValueError(
+        f"scenario key 'controller': {type(c).__name__} has no optimisable parameter vector "
+        "(gait optimisation needs !IjspeertCpg or !MatsuokaCpg)")
+
+
+def available_parameters(scenario: sc.Scenario) -> dict[str, ParamInfo]:
+    """Every parameter name the scenario's controller offers, with default bounds.
+
+    See the module docstring for the table. Raises ``ValueError`` for a
+    controller without a parameter vector (``!GaitTable``).
+    """
+    kind = _controller_kind(scenario)
+    n = _num_joints(scenario)
+    limit = math.radians(scenario.formation.module.joint_limit_deg)
+    c = scenario.controller
+    out: dict[str, ParamInfo] = {}
+
+    def add(*args, **kwargs):
+        p = ParamInfo(*args, **kwargs)
+        out[p.name] = p
+
+    if kind == "ijspeert":
+        add("frequency", 0.25, 2.5, "Hz", "oscillation frequency ν of every oscillator",
+            floor=0.0, strict_floor=True)
+        add("amplitude_scale", 0.2, 2.0, "1", "factor s on the preset amplitudes: R_i = s·R_i",
+            floor=0.0)
+        for i in range(n):
+            add(f"amplitude_{i}", 0.0, limit, "rad", f"amplitude R_{i} of joint {i}", floor=0.0)
+        add("offset", -0.5, 0.5, "rad", "shift δ of every offset: X_i = X_i(preset) + δ")
+        for i in range(n):
+            add(f"offset_{i}", -limit / 2, limit / 2, "rad", f"offset X_{i} of joint {i}")
+        if c.phase_offsets:
+            add("phase_scale", 0.0, 2.0, "1",
+                "factor ϕ on the explicit phase_offsets (1 = preset)")
+        else:
+            add("phase_lag", 0.0, math.pi, "rad",
+                "phase lag ϕ of joint i+1 behind joint i (chain)")
+    else:
+        add("tau", 0.03, 0.18, "s", "rise time constant τ", floor=0.0, strict_floor=True)
+        add("tau_adapt", 0.1, 0.6, "s", "adaptation time constant τ'", floor=0.0,
+            strict_floor=True)
+        add("gain_scale", 0.2, 2.0, "1", "factor s on the preset output gains: g_i = s·g_i",
+            floor=0.0)
+        for i in range(n):
+            add(f"gain_{i}", 0.0, limit, "rad", f"output gain g_{i} of joint {i}", floor=0.0)
+        add("offset", -0.5, 0.5, "rad", "shift δ of every offset: X_i = X_i(preset) + δ")
+        for i in range(n):
+            add(f"offset_{i}", -limit / 2, limit / 2, "rad", f"offset X_{i} of joint {i}")
+        add("coupling", -2.0, 2.0, "1", "inter-joint cross-inhibition weight c")
+    return out
+
+
+def default_parameter_names(scenario: sc.Scenario) -> list[str]:
+    """The documented default set (module docstring) for the scenario's controller."""
+    kind = _controller_kind(scenario)
+    if kind == "ijspeert":
+        lag = "phase_scale" if scenario.controller.phase_offsets else "phase_lag"
+        return ["frequency", "amplitude_scale", "offset", lag]
+    return ["tau", "gain_scale", "offset", "coupling"]
+
+
+_BOUND_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*([^:]+):(.+)$")
+
+
+def parse_bound(text: str) -> tuple[str, float, float]:
+    """Parse ``NAME=LO:HI`` (the CLI's ``--bound``) into ``(name, lo, hi)``.
+
+    Only the syntax is checked here; :class:`ParameterSpace` checks the name
+    and ``lo < hi``.
+    """
+    m = _BOUND_RE.match(text)
+    if m is None:
+        raise ValueError(f"bound {text!r} must read NAME=LO:HI (e.g. frequency=0.5:2)")
+    name, lo_s, hi_s = m.groups()
+    try:
+        lo, hi = float(lo_s), float(hi_s)
+    except ValueError:
+        raise ValueError(f"bound {text!r}: LO and HI must be numbers") from None
+    return name, lo, hi
+
+
+class ParameterSpace:
+    """The searched parameters of one scenario, mapped to the unit cube (SPEC §1).
+
+    Args:
+        scenario: a validated scenario with an ``!IjspeertCpg`` or
+            ``!MatsuokaCpg`` controller.
+        names: which parameters (see :func:`available_parameters`); default
+            the documented default set plus every name in ``bounds``.
+        bounds: ``{name: (lo, hi)}`` overriding default bounds; every name
+            must be in ``names`` (when given) and offered by the controller.
+
+    Raises:
+        ValueError: unknown name (the message lists the available ones),
+            ``lo >= hi``, a non-finite bound, a bound below a parameter's floor
+            (amplitudes, gains >= 0; frequency, τ > 0), a repeated name, or a
+            controller without parameters.
+    """
+
+    def __init__(self, scenario: sc.Scenario, names: Sequence[str] | None = None,
+                 bounds: Mapping[str, tuple[float, float]] | None = None) -> None:
+        self._scenario = copy.deepcopy(scenario)
+        self.kind = _controller_kind(scenario)
+        info = available_parameters(scenario)
+        self.num_joints = _num_joints(scenario)
+        bounds = dict(bounds or {})
+        pretty = _pretty_names(info)
+        if names is None:
+            names = default_parameter_names(scenario)
+            names += [k for k in bounds if k not in names]
+        else:
+            names = list(names)
+            if not names:
+                raise ValueError("parameter names must not be empty")
+            for k in bounds:
+                if k not in names:
+                    raise ValueError(f"bound for {k!r}, which is not among the optimised "
+                                     f"parameters {names}")
+        seen = set()
+        for k in names:
+            if k not in info:
+                raise ValueError(f"controller {type(scenario.controller).__name__} has no "
+                                 f"parameter {k!r}; available: {pretty}")
+            if k in seen:
+                raise ValueError(f"parameter {k!r} is named twice")
+            seen.add(k)
+        for k in bounds:
+            if k not in info:
+                raise ValueError(f"controller {type(scenario.controller).__name__} has no "
+                                 f"parameter {k!r}; available: {pretty}")
+        lower, upper = [], []
+        for k in names:
+            p = info[k]
+            lo, hi = bounds.get(k, (p.lower, p.upper))
+            lo, hi = float(lo), float(hi)
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                raise ValueError(f"bound {k}={lo}:{hi}: bounds must be finite")
+            if lo >= hi:
+                raise ValueError(f"bound {k}={lo:g}:{hi:g}: lower bound must be below the "
+                                 f"upper bound (lo < hi)")
+            if p.floor is not None and (lo < p.floor or (p.strict_floor and lo <= p.floor)):
+                rel = ">" if p.strict_floor else ">="
+                raise ValueError(f"bound {k}={lo:g}:{hi:g}: {p.description} needs lo {rel} "
+                                 f"{p.floor:g}")
+            lower.append(lo)
+            upper.append(hi)
+        self.names: tuple[str, ...] = tuple(names)
+        self.info = {k: info[k] for k in names}
+        self.lower = np.array(lower)
+        self.upper = np.array(upper)
+        self.base_vector = self._preset_vector()
+        preset = self.preset_values()
+        self.clipped: tuple[str, ...] = tuple(
+            k for k, v, lo, hi in zip(self.names, preset, self.lower, self.upper)
+            if not lo <= v <= hi)
+
+    # ------------------------------------------------------------------ basics
+    @property
+    def dim(self) -> int:
+        """Number d of searched parameters."""
+        return len(self.names)
+
+    @property
+    def scenario(self) -> sc.Scenario:
+        """A copy of the base scenario."""
+        return copy.deepcopy(self._scenario)
+
+    def _preset_vector(self) -> np.ndarray:
+        c, n = self._scenario.controller, self.num_joints
+        if self.kind == "ijspeert":
+            lag = 1.0 if c.phase_offsets else c.phase_lag
+            return np.concatenate([[c.frequency], _per_joint(c.amplitude, n),
+                                   _per_joint(c.offset, n), [lag]])
+        return np.concatenate([[c.tau, c.tau_adapt], _per_joint(c.gain, n),
+                               _per_joint(c.offset, n), [c.coupling]])
+
+    def preset_values(self) -> np.ndarray:
+        """The named parameters' values of the preset gait (scales 1, shifts 0)."""
+        n, v = self.num_joints, self.base_vector
+        out = []
+        for k in self.names:
+            if k in ("amplitude_scale", "gain_scale"):
+                out.append(1.0)
+            elif k == "offset":
+                out.append(0.0)
+            elif k in ("frequency", "tau"):
+                out.append(v[0])
+            elif k == "tau_adapt":
+                out.append(v[1])
+            elif k in ("phase_lag", "phase_scale", "coupling"):
+                out.append(v[-1])
+            else:
+                kind, i = k.rsplit("_", 1)
+                first = {"amplitude": 1, "gain": 2, "offset": (1 if self.kind == "ijspeert" else 2)
+                         + n}[kind]
+                out.append(v[first + int(i)])
+        return np.array(out, dtype=float)
+
+    # ------------------------------------------------------------------ maps
+    def _unit(self, u) -> np.ndarray:
+        a = np.asarray(u, dtype=float)
+        if a.shape != (self.dim,):
+            raise ValueError(f"unit vector must have shape ({self.dim},), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"unit vector must be finite, got {a!r}")
+        return np.clip(a, 0.0, 1.0)
+
+    def values(self, u) -> np.ndarray:
+        """Named values ``lo + u·(hi − lo)`` of a unit vector (clipped to [0, 1])."""
+        return self.lower + self._unit(u) * (self.upper - self.lower)
+
+    def unit(self, values) -> np.ndarray:
+        """The unit vector of named values (clipped to the bounds)."""
+        v = np.asarray(values, dtype=float)
+        return np.clip((v - self.lower) / (self.upper - self.lower), 0.0, 1.0)
+
+    def start_unit(self) -> np.ndarray:
+        """The preset gait in unit coordinates (clipped; see :attr:`clipped`)."""
+        return self.unit(self.preset_values())
+
+    def named(self, u) -> dict[str, float]:
+        """``{name: value}`` of a unit vector."""
+        return {k: float(v) for k, v in zip(self.names, self.values(u))}
+
+    def controller_vector(self, u) -> np.ndarray:
+        """The controller's full parameter vector (``Params.to_vector`` layout) of ``u``.
+
+        Scales and shifts apply first, per-joint values then override them.
+        """
+        vals = dict(zip(self.names, self.values(u)))
+        n, v = self.num_joints, self.base_vector.copy()
+        first = 1 if self.kind == "ijspeert" else 2
+        amp = v[first:first + n].copy()
+        off = v[first + n:first + 2 * n].copy()
+        amp *= vals.get("amplitude_scale", vals.get("gain_scale", 1.0))
+        off += vals.get("offset", 0.0)
+        for k, x in vals.items():
+            if re.fullmatch(r"(amplitude|gain)_\d+", k):
+                amp[int(k.rsplit("_", 1)[1])] = x
+            elif re.fullmatch(r"offset_\d+", k):
+                off[int(k.rsplit("_", 1)[1])] = x
+        v[first:first + n] = amp
+        v[first + n:first + 2 * n] = off
+        if self.kind == "ijspeert":
+            if "frequency" in vals:
+                v[0] = vals["frequency"]
+            if "phase_lag" in vals or "phase_scale" in vals:
+                v[-1] = vals.get("phase_lag", vals.get("phase_scale"))
+        else:
+            if "tau" in vals:
+                v[0] = vals["tau"]
+            if "tau_adapt" in vals:
+                v[1] = vals["tau_adapt"]
+            if "coupling" in vals:
+                v[-1] = vals["coupling"]
+        return v
+
+    def scenario_for(self, u) -> sc.Scenario:
+        """The base scenario with the gait of ``u``: a Scenario again (``best.yaml``).
+
+        Building it gives the same controller vector as :meth:`controller_vector`
+        (for explicit ``phase_offsets`` the scale ϕ is multiplied into them, so
+        the rebuilt phase biases equal ``ϕ · (ψ_j − ψ_i)`` up to rounding).
+        """
+        v = self.controller_vector(u)
+        n = self.num_joints
+        s = self.scenario
+        c = s.controller
+        if self.kind == "ijspeert":
+            changes = dict(frequency=float(v[0]), amplitude=[float(x) for x in v[1:1 + n]],
+                           offset=[float(x) for x in v[1 + n:1 + 2 * n]])
+            if c.phase_offsets:
+                changes["phase_offsets"] = [float(v[-1] * p) for p in c.phase_offsets]
+            else:
+                changes["phase_lag"] = float(v[-1])
+        else:
+            changes = dict(tau=float(v[0]), tau_adapt=float(v[1]),
+                           gain=[float(x) for x in v[2:2 + n]],
+                           offset=[float(x) for x in v[2 + n:2 + 2 * n]],
+                           coupling=float(v[-1]))
+        s.controller = dataclasses.replace(c, **changes)
+        return s
+
+    def describe(self) -> dict:
+        """JSON-ready description: names, bounds, units, preset values."""
+        return {"controller": self.kind, "names": list(self.names),
+                "lower": [float(x) for x in self.lower], "upper": [float(x) for x in self.upper],
+                "units": [self.info[k].unit for k in self.names],
+                "preset": [float(x) for x in self.preset_values()],
+                "clipped": list(self.clipped)}
+
+
+def _pretty_names(info: Mapping[str, ParamInfo]) -> str:
+    """Available names, with per-joint runs shortened to ``amplitude_0..amplitude_5``."""
+    out, seen = [], set()
+    for k in info:
+        m = re.fullmatch(r"([a-z]+)_(\d+)", k)
+        if m and m.group(1) in ("amplitude", "offset", "gain"):
+            base = m.group(1)
+            if base in seen:
+                continue
+            seen.add(base)
+            last = max(int(j.rsplit("_", 1)[1]) for j in info
+                       if re.fullmatch(rf"{base}_\d+", j))
+            out.append(f"{base}_0..{base}_{last}")
+        else:
+            out.append(k)
+    return ", ".join(out)

@@ -25,21 +25,34 @@ fitted to the cell means.
   ``variable_min_tangent_change_deg`` across the patch (along its principal
   curvature direction) *and* the trend explains at least
   ``variable_min_trend_r2`` of the cell-mean variance (stairs and bumps
-  give a curvature by chance but the quadratic explains little of them);
+  give a curvature by chance but the quadratic explains little of them)
+  *and* the points do not lie on separated horizontal levels (below);
 - otherwise **horizontal** if the plane's slope (angle of its normal to the
   vertical) is ≤ ``horizontal_max_deg``, else **inclined** (stairs included,
   as the ground truth has it);
 - height feature ``height_m`` = max(rise of the quadratic trend, robust
   amplitude of the cell means after removing the trend, less the expected
-  noise-only spread), in vertical metres (stair step height, arc rise, bump
-  amplitude — the larger feature wins as in the ground truth); **flat** if
-  < ``small_min_m``, **small** if < ``significant_min_m``, else
-  **significant**.
+  noise-only spread, the step between separated levels), in vertical metres
+  (stair step height, arc rise, bump amplitude — the larger feature wins as
+  in the ground truth); for a surface classed variable the rules read the
+  vertical range of the smooth fit instead of the trend's sagitta (an arc
+  whose far flank is hidden); **flat** if < ``small_min_m``, **small** if
+  < ``significant_min_m``, else **significant**.
+
+Stairs seen from above (SPEC §2 is silent; found on rendered stairs going
+down, whose risers face away): only strips of the treads are visible, at
+heights a step apart with nothing between them. :func:`_height_levels` finds
+such levels in the world heights; when it does, the step is read from their
+spacing, and the slope from the plane through the levels' centroids
+(:func:`_staircase_plane`) — the L1 plane of eq. (3)–(4) would lie on the
+tread holding most points (features ``level_step_m``, ``staircase_plane``).
 
 Speed: at most ``feature_params.max_points`` (8192) points are used, taken
-by a deterministic stride. Measured on the shared 2-core development VM
-(best of 30 calls of :func:`estimate_surface` on a 25 440-point stair
-patch = 424×240/4): 3.6 ms at low load, 4.5 ms at load average 3.
+by a deterministic stride; the IRLS of the L1 fit stops at a relative
+decrease of ``feature_params.l1_rel_tol`` (1e-4: ≤ 0.16° from the 1e-5
+optimum on rendered frames, 1 ms faster). Measured (``python
+bench/perception.py``, one BLAS thread, shared 2-core VM): see the report of
+that command; the rendered evaluation frames take a few ms each.
 """
 
 from __future__ import annotations
@@ -89,6 +102,12 @@ _PARAM_DEFAULTS = {
     "cell_aspect_min_slope_deg": 1.0,
     "amplitude_percentile": 1.0,
     "profile_strip_halfwidth": 0.5,
+    "level_halfwidth_m": 0.005,
+    "level_min_gap_m": 0.015,
+    "level_min_fraction": 0.03,
+    "level_max_gap_fraction": 0.01,
+    "level_min_cover": 0.8,
+    "l1_rel_tol": 1e-4,
 }
 
 
@@ -488,7 +507,89 @@ def _cell_means(cell: np.ndarray, vals: np.ndarray, n_cells: int, clip_sigmas: f
     if not keep.all():
         cnt = np.bincount(cell[keep], minlength=n_cells).astype(np.float64)
         mean = np.bincount(cell[keep], weights=vals[keep], minlength=n_cells) / np.maximum(cnt, 1)
-    return mean, cnt, sigma
+    dk = vals[keep] - mean[cell[keep]]
+    var = np.bincount(cell[keep], weights=dk * dk, minlength=n_cells) / np.maximum(cnt - 1, 1)
+    return mean, cnt, sigma, var
+
+
+def _height_levels(z: np.ndarray, sigma_v: float, fp: Mapping[str, float]
+                   ) -> tuple[float, int, tuple[np.ndarray, float] | None]:
+    """Step height between horizontal levels: (level_step_m, number of levels
+    in the run, (the run's level heights, window half-width w) or None).
+
+    Stairs seen from above (going down) show only strips of their treads —
+    horizontal, at heights a step apart, with nothing in between (the risers
+    face away) — so the residual about the inclined plane is a sawtooth much
+    smaller than the step. The step is then read directly from the world
+    heights z: levels are found greedily, on a histogram of z with bins of
+    w/5, as the densest windows [z_l − w, z_l + w] (w = max(
+    ``level_halfwidth_m``, 3·σ̂_vertical); windows of found levels are
+    removed before the next one) holding
+    at least ``level_min_fraction`` of the points (at most 8); two
+    height-adjacent levels are *separated* when the gap between their windows
+    is at least ``level_min_gap_m`` long and holds at most
+    ``level_max_gap_fraction`` of the points. The run of separated adjacent
+    levels with the largest cover, if it covers at least ``level_min_cover``
+    of the points, gives level_step_m = the median spacing of its levels;
+    otherwise 0 (a
+    continuous surface: planes, arcs, bumps, stairs whose risers are
+    visible — those show their steps in the residuals instead).
+    """
+    z = np.asarray(z, dtype=np.float64)
+    n = z.size
+    w = max(float(fp["level_halfwidth_m"]), 3.0 * float(sigma_v))
+    min_count = max(1, int(math.ceil(fp["level_min_fraction"] * n)))
+    # Histogram with bins of w/5: a window [z_l − w, z_l + w] is 11 bins.
+    b = w / 5.0
+    z0 = float(z.min())
+    nb = int((float(z.max()) - z0) / b) + 1
+    if nb > 200_000:             # a tall point set: levels make no sense at this scale
+        return 0.0, 0, None
+    counts = np.bincount(((z - z0) / b).astype(np.int64), minlength=nb).astype(np.int64)
+    cum = np.concatenate(([0], np.cumsum(counts)))
+
+    def in_bins(lo_bin: np.ndarray, hi_bin: np.ndarray) -> np.ndarray:   # [lo, hi] inclusive
+        lo_bin = np.clip(lo_bin, 0, nb)
+        hi_bin = np.clip(hi_bin + 1, 0, nb)
+        return np.maximum(cum[hi_bin] - cum[lo_bin], 0)
+
+    free = counts.copy()
+    levels: list[float] = []
+    for _ in range(8):
+        fc = np.concatenate(([0], np.cumsum(free)))
+        idx = np.arange(nb)
+        win = fc[np.minimum(idx + 6, nb)] - fc[np.maximum(idx - 5, 0)]
+        k = int(np.argmax(win))
+        if win[k] < min_count:
+            break
+        levels.append(z0 + (k + 0.5) * b)
+        free[max(k - 5, 0):k + 6] = 0
+    if len(levels) < 2:
+        return 0.0, len(levels), None
+    levels.sort()
+    lv = np.array(levels)
+    kb = ((lv - z0) / b).astype(np.int64)
+    cnt = in_bins(kb - 5, kb + 5)
+    gap_lo, gap_hi = lv[:-1] + w, lv[1:] - w
+    gap_cnt = in_bins(kb[:-1] + 6, kb[1:] - 6)
+    sep = (gap_hi - gap_lo >= fp["level_min_gap_m"]) & (gap_cnt <= fp["level_max_gap_fraction"] * n)
+    best, best_cover = None, 0.0
+    i = 0
+    while i < len(sep):
+        if not sep[i]:
+            i += 1
+            continue
+        j = i
+        while j < len(sep) and sep[j]:
+            j += 1
+        cover = float(cnt[i:j + 1].sum()) / n         # levels i..j
+        if cover > best_cover:
+            best, best_cover = (i, j), cover
+        i = j
+    if best is None or best_cover < fp["level_min_cover"]:
+        return 0.0, len(levels), None
+    i, j = best
+    return float(np.median(np.diff(lv[i:j + 1]))), j - i + 1, (lv[i:j + 1], w)
 
 
 _Z_CACHE: dict[float, float] = {}
@@ -524,9 +625,17 @@ def surface_features(points_W: Any, K: int = 10, *, rules: Any = None
     - ``step_amplitude_raw_m``: (100 − p)th − p-th percentile of the cell
       means after removing the trend, p = ``amplitude_percentile``;
     - ``step_amplitude_m``: the same with the expected noise-only spread
-      removed in quadrature, sqrt(max(raw² − (span_p · rms σ̂/√n_c)², 0))
-      (stair steps, bumps);
-    - ``height_m`` = max(trend_rise_m, step_amplitude_m);
+      removed in quadrature, sqrt(max(raw² − span_p² · mean_c(σ̂_c²/n_c), 0))
+      with σ̂_c² the trimmed variance within cell c (depth noise grows with
+      distance: far cells are noisier as well as sparser) (stair steps,
+      bumps);
+    - ``trend_range_m``: vertical range of the smooth fit (plane + trend) over
+      the cells (an arc's rise even when one flank is hidden);
+    - ``level_step_m``, ``num_levels``: step between separated horizontal
+      levels (:func:`_height_levels`; 0 when there are none) and their number;
+      ``staircase_plane``: 1 when the plane is the levels' one
+      (:func:`_staircase_plane`), else 0 (the L1 plane);
+    - ``height_m`` = max(trend_rise_m, step_amplitude_m, level_step_m);
     - ``profile_range_m``, ``profile_max_jump_m``: max − min of the signed
       d_jk and the largest |d_j,k+1 − d_jk| (vertical; NaN if no part is
       filled);
@@ -552,9 +661,54 @@ def _surface_features(points_W: Any, K: int, r: dict) -> tuple[dict[str, float],
     K = int(K)
     fp = r["feature_params"]
     P = _clean_points(points_W, int(fp["max_points"]))
-    N = len(P)
+    feats, geom, chain = _features_with_plane(P, K, fp,
+                                              fit_plane_l1(P, rel_tol=fp["l1_rel_tol"]))
+    if chain is not None:
+        # Separated horizontal levels: a staircase seen from above. Its slope is
+        # that of the plane through the levels' centroids (the L1 plane of eq.
+        # 3-4 lies on the tread that holds most points); recompute on it.
+        stair = _staircase_plane(P, *chain)
+        if stair is not None:
+            f2, g2, chain2 = _features_with_plane(P, K, fp, stair)
+            if chain2 is not None:
+                f2["staircase_plane"] = 1.0
+                return f2, g2
+    return feats, geom
 
-    plane = fit_plane_l1(P)
+
+def _staircase_plane(P: np.ndarray, levels: np.ndarray, w: float) -> np.ndarray | None:
+    """Plane (A, B, C, D) through the centroids of the height levels: uphill
+    horizontal direction u from the centroids' xy (first principal axis,
+    oriented to rising z), slope = least-squares dz/dρ of the centroids along
+    u; None if the centroids do not spread horizontally."""
+    cents = []
+    for lv in levels:
+        sel = np.abs(P[:, 2] - lv) <= w
+        if sel.any():
+            cents.append(P[sel].mean(axis=0))
+    if len(cents) < 2:
+        return None
+    c = np.array(cents)
+    xy = c[:, :2] - c[:, :2].mean(axis=0)
+    if len(c) == 2:
+        u = xy[1] - xy[0]
+    else:
+        u = np.linalg.svd(xy, full_matrices=False)[2][0]
+    if np.linalg.norm(u) < 1e-6:
+        return None
+    u = u / np.linalg.norm(u)
+    rho = xy @ u
+    if float(np.ptp(rho)) < 1e-3:
+        return None
+    g = float(np.polyfit(rho, c[:, 2], 1)[0])
+    n = np.array([-g * u[0], -g * u[1], 1.0])
+    n /= np.linalg.norm(n)
+    return _orient(n, -float(n @ c.mean(axis=0)))
+
+
+def _features_with_plane(P: np.ndarray, K: int, fp: Mapping[str, float], plane: np.ndarray
+                         ) -> tuple[dict[str, float], SurfaceGeometry, tuple | None]:
+    N = len(P)
     n, D = plane[:3], plane[3]
     slope_deg = math.degrees(math.acos(min(1.0, float(n[2]))))
     if slope_deg > MAX_PLANE_SLOPE_DEG:
@@ -592,7 +746,8 @@ def _surface_features(points_W: Any, K: int, r: dict) -> tuple[dict[str, float],
     i_s = np.minimum(((s - s_min) * (ns / max(ext_s, 1e-12))).astype(np.int64), ns - 1)
     i_t = np.minimum(((t - t_min) * (nt / max(ext_t, 1e-12))).astype(np.int64), nt - 1)
     cell = i_s * nt + i_t
-    mean, counts, noise_sigma = _cell_means(cell, h, ns * nt, 3.0, fp["cell_trim_min_m"])
+    mean, counts, noise_sigma, cell_var = _cell_means(cell, h, ns * nt, 3.0,
+                                                      fp["cell_trim_min_m"])
     use = counts >= fp["cell_min_points"]
     if use.sum() < 12:
         use = counts > 0
@@ -622,12 +777,22 @@ def _surface_features(points_W: Any, K: int, r: dict) -> tuple[dict[str, float],
     q_quad = X[:, :3] @ beta[:3]
     lin, *_ = np.linalg.lstsq(X[:, 3:], q_quad, rcond=None)
     trend_rise = float(np.ptp(q_quad - X[:, 3:] @ lin)) / C
+    # World height of the smooth fit (plane + trend) at the cell centres: its
+    # vertical range is the rise of a variable-slope surface even when only
+    # one flank of a hump is visible (the sagitta of a half arc is ~1/4 of it).
+    trend_range = float(np.ptp(cs * e_s[2] + ct * e_t[2] + q * C))
     e = m - q
     p = fp["amplitude_percentile"]
     lo, hi = np.percentile(e, [p, 100 - p])
     step_raw = float(hi - lo) / C
-    noise_amp = _normal_quantile_span(p) * noise_sigma * math.sqrt(float(np.mean(1.0 / nc))) / C
+    # Noise of the cell means: per-cell variance / count (the depth noise grows
+    # with distance, so far cells are noisier as well as sparser); cells with
+    # a single point take the global σ̂².
+    var_c = np.where(nc > 1, cell_var[use], noise_sigma * noise_sigma)
+    noise_amp = _normal_quantile_span(p) * math.sqrt(float(np.mean(var_c / nc))) / C
     step_amp = math.sqrt(max(step_raw * step_raw - noise_amp * noise_amp, 0.0))
+
+    level_step, n_levels, chain = _height_levels(P[:, 2], noise_sigma / C, fp)
 
     pv = prof / C
     if np.isfinite(pv).any():
@@ -647,7 +812,11 @@ def _surface_features(points_W: Any, K: int, r: dict) -> tuple[dict[str, float],
         "trend_rise_m": trend_rise,
         "step_amplitude_raw_m": step_raw,
         "step_amplitude_m": step_amp,
-        "height_m": max(trend_rise, step_amp),
+        "trend_range_m": trend_range,
+        "level_step_m": level_step,
+        "num_levels": float(n_levels),
+        "staircase_plane": 0.0,
+        "height_m": max(trend_rise, step_amp, level_step),
         "profile_range_m": profile_range,
         "profile_max_jump_m": profile_jump,
         "extent_m": float(max(np.ptp(pa), np.ptp(pb))),
@@ -658,7 +827,7 @@ def _surface_features(points_W: Any, K: int, r: dict) -> tuple[dict[str, float],
     }
     geom = SurfaceGeometry(plane=plane, edge_points=edge, center=center, profiles=prof,
                            axes_xy=axes, num_points=N)
-    return features, geom
+    return features, geom, chain
 
 
 # --------------------------------------------------------------------------
@@ -668,10 +837,32 @@ def _surface_features(points_W: Any, K: int, r: dict) -> tuple[dict[str, float],
 _REQUIRED = ("slope_deg", "tangent_change_deg", "trend_r2", "height_m")
 
 
+def _effective_height(features: Mapping[str, float], variable: bool) -> float:
+    """The height the height rules read: ``height_m``; for a surface classed
+    variable-slope, max(``trend_range_m``, ``step_amplitude_m``,
+    ``level_step_m``) when ``trend_range_m`` is given — the vertical range of
+    the smooth fit is an arc's rise a − Cut (SPEC §2) even when only its
+    near flank is visible, where the quadratic's sagitta is a fraction of it."""
+    if variable and "trend_range_m" in features:
+        return max(float(features["trend_range_m"]), float(features.get("step_amplitude_m", 0.0)),
+                   float(features.get("level_step_m", 0.0)))
+    return float(features["height_m"])
+
+
 def classify(features: Mapping[str, float], rules: Any = None) -> tuple[str, str]:
     """(slope_type, height_type) from :func:`surface_features` and a rules dict
     (SPEC §2 stage 3; the rules are stated in this module's docstring)."""
     return _classify(features, load_rules(rules))
+
+
+def _classify_slope(features: Mapping[str, float], r: Mapping[str, Any]) -> str:
+    if (features["tangent_change_deg"] >= r["variable_min_tangent_change_deg"]
+            and features["trend_r2"] >= r["variable_min_trend_r2"]
+            and not float(features.get("level_step_m", 0.0)) > 0.0):
+        return "variable"
+    if features["slope_deg"] <= r["horizontal_max_deg"]:
+        return "horizontal"
+    return "inclined"
 
 
 def _classify(features: Mapping[str, float], r: dict) -> tuple[str, str]:
@@ -679,14 +870,8 @@ def _classify(features: Mapping[str, float], r: dict) -> tuple[str, str]:
         v = features.get(key) if isinstance(features, Mapping) else None
         if v is None or not math.isfinite(float(v)):
             raise ValueError(f"features.{key}: {v!r} must be a finite number")
-    if (features["tangent_change_deg"] >= r["variable_min_tangent_change_deg"]
-            and features["trend_r2"] >= r["variable_min_trend_r2"]):
-        slope = "variable"
-    elif features["slope_deg"] <= r["horizontal_max_deg"]:
-        slope = "horizontal"
-    else:
-        slope = "inclined"
-    hgt = features["height_m"]
+    slope = _classify_slope(features, r)
+    hgt = _effective_height(features, slope == "variable")
     if hgt < r["small_min_m"]:
         height = "flat"
     elif hgt < r["significant_min_m"]:
@@ -750,6 +935,35 @@ def _best_threshold(values: np.ndarray, positive: np.ndarray) -> float | None:
     return float(0.5 * (v[i - 1] + v[i]))
 
 
+def _best_threshold_pair(a: np.ndarray, b: np.ndarray, positive: np.ndarray
+                         ) -> tuple[float, float] | None:
+    """Thresholds (t_a, t_b) maximising the accuracy of "a ≥ t_a and b ≥ t_b
+    ⇒ positive" by an exhaustive search over t_a (every cut between distinct
+    values of a, and below them all), with t_b the best cut of b among the
+    samples above t_a (:func:`_best_threshold`). Among equally accurate t_a
+    the middle one of the best (a plateau's centre: a margin on both sides).
+    None when one class is missing."""
+    if positive.all() or not positive.any():
+        return None
+    va = np.unique(a)
+    span = float(va[-1] - va[0]) or 1.0
+    cuts = np.concatenate(([va[0] - 0.5 * span], 0.5 * (va[1:] + va[:-1])))
+    best_acc, found = -1, []
+    n_neg = int(np.sum(~positive))
+    for ta in cuts:
+        sel = a >= ta
+        tb = _best_threshold(b[sel], positive[sel]) if sel.any() else None
+        if tb is None:           # one class only above t_a: b cannot help, take all
+            tb = float(b.min()) - 1.0 if positive[sel].all() else float(b.max()) + 1.0
+        pred = sel & (b >= tb)
+        acc = int(np.sum(pred & positive)) + n_neg - int(np.sum(pred & ~positive))
+        if acc > best_acc:
+            best_acc, found = acc, [(float(ta), float(tb))]
+        elif acc == best_acc:
+            found.append((float(ta), float(tb)))
+    return found[len(found) // 2]
+
+
 def calibrate_rules(features_list: Sequence[Mapping[str, float]],
                     labels: Iterable[tuple[str, str]], *, base_rules: Any = None,
                     rounds: int = 2) -> dict:
@@ -791,27 +1005,26 @@ def calibrate_rules(features_list: Sequence[Mapping[str, float]],
     true_sl = np.array([sl for sl, _ in labels])
     true_he = np.array([he for _, he in labels])
     is_var = true_sl == "variable"
-    th = _best_threshold(F["tangent_change_deg"], is_var)
-    if th is not None:
-        rules["variable_min_tangent_change_deg"] = float(np.clip(th, 0.0, 180.0))
-    for _ in range(max(1, int(rounds))):
-        sel = F["tangent_change_deg"] >= rules["variable_min_tangent_change_deg"]
-        th = _best_threshold(F["trend_r2"][sel], is_var[sel]) if sel.any() else None
-        if th is not None:
-            rules["variable_min_trend_r2"] = float(np.clip(th, 0.0, 1.0))
-        sel = F["trend_r2"] >= rules["variable_min_trend_r2"]
-        th = _best_threshold(F["tangent_change_deg"][sel], is_var[sel]) if sel.any() else None
-        if th is not None:
-            rules["variable_min_tangent_change_deg"] = float(np.clip(th, 0.0, 180.0))
+    # Surfaces with separated height levels are never "variable" (see _classify):
+    # the variable-slope thresholds are fitted on the others.
+    cand = np.array([not float(f.get("level_step_m", 0.0)) > 0.0 for f in features_list])
+    pair = _best_threshold_pair(F["tangent_change_deg"][cand], F["trend_r2"][cand],
+                                is_var[cand]) if cand.any() else None
+    if pair is not None:
+        rules["variable_min_tangent_change_deg"] = float(np.clip(pair[0], 0.0, 180.0))
+        rules["variable_min_trend_r2"] = float(np.clip(pair[1], 0.0, 1.0))
     const = ~is_var
     th = _best_threshold(F["slope_deg"][const], true_sl[const] == "inclined") if const.any() else None
     if th is not None:
         rules["horizontal_max_deg"] = float(np.clip(th, 0.0, 90.0))
-    th = _best_threshold(F["height_m"], true_he != "flat")
+    # Heights as the rules read them, given the fitted slope rules.
+    hgt = np.array([_effective_height(f, _classify_slope(f, rules) == "variable")
+                    for f in features_list])
+    th = _best_threshold(hgt, true_he != "flat")
     if th is not None:
         rules["small_min_m"] = float(max(th, 0.0))
     nf = true_he != "flat"
-    th = _best_threshold(F["height_m"][nf], true_he[nf] == "significant") if nf.any() else None
+    th = _best_threshold(hgt[nf], true_he[nf] == "significant") if nf.any() else None
     if th is not None:
         rules["significant_min_m"] = float(th)
     if rules["significant_min_m"] <= rules["small_min_m"]:

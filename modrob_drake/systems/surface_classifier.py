@@ -1,0 +1,437 @@
+"""The depth-camera surface classifier as a Drake system (SPEC §2, report §2).
+
+``SurfaceClassifier`` is the thin Drake side of :mod:`modrob_drake.perception`:
+at a fixed rate it takes the D435's depth image (and the label or colour
+image for the mask), back-projects the surface's pixels to world points
+(report eq. 1–2) and runs :func:`~modrob_drake.perception.estimate_surface`
+(eq. 3–9 and the stage-3 rules). :func:`add_camera_and_classifier` adds a
+D435 (``RgbdSensor``), the noise model and the classifier to a diagram;
+:func:`draw_estimate` shows an estimate in Meshcat.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Any, Mapping
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import Box, Rgba, Sphere
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import EventStatus, LeafSystem
+from pydrake.systems.sensors import ImageDepth32F, ImageLabel16I, ImageRgba8U
+
+from modrob_drake.perception.camera import D435Config, DepthNoise, add_d435
+from modrob_drake.perception.geometry import (MODELS, camera_intrinsics, d435_depth_noise,
+                                              points_from_depth)
+from modrob_drake.perception.surface import (HEIGHT_TYPES, SLOPE_TYPES, SurfaceEstimate,
+                                             estimate_surface, load_rules)
+
+__all__ = ["SurfaceClassifier", "ClassifierState", "add_camera_and_classifier",
+           "draw_estimate", "select_target_label", "MASK_SOURCES", "GROUND_LABEL"]
+
+MASK_SOURCES = ("label", "net", "none")
+#: Render label of the course's ground (``Course.label_base``); patch i has 1001 + i.
+GROUND_LABEL = 1000
+#: Labels at or above this are Drake's reserved ones (empty, don't care, ...).
+_RESERVED_LABEL = 32763
+#: Size of the ``surface`` output vector: (slope_deg, U, V, A, B, C, D).
+VECTOR_SIZE = 7
+
+
+class ClassifierState:
+    """Abstract state of :class:`SurfaceClassifier`: the latest valid
+    ``estimate`` (or None), the number of ``updates`` and ``failures``
+    (degenerate frames: too few points, no target, a wall, ...), the
+    ``last_error`` text and ``time`` of the latest valid estimate."""
+
+    __slots__ = ("estimate", "updates", "failures", "last_error", "time")
+
+    def __init__(self, estimate: SurfaceEstimate | None = None, updates: int = 0,
+                 failures: int = 0, last_error: str = "", time: float = float("nan")) -> None:
+        self.estimate = estimate
+        self.updates = updates
+        self.failures = failures
+        self.last_error = last_error
+        self.time = time
+
+    def __deepcopy__(self, memo):   # estimates are immutable: share them
+        return ClassifierState(self.estimate, self.updates, self.failures, self.last_error,
+                               self.time)
+
+    def __repr__(self) -> str:
+        cls = None if self.estimate is None else self.estimate.group
+        return (f"ClassifierState(group={cls}, updates={self.updates}, "
+                f"failures={self.failures})")
+
+
+def select_target_label(label: np.ndarray, *, ground_label: int = GROUND_LABEL,
+                        min_pixels: int = 50) -> int | None:
+    """The patch label covering most of the lower-central image region.
+
+    Region: the lower half of the rows and the central half of the columns
+    (where a horizontal camera sees the surface ahead of the robot). Labels
+    considered: above ``ground_label`` (patches 1001, 1002, ...) and below
+    Drake's reserved labels (sky/empty 32766 etc.); the ground (1000) and the
+    robot's own geometries (labels < 1000: MultibodyPlant's default label is
+    the body index) are excluded. None when no label has ``min_pixels``.
+    """
+    lab = np.asarray(label)
+    if lab.ndim == 3:
+        lab = lab[:, :, 0]
+    H, W = lab.shape
+    region = lab[H // 2:, W // 4: W - W // 4].ravel().astype(np.int64)
+    region = region[(region > ground_label) & (region < _RESERVED_LABEL)]
+    if region.size == 0:
+        return None
+    values, counts = np.unique(region, return_counts=True)
+    k = int(np.argmax(counts))
+    return int(values[k]) if counts[k] >= min_pixels else None
+
+
+def _estimate_vector(est: SurfaceEstimate | None) -> np.ndarray:
+    if est is None:
+        return np.full(VECTOR_SIZE, np.nan)
+    return np.concatenate(([est.slope_deg, est.group[0], est.group[1]], est.plane))
+
+
+class SurfaceClassifier(LeafSystem):
+    """Periodic surface classification from a depth camera (SPEC §2, report eq. 1–9).
+
+    Ports (W×H from ``camera_info``):
+
+    - input ``depth_image`` (``ImageDepth32F``): z-depth, Drake's or the
+      D435's convention (0, ±inf, NaN are invalid);
+    - input ``label_image`` (``ImageLabel16I``), only with
+      ``mask_source="label"``;
+    - input ``color_image`` (``ImageRgba8U``), only with ``mask_source="net"``;
+    - input ``X_WC`` (abstract ``RigidTransform``): the camera pose in the
+      world, e.g. ``RgbdSensor.body_pose_in_world_output_port()`` (the
+      sensor's body frame is the camera frame in :func:`~modrob_drake.perception.camera.add_d435`).
+      Chosen over a ``body_poses`` port + body index so the system needs no
+      plant and works for any camera source;
+    - output ``estimate`` (abstract): the latest valid
+      :class:`~modrob_drake.perception.SurfaceEstimate`, or None before the first;
+    - output ``surface`` (vector 7): (slope_deg, U, V, A, B, C, D) of that
+      estimate — NaN before the first valid one;
+    - output ``status`` (vector 3): (updates, failures, num_points of the
+      latest estimate or 0).
+
+    Update: a periodic unrestricted update every ``period`` s (default 0.2 s
+    = 5 Hz, offset 0) reads the inputs, builds the mask, back-projects with
+    ``model`` ("pinhole" exact, or the report's "report"), optionally applies
+    the D435 noise model (``noise``: a :class:`~modrob_drake.perception.camera.D435Config`
+    whose ``noise`` is True, seeded per update time as in
+    :class:`~modrob_drake.perception.camera.DepthNoise`; leave None when the
+    depth comes through a ``DepthNoise`` already) and runs
+    :func:`~modrob_drake.perception.estimate_surface` with ``K`` and ``rules``
+    (loaded once). A degenerate frame — no target in view, fewer than 50
+    points, a wall, sky only, an unexpected numerical error — keeps the
+    previous estimate, counts a failure and never stops the simulation.
+
+    Mask (``mask_source``): "label" — pixels of ``target_label``, or, when
+    None, of the patch label covering most of the lower-central region
+    (:func:`select_target_label`); "net" — the segmentation net ``segnet`` (a
+    :class:`~modrob_drake.perception.segnet.SegNet` or a weights path) on
+    RGB + depth; "none" — every valid pixel (the scene must be the surface).
+
+    ``meshcat``: if given, every update is drawn with :func:`draw_estimate`
+    under ``meshcat_path`` (recorded when Meshcat is recording).
+    """
+
+    def __init__(self, camera_info: Any, *, period: float = 0.2, K: int = 10, rules: Any = None,
+                 model: str = "pinhole", mask_source: str = "label",
+                 target_label: int | None = None, noise: D435Config | None = None,
+                 segnet: Any = None, ground_label: int = GROUND_LABEL,
+                 meshcat: Any = None, meshcat_path: str = "surface_estimate") -> None:
+        super().__init__()
+        intr = camera_intrinsics(camera_info)
+        self._info = camera_info
+        W, H = intr["width"], intr["height"]
+        if isinstance(period, bool) or not isinstance(period, numbers.Real) \
+                or not math.isfinite(period) or not period > 0:
+            raise ValueError(f"period: {period!r} must be a finite number > 0 [s]")
+        if isinstance(K, bool) or not isinstance(K, (int, np.integer)) or not 1 <= K <= 1000:
+            raise ValueError(f"K: {K!r} must be an int in [1, 1000]")
+        if model not in MODELS:
+            raise ValueError(f"model: {model!r} is not one of {MODELS}")
+        if mask_source not in MASK_SOURCES:
+            raise ValueError(f"mask_source: {mask_source!r} is not one of {MASK_SOURCES}")
+        if target_label is not None and (isinstance(target_label, bool)
+                                         or not isinstance(target_label, (int, np.integer))
+                                         or not 0 <= target_label < _RESERVED_LABEL):
+            raise ValueError(f"target_label: {target_label!r} must be None or an int in "
+                             f"[0, {_RESERVED_LABEL})")
+        if noise is not None and not isinstance(noise, D435Config):
+            raise ValueError(f"noise: expected None or a D435Config, got {type(noise).__name__}")
+        self._period = float(period)
+        self._K = int(K)
+        self._rules = load_rules(rules)
+        self._model = model
+        self._mask_source = mask_source
+        self._target = None if target_label is None else int(target_label)
+        self._noise = noise if (noise is not None and noise.noise) else None
+        self._ground = int(ground_label)
+        self._net = None
+        if mask_source == "net":
+            from modrob_drake.perception import segnet as sn
+            if segnet is None:
+                raise ValueError("segnet: mask_source='net' needs a SegNet or a weights path")
+            self._net = segnet if isinstance(segnet, sn.SegNet) else sn.load_segnet(segnet)
+
+        self._depth_port = self.DeclareAbstractInputPort(
+            "depth_image", AbstractValue.Make(ImageDepth32F(W, H)))
+        self._label_port = (self.DeclareAbstractInputPort(
+            "label_image", AbstractValue.Make(ImageLabel16I(W, H)))
+            if mask_source == "label" else None)
+        self._color_port = (self.DeclareAbstractInputPort(
+            "color_image", AbstractValue.Make(ImageRgba8U(W, H)))
+            if mask_source == "net" else None)
+        self._pose_port = self.DeclareAbstractInputPort(
+            "X_WC", AbstractValue.Make(RigidTransform()))
+        self._state_index = self.DeclareAbstractState(AbstractValue.Make(ClassifierState()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            period_sec=self._period, offset_sec=0.0, update=self._Update)
+        self._meshcat, self._meshcat_path = meshcat, str(meshcat_path)
+        if meshcat is not None:
+            # Publishes run after the updates of the same time: the new estimate is drawn.
+            self.DeclarePeriodicPublishEvent(period_sec=self._period, offset_sec=0.0,
+                                             publish=self._Draw)
+        self._estimate_port = self.DeclareAbstractOutputPort(
+            "estimate", lambda: AbstractValue.Make(None), self._CalcEstimate,
+            prerequisites_of_calc={self.abstract_state_ticket(self._state_index)})
+        self._vector_port = self.DeclareVectorOutputPort(
+            "surface", VECTOR_SIZE, self._CalcVector,
+            prerequisites_of_calc={self.abstract_state_ticket(self._state_index)})
+        self._status_port = self.DeclareVectorOutputPort(
+            "status", 3, self._CalcStatus,
+            prerequisites_of_calc={self.abstract_state_ticket(self._state_index)})
+
+    # ------------------------------------------------------------------ ports
+    def get_depth_input_port(self):
+        """Input ``depth_image`` (ImageDepth32F)."""
+        return self._depth_port
+
+    def get_label_input_port(self):
+        """Input ``label_image`` (ImageLabel16I); None unless mask_source='label'."""
+        return self._label_port
+
+    def get_color_input_port(self):
+        """Input ``color_image`` (ImageRgba8U); None unless mask_source='net'."""
+        return self._color_port
+
+    def get_pose_input_port(self):
+        """Input ``X_WC`` (abstract RigidTransform)."""
+        return self._pose_port
+
+    def get_estimate_output_port(self):
+        """Output ``estimate``: SurfaceEstimate or None."""
+        return self._estimate_port
+
+    def get_vector_output_port(self):
+        """Output ``surface``: (slope_deg, U, V, A, B, C, D), NaN before an estimate."""
+        return self._vector_port
+
+    def get_status_output_port(self):
+        """Output ``status``: (updates, failures, num_points)."""
+        return self._status_port
+
+    @property
+    def period(self) -> float:
+        """Update period [s]."""
+        return self._period
+
+    def get_state(self, context) -> ClassifierState:
+        """The :class:`ClassifierState` in ``context`` (this system's context)."""
+        return context.get_abstract_state(self._state_index).get_value()
+
+    # ------------------------------------------------------------------ core
+    def _mask(self, context, depth: np.ndarray) -> np.ndarray | None:
+        if self._mask_source == "none":
+            return None
+        if self._mask_source == "label":
+            lab = np.asarray(self._label_port.Eval(context).data)[:, :, 0]
+            target = self._target if self._target is not None else select_target_label(
+                lab, ground_label=self._ground)
+            if target is None:
+                raise ValueError("no surface label in the lower-central image region")
+            return lab == target
+        from modrob_drake.perception import segnet as sn
+        rgb = np.asarray(self._color_port.Eval(context).data)[:, :, :3]
+        return sn.segment(self._net, rgb, depth)
+
+    def estimate_frame(self, context) -> SurfaceEstimate:
+        """Run the pipeline on the current inputs (no state change); raises
+        ValueError on a degenerate frame."""
+        depth = np.asarray(self._depth_port.Eval(context).data)[:, :, 0]
+        if self._noise is not None:
+            rng = np.random.default_rng(
+                [self._noise.seed, max(0, int(round(context.get_time() * 1e6)))])
+            depth = d435_depth_noise(depth, rng, **self._noise.noise_kwargs())
+        mask = self._mask(context, depth)
+        X_WC = self._pose_port.Eval(context)
+        P = points_from_depth(depth, self._info, X_WC, model=self._model, mask=mask)
+        return estimate_surface(P, K=self._K, rules=self._rules)
+
+    def _Update(self, context, state) -> EventStatus:
+        old = context.get_abstract_state(self._state_index).get_value()
+        new = ClassifierState(old.estimate, old.updates + 1, old.failures, old.last_error,
+                              old.time)
+        try:
+            new.estimate = self.estimate_frame(context)
+            new.time = float(context.get_time())
+        except Exception as exc:  # noqa: BLE001 - a bad frame must never stop the simulation
+            new.failures += 1
+            new.last_error = f"{type(exc).__name__}: {exc}"
+        state.get_mutable_abstract_state(self._state_index).set_value(new)
+        return EventStatus.Succeeded()
+
+    def _Draw(self, context) -> EventStatus:
+        draw_estimate(self._meshcat, self.get_state(context).estimate, self._meshcat_path,
+                      time=float(context.get_time()))
+        return EventStatus.Succeeded()
+
+    def _CalcEstimate(self, context, output) -> None:
+        output.set_value(self.get_state(context).estimate)
+
+    def _CalcVector(self, context, output) -> None:
+        output.SetFromVector(_estimate_vector(self.get_state(context).estimate))
+
+    def _CalcStatus(self, context, output) -> None:
+        s = self.get_state(context)
+        output.SetFromVector([s.updates, s.failures,
+                              0 if s.estimate is None else s.estimate.num_points])
+
+
+# --------------------------------------------------------------------------
+# wiring
+# --------------------------------------------------------------------------
+
+def add_camera_and_classifier(builder: Any, plant: Any, scene_graph: Any, *, parent_body: Any,
+                              X_BC: RigidTransform, config: D435Config | None = None,
+                              classifier_kwargs: Mapping[str, Any] | None = None,
+                              name: str = "d435") -> dict[str, Any]:
+    """Add a D435 on ``parent_body`` and a :class:`SurfaceClassifier` (SPEC §2).
+
+    ``parent_body``: a plant body (or its name); ``X_BC``: the camera frame in
+    the body frame (:func:`~modrob_drake.perception.camera.X_BC_horizontal`
+    for a horizontal optical axis); ``config``: the camera (default
+    :class:`~modrob_drake.perception.camera.D435Config`); with
+    ``config.noise`` a :class:`~modrob_drake.perception.camera.DepthNoise`
+    sits between the sensor's depth and the classifier. ``classifier_kwargs``
+    go to :class:`SurfaceClassifier` (``camera_info`` comes from ``config``;
+    ``noise`` is not allowed there). Works before or after
+    ``plant.Finalize()``; a RenderEngineVtk is registered once under
+    :data:`~modrob_drake.perception.camera.RENDERER_NAME` (geometries
+    registered before it are added to it).
+
+    Returns {"sensor", "noise" (or None), "classifier", "camera_info",
+    "config", "depth_port" (the depth the classifier sees), "estimate_port",
+    "vector_port"}.
+    """
+    config = D435Config() if config is None else config
+    if not isinstance(config, D435Config):
+        raise ValueError(f"config: expected a D435Config, got {type(config).__name__}")
+    kwargs = dict(classifier_kwargs or {})
+    if "noise" in kwargs:
+        raise ValueError("classifier_kwargs.noise: the noise is set by config.noise here")
+    body = plant.GetBodyByName(parent_body) if isinstance(parent_body, str) else parent_body
+    frame_id = plant.GetBodyFrameIdOrThrow(body.index())
+    sensor = add_d435(builder, scene_graph, frame_id, X_BC, config, name=name)
+    info = config.camera_info()
+    noise_sys = None
+    depth_port = sensor.depth_image_32F_output_port()
+    if config.noise:
+        noise_sys = builder.AddSystem(DepthNoise(config))
+        noise_sys.set_name(f"{name}_noise")
+        builder.Connect(depth_port, noise_sys.get_input_port_depth())
+        depth_port = noise_sys.get_output_port_depth()
+    clf = builder.AddSystem(SurfaceClassifier(info, **kwargs))
+    clf.set_name(f"{name}_surface_classifier")
+    builder.Connect(depth_port, clf.get_depth_input_port())
+    builder.Connect(sensor.body_pose_in_world_output_port(), clf.get_pose_input_port())
+    if clf.get_label_input_port() is not None:
+        builder.Connect(sensor.label_image_output_port(), clf.get_label_input_port())
+    if clf.get_color_input_port() is not None:
+        builder.Connect(sensor.color_image_output_port(), clf.get_color_input_port())
+    return {"sensor": sensor, "noise": noise_sys, "classifier": clf, "camera_info": info,
+            "config": config, "depth_port": depth_port,
+            "estimate_port": clf.get_estimate_output_port(),
+            "vector_port": clf.get_vector_output_port()}
+
+
+# --------------------------------------------------------------------------
+# Meshcat
+# --------------------------------------------------------------------------
+
+#: Colour of the drawn plane per (slope type, height type).
+CLASS_COLORS = {
+    ("horizontal", "flat"): (0.20, 0.75, 0.25), ("horizontal", "small"): (0.55, 0.80, 0.20),
+    ("horizontal", "significant"): (0.85, 0.75, 0.15),
+    ("inclined", "flat"): (0.20, 0.45, 0.90), ("inclined", "small"): (0.45, 0.35, 0.90),
+    ("inclined", "significant"): (0.70, 0.25, 0.85),
+    ("variable", "flat"): (0.95, 0.55, 0.20), ("variable", "small"): (0.95, 0.40, 0.20),
+    ("variable", "significant"): (0.90, 0.15, 0.15),
+}
+
+
+def _class_key(slope: str, height: str) -> str:
+    return f"{slope}-{height}"
+
+
+def draw_estimate(meshcat: Any, estimate: SurfaceEstimate | None,
+                  path: str = "surface_estimate", *, time: float | None = None) -> None:
+    """Draw an estimate in Meshcat (for the recording of a run).
+
+    Under ``path``: ``plane/<slope>-<height>`` — the fitted plane patch (a
+    thin box spanning P1..P4 in the plane, coloured by class; the class name
+    is the object's name in the Meshcat tree, Meshcat has no text objects);
+    ``P1``..``P4`` — the edge points of eq. (5)–(8) (small spheres);
+    ``center`` — P_c. The objects are created once; each call only sets
+    transforms, the patch's ``scale`` and which class is ``visible``, passing
+    ``time`` (seconds in the recording) so a Meshcat recording replays the
+    estimates over time. ``None`` hides everything.
+    """
+    if estimate is not None and not isinstance(estimate, SurfaceEstimate):
+        raise ValueError(f"estimate: expected a SurfaceEstimate or None, got "
+                         f"{type(estimate).__name__}")
+    if not meshcat.HasPath(f"{path}/center"):
+        for (slope, height), c in CLASS_COLORS.items():
+            meshcat.SetObject(f"{path}/plane/{_class_key(slope, height)}", Box(1.0, 1.0, 0.004),
+                              Rgba(*c, 0.55))
+        for k in range(1, 5):
+            meshcat.SetObject(f"{path}/P{k}", Sphere(0.015), Rgba(0.1, 0.1, 0.1, 1.0))
+        meshcat.SetObject(f"{path}/center", Sphere(0.02), Rgba(1.0, 1.0, 1.0, 1.0))
+    if estimate is None:
+        meshcat.SetProperty(path, "visible", False, time)
+        return
+    meshcat.SetProperty(path, "visible", True, time)
+    n = np.asarray(estimate.plane[:3], dtype=float)
+    e = np.asarray(estimate.edge_points, dtype=float)
+    c = np.asarray(estimate.center, dtype=float)
+    # Patch frame: z = plane normal, x = direction P3→P1 (the patch's a-axis) in the plane.
+    a = e[0] - e[2] + e[1] - e[3]
+    a = a - (a @ n) * n
+    if np.linalg.norm(a) < 1e-9:
+        a = np.cross(n, [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(n, a)
+    R = RotationMatrix(np.column_stack((a, b, n)))
+    rel = e - c
+    size_a = max(float(np.ptp(rel @ a)), 1e-3)
+    size_b = max(float(np.ptp(rel @ b)), 1e-3)
+    mid = c + a * float((rel @ a).max() + (rel @ a).min()) / 2 \
+        + b * float((rel @ b).max() + (rel @ b).min()) / 2
+    meshcat.SetTransform(f"{path}/plane", RigidTransform(R, mid), time)
+    key = _class_key(estimate.slope_type, estimate.height_type)
+    for slope in SLOPE_TYPES:
+        for height in HEIGHT_TYPES:
+            k = _class_key(slope, height)
+            sub = f"{path}/plane/{k}"
+            meshcat.SetProperty(sub, "visible", k == key, time)
+            if k == key:
+                meshcat.SetProperty(sub, "scale", [size_a, size_b, 1.0], time)
+    for k in range(4):
+        meshcat.SetTransform(f"{path}/P{k + 1}", RigidTransform(e[k]), time)
+    meshcat.SetTransform(f"{path}/center", RigidTransform(c), time)

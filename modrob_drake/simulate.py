@@ -127,7 +127,8 @@ def _describe_nonfinite(built: BuiltDiagram, x: np.ndarray) -> str:
 
 def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bool = True,
              chunk: float = 0.25, record: bool = False, simulator: Simulator | None = None,
-             initial_state: Callable[[Any, Any], None] | None = None) -> RunResult:
+             initial_state: Callable[[Any, Any], None] | None = None,
+             stop_at_route_end: bool = False) -> RunResult:
     """Simulate ``built`` for ``duration`` seconds (default: the scenario's) and score it.
 
     Args:
@@ -139,6 +140,9 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
         simulator: reuse a simulator (its context is reset to the defaults).
         initial_state: ``f(plant, plant_context)`` called after the reset and
             before ``Initialize`` (e.g. to set initial joint angles).
+        stop_at_route_end: end the run at the first chunk boundary after the
+            robot reached the route's end (the score stops there anyway);
+            optimisation rollouts use it to save time.
 
     Raises:
         SimulationDiverged: a non-finite state or a solver failure, with the
@@ -194,6 +198,10 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
                     f"non-finite {_describe_nonfinite(built, x)}")
             bar.update(t_next - t)
             t = t_next
+            if stop_at_route_end:
+                _, p_log, _ = built.sink.log()
+                if len(p_log) > 1 and at_route_end(np.asarray(p_log[-1]), built.sink.route):
+                    break
     finally:
         bar.close()
     html = None
@@ -215,11 +223,11 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
         for name, logger in built.extras["timeline_loggers"].items():
             lg = logger.FindLog(context)
             timeline[name] = (lg.sample_times().copy(), lg.data().T.copy())
-    return RunResult(score=score, sim_time=duration, wall_time=wall, cpu_time=cpu,
+    return RunResult(score=score, sim_time=t, wall_time=wall, cpu_time=cpu,
                      tracking_error=tracking, timeline=timeline,
                      completion_time=None if completed_at is None else float(com_t[completed_at]),
                      target_speed=built.sink.target_speed,
-                     realtime_factor=duration / wall if wall > 0 else float("inf"),
+                     realtime_factor=t / wall if wall > 0 else float("inf"),
                      com_t=np.asarray(com_t), com_p=np.asarray(com_p), com_v=np.asarray(com_v),
                      state_t=state_t, state=state,
                      state_names=_state_names(built), recording_html=html,
@@ -230,18 +238,28 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
 ROUTE_END_TOLERANCE = 0.02
 
 
+def _route_length_and_s(p: np.ndarray, route: np.ndarray) -> tuple[float, np.ndarray]:
+    from .metrics import distance_to_route
+
+    route = np.asarray(route, dtype=float)
+    length = float(np.sum(np.linalg.norm(np.diff(route[:, :2], axis=0), axis=1)))
+    _, s = distance_to_route(np.atleast_2d(p), route)
+    return length, s
+
+
+def at_route_end(p: np.ndarray, route: np.ndarray) -> bool:
+    """Whether position ``p`` is within ROUTE_END_TOLERANCE (along the route) of its end."""
+    length, s = _route_length_and_s(p, route)
+    return bool(s[0] >= length - ROUTE_END_TOLERANCE)
+
+
 def route_completion_index(p: np.ndarray, route: np.ndarray) -> int | None:
     """First sample whose nearest route point is within ROUTE_END_TOLERANCE of the route's end.
 
     Used to stop the score there: the report's T is "the total time of
     motion along the route" (SPEC §5).
     """
-    from .metrics import distance_to_route
-
-    route = np.asarray(route, dtype=float)
-    seg = np.diff(route[:, :2], axis=0)
-    length = float(np.sum(np.linalg.norm(seg, axis=1)))
-    _, s = distance_to_route(p, route)
+    length, s = _route_length_and_s(p, route)
     hit = np.flatnonzero(s >= length - ROUTE_END_TOLERANCE)
     return int(hit[0]) if hit.size and hit[0] >= 1 else None
 
@@ -309,7 +327,8 @@ def plot_timeline(result: RunResult, path: Path) -> Path:
 
     tl = result.timeline or {}
     t, surf = tl["surface"]
-    fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+    rows = 3 if "active_group" in tl else 2
+    fig, axes = plt.subplots(rows, 1, figsize=(8, 2 * rows), sharex=True)
     seen = np.where(np.isfinite(surf[:, 1]), 10 * surf[:, 1] + surf[:, 2], np.nan)
     axes[0].step(t, seen, where="post", label="seen (10·U + V)")
     if "active_group" in tl:
@@ -318,14 +337,12 @@ def plot_timeline(result: RunResult, path: Path) -> Path:
                      label="active gait's group")
         axes[1].step(t, tl["parameters"][1][:, 0], where="post")
         axes[1].set_ylabel("CPG frequency [Hz]")
-    else:
-        axes[1].set_visible(False)
     axes[0].set_ylabel("group U;V")
     axes[0].set_yticks([11, 12, 13, 21, 22, 23], ["1;1", "1;2", "1;3", "2;1", "2;2", "2;3"])
     axes[0].legend(loc="upper left", fontsize=8)
-    axes[2].plot(result.com_t, np.linalg.norm(result.com_v[:, :2], axis=1), lw=0.6)
-    axes[2].set_ylabel("CoM speed [m/s]")
-    axes[2].set_xlabel("t [s]")
+    axes[-1].plot(result.com_t, np.linalg.norm(result.com_v[:, :2], axis=1), lw=0.6)
+    axes[-1].set_ylabel("CoM speed [m/s]")
+    axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)

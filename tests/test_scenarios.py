@@ -115,3 +115,13 @@ def test_score_stops_where_the_route_ends():
     assert not r2.route_completed and r2.score.total_time == pytest.approx(12.0)
     remaining = 5.0 - r2.progress()
     assert r2.val_to_route_end() == pytest.approx(r2.score.val + remaining / 0.08, rel=1e-3)
+
+
+def test_stop_at_route_end_ends_the_run_early():
+    s = sc.load_scenario(data="s:\n  route: {points: [[0, 0], [0.4, 0]], target_speed: 0.08}\n")
+    full = simulate(build(s), 12.0, progress=False)
+    early = simulate(build(s), 12.0, progress=False, stop_at_route_end=True)
+    assert early.route_completed and early.sim_time < 12.0
+    assert early.sim_time >= early.completion_time
+    assert early.completion_time == pytest.approx(full.completion_time)
+    assert early.score.val == pytest.approx(full.score.val)

@@ -234,6 +234,7 @@ class RolloutWorker:
 
         try:
             r = simulate(inst.built, cfg.duration, progress=False, simulator=inst.simulator,
+                         stop_at_route_end=True,
                          initial_state=set_gait)
         except SimulationDiverged as e:
             out.update(status="diverged", reason=str(e), f=cfg.penalty_f)
@@ -292,7 +293,10 @@ def classify(r, cfg: EvalConfig, module_size: float) -> dict:
     """
     out: dict[str, Any] = {}
     progress = route_progress(r.route_W, r.com_p[0], r.com_p[-1])
-    speed = progress / cfg.duration
+    # A rollout ends early once it reaches the route's end (simulate's
+    # stop_at_route_end): its speed is over the time it actually ran.
+    run_time = float(getattr(r, "sim_time", cfg.duration) or cfg.duration)
+    speed = progress / run_time
     z = r.com_p[:, 2]
     tail = max(1, int(math.ceil(0.1 * len(z))))
     drop = float(z[0] - np.mean(z[-tail:]))

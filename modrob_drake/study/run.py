@@ -119,7 +119,7 @@ def rescore(scenario: sc.Scenario, seeds: Sequence[int], *, duration: float | No
         built = build(s)
         d = s.duration if duration is None else duration
         try:
-            r = simulate(built, d, progress=False)
+            r = simulate(built, d, progress=False, stop_at_route_end=True)
         except SimulationDiverged as e:
             rows.append({"seed": int(seed), "success": False, "reason": f"diverged: {e}"[:200]})
             continue

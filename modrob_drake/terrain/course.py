@@ -52,7 +52,7 @@ from .._io import atomic_path, atomic_write_json, atomic_write_text
 from .patch import TerrainPatch
 
 #: Version of the files written; part of the cache key.
-FORMAT = "modrob_drake.course/1"
+FORMAT = "modrob_drake.course/2"
 #: Visual colours (RGBA) per surface type; the ground is light grey.
 SURFACE_COLORS = {
     "horizontal": (0.55, 0.75, 0.45, 1.0),
@@ -162,7 +162,8 @@ class Course:
 
     ``patches`` are in course coordinates already (see :meth:`along_x` to place
     them one after another along +x). ``ground``: add the ground box (top at
-    z = 0) covering the patches and the route with ``margin`` metres to spare.
+    z = 0) covering the patches and the route with ``margin`` metres to spare
+    (default 20 m: a gait that overshoots the route must not fall off the world).
     ``mu``: Coulomb friction of every terrain collision. ``route_x`` = (start,
     end) of the route along x at y = 0 (default: from x = 0 to the end of the
     last patch plus ``run_out``); ``route_step`` its spacing. ``label_base``:
@@ -176,7 +177,7 @@ class Course:
     _: dataclasses.KW_ONLY
     ground: bool = True
     mu: float = 0.8
-    margin: float = 1.0
+    margin: float = 20.0
     route_x: tuple[float, float] | None = None
     run_out: float = 1.0
     route_step: float = 0.05

@@ -205,11 +205,32 @@ def terrain_course(scenario: sc.Scenario) -> tuple[Path, dict] | None:
     from .terrain import generate_cached, load_sidecar
 
     spec = scenario.terrain
+    seed = scenario.random_seed if spec.seed < 0 else spec.seed
+    if spec.spec_file:
+        import yaml
+
+        path = resolve_data_path(spec.spec_file)
+        if not path.is_file():
+            raise ValueError(f"scenario key 'terrain.spec_file': file not found: {spec.spec_file}")
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        if isinstance(data, dict) and "patches" in data:
+            data = {**data, "seed": data.get("seed", int(seed))}
+        try:
+            sdf = generate_cached(_course_from_spec, {"spec": data}, terrain_cache_dir(spec))
+        except ValueError as e:
+            raise ValueError(f"scenario key 'terrain.spec_file': {e}") from None
+        return sdf, load_sidecar(sdf)
     if not spec.preset:
         return None
-    seed = scenario.random_seed if spec.seed < 0 else spec.seed
     sdf = generate_cached(spec.preset, {"seed": int(seed)}, terrain_cache_dir(spec))
     return sdf, load_sidecar(sdf)
+
+
+def _course_from_spec(spec: dict):
+    """Module-level (so its name keys the cache) builder of a course from a spec mapping."""
+    from .terrain.spec import course_from_spec
+
+    return course_from_spec(spec)
 
 
 def formation_start_pose(formation: Formation, spec: sc.FormationSpec,

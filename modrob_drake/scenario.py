@@ -176,6 +176,9 @@ class TerrainSpec:
 
     # Course preset (`modrob terrain --list`); "" = flat ground (see `ground`).
     preset: str = ""
+    # Or a course spec file (YAML: a list of patches with the generators'
+    # parameters, see modrob_drake/terrain/spec.py); replaces `preset`.
+    spec_file: str = ""
     # Seed of the course's random height variation; -1 = the scenario's random_seed.
     seed: int = -1
     # "course": score along the course's route; "scenario": use `route.points`.
@@ -419,6 +422,8 @@ def _validate(s: Scenario) -> None:
 
     _non_negative("ground.mu", s.ground.mu)
     t = s.terrain
+    if t.preset and t.spec_file:
+        _fail("terrain.spec_file", t.spec_file, "give either terrain.preset or terrain.spec_file")
     if t.preset:
         from .terrain import PRESETS
 

@@ -117,3 +117,19 @@ def test_cli_terrain_bad_spec_writes_nothing(tmp_path, capsys, spec, message):
     assert main(["terrain", str(f), "--out", str(out)]) == 2
     assert message in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_scenario_terrain_from_a_spec_file(tmp_path):
+    spec = tmp_path / "course.yaml"
+    spec.write_text("patches:\n"
+                    "  - {kind: stairs, direction: 1, width: 1.0, steps: 2, step_height: 0.02,"
+                    " step_depth: 0.2}\n"
+                    "  - {kind: planar, normal: [0, 0, 1], p1: [0, 0.5, 0], p2: [0, -0.5, 0],"
+                    " outline: [[1.0, 1.0], [0.0, 1.0]], height_amplitude: 0.02}\n")
+    s = sc.load_scenario(data=f"s:\n  terrain: {{spec_file: '{spec}', cache_dir: '{tmp_path}/c'}}\n")
+    built = build(s)
+    assert [p["surface_type"] for p in built.course_sidecar["patches"]] == ["stairs", "horizontal"]
+    with pytest.raises(ValueError, match="terrain.spec_file"):
+        build(sc.load_scenario(data="s:\n  terrain: {spec_file: nowhere.yaml}\n"))
+    with pytest.raises(ValueError, match="either"):
+        sc.load_scenario(data=f"s:\n  terrain: {{spec_file: '{spec}', preset: flat}}\n")

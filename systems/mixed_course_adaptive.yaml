@@ -1,0 +1,28 @@
+# The report's aim online (SPEC §6): the camera-carrying caterpillar of
+# perception_mixed crosses the mixed course (rough patch, arc hump, stairs up
+# and down); the SurfaceClassifier reports the surface group ahead at 5 Hz and
+# the GaitSupervisor switches the CPG's gait to the policy's gait for that
+# group once the class has persisted for 1 s. The policy comes from a study
+# (systems/policies/caterpillar.yaml). `modrob run mixed_course_adaptive`
+# writes timeline.png (class seen, gait used, speed); `python bench/adaptive.py`
+# compares it with each gait held fixed.
+mixed_course_adaptive:
+  formation:
+    preset: caterpillar-6
+  terrain:
+    preset: mixed
+  controller: !IjspeertCpg
+    frequency: 1.0
+    amplitude: [0.5]
+    offset: [0.0]
+    phase_lag: 1.0
+  camera:
+    enabled: true
+    module: -1
+    xyz: [0.055, 0.0, 0.15]
+  supervisor:
+    policy: systems/policies/caterpillar.yaml
+    hold_time: 1.0
+  duration: 80.0
+  route:
+    target_speed: 0.08

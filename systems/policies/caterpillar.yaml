@@ -1,0 +1,97 @@
+# Policy of a caterpillar-6 study (SPEC §6), made with:
+#   modrob study --formations caterpillar-6 --terrains flat,rough_small,arc_hump_small,stairs_up_small --budget 12 --instances 2 --duration 60 --workers 2 --out out/study_caterpillar
+# (out/study_caterpillar/policy.yaml, copied here for mixed_course_adaptive.yaml).
+version: 1
+entries:
+- group:
+  - 1
+  - 1
+  terrain: flat
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 1.0
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 1.0
+  val: 40.80992498743623
+  success: 1.0
+- group:
+  - 1
+  - 2
+  terrain: rough_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 1.0
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 1.0
+  val: 43.874483724640186
+  success: 1.0
+- group:
+  - 2
+  - 2
+  terrain: arc_hump_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 1.0
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 1.0
+  val: 30.050797532047152
+  success: 1.0
+- group:
+  - 1
+  - 2
+  terrain: stairs_up_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 0.8474665935615108
+  - 0.7094241526275291
+  - 0.7094241526275291
+  - 0.7094241526275291
+  - 0.7094241526275291
+  - 0.7094241526275291
+  - 0.7094241526275291
+  - -0.048673928830434865
+  - -0.048673928830434865
+  - -0.048673928830434865
+  - -0.048673928830434865
+  - -0.048673928830434865
+  - -0.048673928830434865
+  - 1.6956006677179443
+  val: 39.78562053631823
+  success: 1.0

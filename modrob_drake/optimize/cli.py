@@ -1,8 +1,7 @@
 """``modrob optimize``: optimise a scenario's CPG gait (SPEC §1). Parses, then calls :func:`optimize`.
 
-``register(subparsers)`` adds the subcommand to ``modrob``'s parser (the lead
-wires it into :mod:`modrob_drake.cli`); ``main(argv)`` runs it standalone:
-``python -m modrob_drake.optimize.cli optimize SCENARIO ...``.
+``register(subparsers)`` adds the subcommand to ``modrob``'s parser
+(:mod:`modrob_drake.cli` registers every area's subcommands).
 
 Every user error is a :class:`modrob_drake.cli.CliError` (one line, exit
 code 2) raised before anything is written: bad bounds or parameter names,
@@ -147,24 +146,3 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     for p in result.files.values():
         print(f"  wrote {p}")
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Standalone entry point (same behaviour as ``modrob optimize``)."""
-    cli = _cli()
-    parser = argparse.ArgumentParser(prog="modrob")
-    sub = parser.add_subparsers(dest="command", required=True)
-    register(sub)
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except cli.CliError as e:
-        print(f"modrob: error: {e}", file=sys.stderr)
-        return e.code
-    except KeyboardInterrupt:
-        print("modrob: interrupted", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

@@ -2,7 +2,9 @@
 # perception_mixed crosses the mixed course (rough patch, arc hump, stairs up
 # and down); the SurfaceClassifier reports the surface group ahead at 5 Hz and
 # the GaitSupervisor switches the CPG's gait to the policy's gait for that
-# group once the class has persisted for 1 s. The policy comes from a study
+# group once the class has persisted for 5 s (the camera sees the surface
+# about 0.6–0.9 m ahead of the centre of mass: at ~0.1 m/s the hold also
+# delays the switch until the robot is about to reach it). The policy comes from a study
 # (systems/policies/caterpillar.yaml). `modrob run mixed_course_adaptive`
 # writes timeline.png (class seen, gait used, speed); `python bench/adaptive.py`
 # compares it with each gait held fixed.
@@ -11,6 +13,7 @@ mixed_course_adaptive:
     preset: caterpillar-6
   terrain:
     preset: mixed
+  # Starts with the preset caterpillar gait (which alone gets stuck on this course).
   controller: !IjspeertCpg
     frequency: 1.0
     amplitude: [0.5]
@@ -22,7 +25,7 @@ mixed_course_adaptive:
     xyz: [0.055, 0.0, 0.15]
   supervisor:
     policy: systems/policies/caterpillar.yaml
-    hold_time: 1.0
+    hold_time: 5.0
   duration: 80.0
   route:
     target_speed: 0.08

@@ -1,6 +1,6 @@
 # Policy of a caterpillar-6 study (SPEC §6), made with:
-#   modrob study --formations caterpillar-6 --terrains flat,rough_small,arc_hump_small,stairs_up_small --budget 12 --instances 2 --duration 60 --workers 2 --out out/study_caterpillar
-# (out/study_caterpillar/policy.yaml, copied here for mixed_course_adaptive.yaml).
+#   modrob study --formations caterpillar-6 --terrains flat,rough_small,arc_hump_small,stairs_up_small --budget 40 --instances 2 --duration 60 --workers 2 --out out/study_caterpillar40
+# (its policy.yaml, copied here for mixed_course_adaptive.yaml).
 version: 1
 entries:
 - group:
@@ -10,21 +10,21 @@ entries:
   formation: caterpillar-6
   controller: IjspeertCpg
   parameters:
-  - 1.0
-  - 0.5
-  - 0.5
-  - 0.5
-  - 0.5
-  - 0.5
-  - 0.5
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 1.0
-  val: 40.80992498743623
+  - 1.2014480271174617
+  - 0.734576353511528
+  - 0.734576353511528
+  - 0.734576353511528
+  - 0.734576353511528
+  - 0.734576353511528
+  - 0.734576353511528
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - 1.999485880881353
+  val: 33.043026110756585
   success: 1.0
 - group:
   - 1
@@ -56,21 +56,21 @@ entries:
   formation: caterpillar-6
   controller: IjspeertCpg
   parameters:
-  - 1.0
-  - 0.5
-  - 0.5
-  - 0.5
-  - 0.5
-  - 0.5
-  - 0.5
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 1.0
-  val: 30.050797532047152
+  - 0.6849147962056323
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 1.4005971725421913
+  val: 22.04405181126025
   success: 1.0
 - group:
   - 1

@@ -301,7 +301,6 @@ def test_rk4_integrate_order():
 
 # ============================================================== Drake systems
 
-pydrake = pytest.importorskip("pydrake")
 
 from pydrake.systems.analysis import Simulator  # noqa: E402
 from pydrake.systems.framework import DiagramBuilder  # noqa: E402

@@ -85,7 +85,6 @@ def test_bad_inputs_raise_naming_the_field(kwargs, field):
 
 # ============================================================== Drake system
 
-pydrake = pytest.importorskip("pydrake")
 
 from pydrake.systems.analysis import Simulator  # noqa: E402
 from pydrake.systems.framework import DiagramBuilder  # noqa: E402

@@ -109,7 +109,6 @@ def test_resume_after_an_interruption_reproduces_the_uninterrupted_run(tmp_path)
 
 
 def test_ray_executor_runs_a_tiny_job_like_the_serial_one(tmp_path):
-    pytest.importorskip("ray")
     serial = _run(optimizer="cmaes", budget=4, duration=0.4, out=tmp_path / "serial")
     ray_run = _run(optimizer="cmaes", budget=4, duration=0.4, out=tmp_path / "ray",
                    executor="ray", workers=2)

@@ -11,7 +11,6 @@ import pytest
 from modrob_drake.terrain import (PRESETS, Course, assign_render_labels, generate_cached,
                                   load_sidecar, planar_patch, preset, preview_png, stairs)
 
-pydrake = pytest.importorskip("pydrake")
 from pydrake.geometry import Role  # noqa: E402
 from pydrake.multibody.parsing import Parser  # noqa: E402
 from pydrake.multibody.plant import (AddMultibodyPlant,  # noqa: E402
@@ -198,10 +197,7 @@ def test_label_image_shows_each_patch(name, tmp_path):
     builder, plant, scene_graph = load(sdf)
     plant.Finalize()
     labels = assign_render_labels(plant, scene_graph, sdf)
-    try:
-        scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
-    except Exception as exc:  # pragma: no cover - depends on the machine's GL
-        pytest.skip(f"no VTK renderer here: {exc}")
+    scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
     core = RenderCameraCore("vtk", CameraInfo(320, 240, np.pi / 2), ClippingRange(0.05, 20),
                             RigidTransform())
     R = RotationMatrix.MakeZRotation(-np.pi / 2) @ RotationMatrix.MakeXRotation(-np.pi / 2 - 0.5)

@@ -14,7 +14,6 @@ from scipy.ndimage import maximum_filter, minimum_filter, uniform_filter
 from modrob_drake.terrain import PRESETS, preset
 from modrob_drake.terrain.preview import height_map
 
-pytest.importorskip("pydrake")
 from pydrake.geometry import (AddCompliantHydroelasticProperties,  # noqa: E402
                               AddContactMaterial, Box, ProximityProperties)
 from pydrake.math import RigidTransform  # noqa: E402

@@ -186,3 +186,28 @@ def test_classification_rules_fallen_stuck_ok():
     val = EvalConfig(objective="val", duration=1.0, seeds=(0,))
     assert classify(run(0.049, 0.1), val, 0.1)["f"] == 4.0  # the route-end Val, not Val
     assert classify(run(-0.01, 0.1), val, 0.1)["f"] == val.penalty_f == 1010.0
+
+
+def test_going_down_stairs_is_not_a_fall():
+    from types import SimpleNamespace
+
+    from modrob_drake.optimize.evaluation import classify
+
+    t = np.linspace(0.0, 1.0, 51)
+    p = np.zeros((51, 3))
+    p[:, 0] = 0.5 * t
+    # The terrain steps down 0.18 m along the route; the CoM follows it down.
+    route = np.array([[0.0, 0.0, 0.18], [0.2, 0.0, 0.18], [0.4, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    terrain = np.interp(p[:, 0], route[:, 0], route[:, 2])
+    p[:, 2] = terrain + 0.05
+
+    def run(com_p):
+        return SimpleNamespace(com_p=com_p, displacement=lambda: 0.5, val_to_route_end=lambda: 4.0,
+                               route_W=route,
+                               score=SimpleNamespace(val=3.0, distance=0.5, mean_speed=0.5))
+
+    cfg = EvalConfig(objective="speed", duration=1.0, seeds=(0,))
+    assert classify(run(p), cfg, 0.1)["status"] == "ok"
+    fell = p.copy()
+    fell[-10:, 2] = terrain[-10:] - 0.02  # ends below the terrain's surface level + CoM height
+    assert classify(run(fell), cfg, 0.1)["status"] == "fallen"

@@ -35,8 +35,9 @@ Failed rollouts get a penalty instead of their value, never an exception:
   oscillation condition); nothing is simulated;
 * ``diverged`` — :class:`~modrob_drake.simulate.SimulationDiverged`;
 * ``fallen`` — the centre of mass ends (mean over the last 10 % of samples)
-  more than ``fall_drop`` below its start height (default half a module
-  edge);
+  more than ``fall_drop`` lower *above the terrain* than it started
+  (default half a module edge; the terrain height comes from the course
+  route's z, so going down stairs is not a fall);
 * ``stuck`` — the horizontal displacement of the centre of mass is below
   ``stuck_speed · duration`` (default 1 mm/s).
 
@@ -284,6 +285,24 @@ def route_progress(route_W, p_start, p_end) -> float:
     return float(s[1] - s[0])
 
 
+def _ground_height(route_W, p) -> np.ndarray:
+    """Terrain height under each CoM sample, read off the route's heights.
+
+    Course routes run over the terrain at its surface height (their z), so the
+    height under a point is the route's z at the nearest route point; on flat
+    ground it is 0. Falls are measured as a drop of the CoM *above the
+    terrain*, so walking down stairs is not a fall.
+    """
+    from ..metrics import distance_to_route
+
+    route = np.asarray(route_W, dtype=float)
+    if route.ndim != 2 or route.shape[1] < 3:
+        return np.zeros(len(p))
+    _, s = distance_to_route(np.asarray(p)[:, :2], route)
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(route[:, :2], axis=0), axis=1))])
+    return np.interp(s, cum, route[:, 2])
+
+
 def classify(r, cfg: EvalConfig, module_size: float) -> dict:
     """Figures, status and ``f`` of one finished rollout ``r`` (a ``RunResult``).
 
@@ -297,7 +316,7 @@ def classify(r, cfg: EvalConfig, module_size: float) -> dict:
     # stop_at_route_end): its speed is over the time it actually ran.
     run_time = float(getattr(r, "sim_time", cfg.duration) or cfg.duration)
     speed = progress / run_time
-    z = r.com_p[:, 2]
+    z = r.com_p[:, 2] - _ground_height(r.route_W, r.com_p)
     tail = max(1, int(math.ceil(0.1 * len(z))))
     drop = float(z[0] - np.mean(z[-tail:]))
     fall_drop = cfg.fall_drop if cfg.fall_drop is not None \

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import math
 import os
-from pathlib import Path
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -334,8 +334,7 @@ def _pair_contact_geometry(plant: MultibodyPlant, scene_graph, robot, course_ins
             out += list(inspector.GetGeometries(frame, Role.kProximity))
         return out
 
-    robot_ids = ids(plant.GetBodyByName(n, robot) for n in
-                    {plant.get_body(b).name() for b in plant.GetBodyIndices(robot)})
+    robot_ids = ids(plant.get_body(b) for b in plant.GetBodyIndices(robot))
     boxes = [g for g in robot_ids if inspector.GetName(g).endswith("_box")]
     spheres = [g for g in robot_ids if not inspector.GetName(g).endswith("_box")]
     nonconvex_links = {p["link"] for p in sidecar["patches"] if _nonconvex_patch(p)}

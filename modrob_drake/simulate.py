@@ -157,12 +157,11 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     context = sim.get_mutable_context()
     if simulator is not None:
         built.diagram.SetDefaultContext(context)
-    context.SetTime(0.0)
-    plant_context = built.plant.GetMyContextFromRoot(context)
-    if simulator is not None:
         # Logs live in the context's cache: a reused simulator keeps them growing.
         for logger in [built.state_logger] + list(built.extras.get("timeline_loggers", {}).values()):
             logger.FindMutableLog(context).Clear()
+    context.SetTime(0.0)
+    plant_context = built.plant.GetMyContextFromRoot(context)
     if initial_state is not None:
         initial_state(built.plant, plant_context)
     if record:

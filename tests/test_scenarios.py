@@ -125,3 +125,15 @@ def test_stop_at_route_end_ends_the_run_early():
     assert early.sim_time >= early.completion_time
     assert early.completion_time == pytest.approx(full.completion_time)
     assert early.score.val == pytest.approx(full.score.val)
+
+
+def test_reused_simulator_starts_afresh():
+    from pydrake.systems.analysis import Simulator
+
+    built = build(sc.default_scenario())
+    sim = Simulator(built.diagram)
+    a = simulate(built, 0.6, progress=False, simulator=sim)
+    b = simulate(built, 0.6, progress=False, simulator=sim)
+    assert len(a.state_t) == len(b.state_t) and b.state_t[0] == 0.0
+    np.testing.assert_allclose(a.com_p, b.com_p)
+    assert a.score.val == b.score.val

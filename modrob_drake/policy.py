@@ -77,6 +77,7 @@ class PolicyEntry:
             raise ValueError(f"policy entry success {self.success!r}: must be in [0, 1]")
 
     def to_dict(self) -> dict[str, Any]:
+        """The entry as plain data (one item of ``policy.yaml``'s ``entries``)."""
         return {"group": list(self.group), "terrain": self.terrain, "formation": self.formation,
                 "controller": self.controller, "parameters": list(self.parameters),
                 "val": float(self.val), "success": float(self.success)}
@@ -111,6 +112,7 @@ class GaitPolicy:
         return None if e is None else e.formation
 
     def to_yaml(self) -> str:
+        """The policy file's text (see the module docstring for the layout)."""
         import yaml
 
         return yaml.safe_dump({"version": 1, "entries": [e.to_dict() for e in self.entries]},
@@ -122,6 +124,7 @@ class GaitPolicy:
 
     @classmethod
     def from_dict(cls, data: Any, where: str = "policy") -> "GaitPolicy":
+        """Validate plain data (a loaded ``policy.yaml``); errors name ``where`` and the entry."""
         if not isinstance(data, dict) or data.get("version") != 1 \
                 or not isinstance(data.get("entries"), list):
             raise ValueError(f"{where}: expected a mapping with version: 1 and a list 'entries'")

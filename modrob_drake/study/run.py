@@ -158,6 +158,7 @@ class StudySettings:
     seed: int = 0
 
     def key(self) -> dict:
+        """The settings that decide a cell's numbers (a cell is reused only for the same key)."""
         return {"budget": self.budget, "instances": self.instances,
                 "train_instances": self.train_instances, "optimizer": self.optimizer,
                 "duration": self.duration, "seed": self.seed}
@@ -231,6 +232,7 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
 
 
 def table_csv(cells: list[dict]) -> str:
+    """``table.csv``: one row per (terrain, formation) cell — Val (eq. 21) and its terms, speed, success."""
     buf = io.StringIO()
     cols = ["terrain", "group", "formation", "val_mean", "val_std", "tr_mean", "v_tr_mean",
             "a_tr_mean", "speed_mean", "success", "can_cross", "note"]
@@ -243,6 +245,7 @@ def table_csv(cells: list[dict]) -> str:
 
 
 def table_md(cells: list[dict], formations: Sequence[str], terrains: Sequence[str]) -> str:
+    """``table.md``: terrain class × formation → Val ± std (success), and the best formation."""
     by = {(c["terrain"], c["formation"]): c for c in cells}
     lines = ["| terrain (group) | " + " | ".join(formations) + " | best |",
              "|---|" + "---|" * (len(formations) + 1)]
@@ -288,6 +291,7 @@ def make_policy(cells: list[dict]) -> GaitPolicy:
 
 def plot_heatmap(cells: list[dict], formations: Sequence[str], terrains: Sequence[str],
                  path: Path) -> Path:
+    """``heatmap.png``: mean Val per cell (red ✗: cannot cross)."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -97,7 +97,9 @@ class GaitSupervisor(LeafSystem):
         output.SetFromVector(book[5:6])
 
     def get_estimate_input_port(self):
+        """The classifier's vector ``(slope_deg, U, V, A, B, C, D)``."""
         return self._estimate_port
 
     def get_parameters_output_port(self):
+        """The active gait's parameter vector (connect to the CPG's ``parameters`` input)."""
         return self.GetOutputPort("parameters")

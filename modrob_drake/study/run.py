@@ -262,7 +262,9 @@ def table_md(cells: list[dict], formations: Sequence[str], terrains: Sequence[st
             mark = "" if c["can_cross"] else " ✗"
             row.append(f"{c['val_mean']:.2f} ± {c['val_std']:.2f} ({c['success']:.0%}){mark}")
         g = "" if group is None else " (%d;%d)" % tuple(group)
-        lines.append(f"| {t}{g} | " + " | ".join(row) + f" | {best or '–'} |")
+        crosses = any(c["can_cross"] for c in cells if c["terrain"] == t)
+        best_txt = (best or "–") if crosses else f"none crosses (lowest Val: {best or '–'})"
+        lines.append(f"| {t}{g} | " + " | ".join(row) + f" | {best_txt} |")
     lines.append("")
     lines.append("Val = Tr + V_tr + A_tr + T (report eq. 21; smaller is better), mean ± std "
                  "over unseen terrain instances; (x%) = share of them crossed; ✗ = cannot "

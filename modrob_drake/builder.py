@@ -207,15 +207,12 @@ def terrain_course(scenario: sc.Scenario) -> tuple[Path, dict] | None:
     spec = scenario.terrain
     seed = scenario.random_seed if spec.seed < 0 else spec.seed
     if spec.spec_file:
-        import yaml
+        from ._io import read_yaml_file
 
-        path = resolve_data_path(spec.spec_file)
-        if not path.is_file():
-            raise ValueError(f"scenario key 'terrain.spec_file': file not found: {spec.spec_file}")
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-        if isinstance(data, dict) and "patches" in data:
-            data = {**data, "seed": data.get("seed", int(seed))}
         try:
+            data = read_yaml_file(resolve_data_path(spec.spec_file), "course spec file")
+            if isinstance(data, dict) and "patches" in data:
+                data = {**data, "seed": data.get("seed", int(seed))}
             sdf = generate_cached(_course_from_spec, {"spec": data}, terrain_cache_dir(spec))
         except ValueError as e:
             raise ValueError(f"scenario key 'terrain.spec_file': {e}") from None

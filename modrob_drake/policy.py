@@ -151,16 +151,9 @@ class GaitPolicy:
     @classmethod
     def load(cls, path: str | Path) -> "GaitPolicy":
         """Read and validate a policy file (unknown formation or group: ``ValueError``)."""
-        import yaml
+        from ._io import read_yaml_file
 
-        path = Path(path)
-        if not path.is_file():
-            raise ValueError(f"policy file not found: {path}")
-        try:
-            data = yaml.safe_load(path.read_text(encoding="utf-8"))
-        except yaml.YAMLError as e:
-            raise ValueError(f"{path}: not valid YAML: {e}") from None
-        return cls.from_dict(data, str(path))
+        return cls.from_dict(read_yaml_file(path, "policy file"), str(path))
 
 
 def hysteresis_step(active: Any, candidate: Any, since: float, t: float, observed: Any,

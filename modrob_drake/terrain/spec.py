@@ -59,13 +59,6 @@ def course_from_spec(spec: dict[str, Any]) -> Course:
 
 def load_course_spec(path: str | Path) -> Course:
     """Read a YAML (or JSON) course spec file and build its course."""
-    import yaml
+    from .._io import read_yaml_file
 
-    path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"course spec file not found: {path}")
-    try:
-        spec = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except yaml.YAMLError as e:
-        raise ValueError(f"{path}: not valid YAML: {e}") from None
-    return course_from_spec(spec)
+    return course_from_spec(read_yaml_file(path, "course spec file"))

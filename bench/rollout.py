@@ -7,7 +7,11 @@ scenario's default time step, no recording, single process), ``time_step``,
 ``cpu_realtime_factor`` (simulated time over this process's CPU time — the
 figure to trust when other jobs share the cores), ``distance`` (CoM path length), ``progress`` (along the route), and ``study``:
 distance / progress / Val / realtime factor at dt = 0.5, 1, 2, 4 ms and the
-default, with each distance's relative difference to the dt = 0.5 ms run.
+default, with each distance's relative difference to the dt = 0.5 ms run;
+``plant_only_realtime_factor``: the same plant, ground and formation driven by
+the CPG's set-points replayed from a C++ ``TrajectorySource`` (no Python
+system in the diagram), i.e. the Drake/SAP floor of this rollout, and
+``python_share`` = 1 − full / plant-only CPU time ratio.
 Issue target: >= 21x realtime at the default step, with that step's distance
 within 10 % of the 0.5 ms run.
 """
@@ -22,7 +26,16 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from modrob_drake.builder import build  # noqa: E402
+import time  # noqa: E402
+
+from pydrake.multibody.plant import AddMultibodyPlant  # noqa: E402
+from pydrake.systems.analysis import Simulator  # noqa: E402
+from pydrake.systems.framework import DiagramBuilder  # noqa: E402
+from pydrake.systems.primitives import LogVectorOutput, TrajectorySource  # noqa: E402
+from pydrake.trajectories import PiecewisePolynomial  # noqa: E402
+
+from modrob_drake.builder import (_add_flat_ground, add_formation, build,  # noqa: E402
+                                  formation_start_pose, make_controller, make_formation)
 from modrob_drake.scenario import load_scenario  # noqa: E402
 from modrob_drake.simulate import simulate  # noqa: E402
 
@@ -37,6 +50,41 @@ def rollout(path: Path, duration: float, time_step: float | None = None) -> dict
             "displacement": result.displacement(), "val": result.score.val,
             "realtime_factor": result.realtime_factor, "wall_time": result.wall_time,
             "cpu_realtime_factor": duration / result.cpu_time}
+
+
+def plant_only(path: Path, duration: float) -> dict:
+    """CPU realtime factor of the plant alone, its set-points replayed by a C++ source.
+
+    The scenario's controller is simulated on its own first and its
+    ``desired_state`` output logged at its update period; a diagram of plant +
+    flat ground + formation + ``TrajectorySource`` (zero-order hold) then runs
+    with no Python in the loop. The motion is the same gait, not bit-identical
+    (the replay's sample alignment differs), so only the timing is reported.
+    """
+    scenario = load_scenario(path)
+    if scenario.terrain.preset or scenario.terrain.spec_file:
+        raise ValueError("plant_only compares flat-ground scenarios only")
+    n = make_formation(scenario.formation).num_joints
+    b = DiagramBuilder()
+    ctrl = b.AddSystem(make_controller(scenario.controller, n))
+    logger = LogVectorOutput(ctrl.get_output_port(0), b, ctrl.update_period)
+    sim = Simulator(b.Build())
+    sim.AdvanceTo(duration + 2 * ctrl.update_period)
+    log = logger.FindLog(sim.get_context())
+    source = PiecewisePolynomial.ZeroOrderHold(log.sample_times(), log.data())
+    b = DiagramBuilder()
+    plant, _ = AddMultibodyPlant(scenario.plant_config, b)
+    _add_flat_ground(plant, scenario.ground.mu)
+    formation = make_formation(scenario.formation)
+    instance = add_formation(plant, formation, formation_start_pose(formation, scenario.formation))
+    plant.Finalize()
+    src = b.AddSystem(TrajectorySource(source))
+    b.Connect(src.get_output_port(), plant.get_desired_state_input_port(instance))
+    sim = Simulator(b.Build())
+    sim.Initialize()
+    start = time.process_time()
+    sim.AdvanceTo(duration)
+    return {"cpu_realtime_factor": duration / (time.process_time() - start)}
 
 
 def main() -> None:
@@ -55,6 +103,10 @@ def main() -> None:
            "cpu_realtime_factor": max(r["cpu_realtime_factor"] for r in runs),
            "time_step": best["time_step"], "distance": best["distance"],
            "progress": best["progress"], "val": best["val"]}
+    floor = max(plant_only(path, args.duration)["cpu_realtime_factor"]
+                for _ in range(max(1, args.repeats)))
+    out["plant_only_realtime_factor"] = floor
+    out["python_share"] = 1.0 - out["cpu_realtime_factor"] / floor
     if not args.no_study:
         steps = sorted({0.0005, 0.001, 0.002, 0.004, best["time_step"]})
         study = [rollout(path, args.duration, dt) for dt in steps]

@@ -271,8 +271,17 @@ class VisualizationSpec:
 
 
 def _default_plant_config() -> MultibodyPlantConfig:
+    """SAP at 4 ms, hydroelastic with point-contact fallback, live output ports.
+
+    ``use_sampled_output_ports = False``: the plant's outputs are computed from
+    its state when read rather than stored at every step (the stored copy —
+    contact results included — costs time at each 4 ms step and nothing here
+    reads them between steps). Trajectories are identical either way
+    (``tests/test_scenarios.py`` checks it).
+    """
     return MultibodyPlantConfig(time_step=0.004, discrete_contact_approximation="sap",
-                                contact_model="hydroelastic_with_fallback")
+                                contact_model="hydroelastic_with_fallback",
+                                use_sampled_output_ports=False)
 
 
 @dataclass

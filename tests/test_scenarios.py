@@ -1,6 +1,7 @@
 """Every scenario in systems/ builds and simulates (Drake hardware_sim's pattern)."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -49,6 +50,18 @@ def test_partial_plant_config_keeps_sap():
     s = sc.load_scenario(data="a:\n  plant_config: {time_step: 0.002}\n")
     assert s.plant_config.time_step == 0.002
     assert s.plant_config.discrete_contact_approximation == "sap"
+    assert s.plant_config.use_sampled_output_ports is False
+
+
+def test_live_output_ports_give_the_same_trajectory():
+    """The default's live (unsampled) plant outputs change speed, not the motion."""
+    runs = []
+    for sampled in (True, False):
+        s = sc.load_scenario(Path(__file__).parents[1] / "systems" / "snake_flat.yaml")
+        s.plant_config.use_sampled_output_ports = sampled
+        runs.append(simulate(build(s), 1.0, progress=False))
+    np.testing.assert_array_equal(runs[0].state, runs[1].state)
+    assert np.ptp(runs[0].state[:, 4]) > 1e-3  # it moved
 
 
 @pytest.mark.parametrize("text,key", [

@@ -258,7 +258,7 @@ class MatsuokaCpg:
     def step(self, state, params: MatsuokaParams, dt: float) -> np.ndarray:
         """The state after ``dt`` seconds: fixed-step RK4.
 
-        Substeps are at most ``min(2 ms, min(τ, τ')/10)`` so fast neurons stay
+        Substeps are at most ``min(MAX_SUBSTEP, min(τ, τ')/10)`` so fast neurons stay
         well inside RK4's stability region.
         """
         s = self._check(state, params)

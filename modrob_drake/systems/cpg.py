@@ -214,7 +214,8 @@ class IjspeertCpgSystem(_CpgSystemBase):
     Args:
         params: :class:`~modrob_drake.control.ijspeert.IjspeertParams`.
         update_period: control period h [s] > 0 (default 0.02 = 50 Hz); the
-            oscillator is integrated over each h by RK4 with substeps <= 2 ms.
+            oscillator is integrated over each h by RK4 with substeps <= 20 ms
+            (``MAX_SUBSTEP``).
         initial_state: oscillator state (5n, layout ``[φ, r, ṙ, x, ẋ]``);
             default all zeros, so the set-point starts at 0 and converges
             smoothly to the gait.
@@ -233,7 +234,7 @@ class MatsuokaCpgSystem(_CpgSystemBase):
     Args:
         params: :class:`~modrob_drake.control.matsuoka.MatsuokaParams`.
         update_period: control period h [s] > 0 (default 0.02); RK4 substeps
-            <= min(2 ms, min(τ, τ')/10).
+            <= min(20 ms, min(τ, τ')/10).
         initial_state: neuron state (4n, layout ``[u_1, u_2, v_1, v_2]``);
             default ``u = 0, v_1 = 0.1 s, v_2 = 0`` (θ starts at the offset).
 

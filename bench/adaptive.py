@@ -3,9 +3,10 @@
     python bench/adaptive.py [--scenario systems/mixed_course_adaptive.yaml] [--duration S] [--json OUT]
 
 Runs the adaptive scenario (camera → SurfaceClassifier → GaitSupervisor →
-CPG parameters) and then the same formation on the same course with each of
-the policy's gaits for that formation held fixed (no camera, no supervisor),
-plus the scenario's own preset gait. Prints JSON: per run Val with T the time
+CPG parameters) and then the same formation on the same course with
+every gait the policy lists for that formation held fixed (no camera, no
+supervisor; ``policy_groups``: the groups the policy uses it for), plus the
+scenario's own preset gait. Prints JSON: per run Val with T the time
 along the whole route (``val_to_route_end``), whether and when it reached the
 route's end, progress, and the gait switches of the adaptive run.
 """
@@ -76,14 +77,21 @@ def main() -> None:
     preset.camera.enabled = False
     preset.supervisor.policy = ""
     runs["fixed: preset gait"] = _figures(simulate(build(preset), progress=False))
-    seen = set()
+    # Every gait the policy lists for this formation (a cross-evaluated policy lists
+    # every optimised gait under each group, not only the chosen ones), each once.
+    gaits: dict[tuple, dict] = {}
     for e in policy.entries:
-        if e.formation != built.formation.name or e.parameters in seen:
+        if e.formation != built.formation.name:
             continue
-        seen.add(e.parameters)
-        name = f"fixed: gait of {e.terrain} ({e.group[0]};{e.group[1]})"
-        runs[name] = _figures(simulate(build(_fixed(base, np.asarray(e.parameters))),
-                                       progress=False))
+        g = gaits.setdefault(e.parameters, {"terrain": e.terrain, "used_for": []})
+        best = policy.best(e.group, e.formation)
+        if best is not None and best.parameters == e.parameters \
+                and list(e.group) not in g["used_for"]:
+            g["used_for"].append(list(e.group))
+    for params, g in gaits.items():
+        name = f"fixed: gait of {g['terrain']}"
+        runs[name] = _figures(simulate(build(_fixed(base, np.asarray(params))), progress=False))
+        runs[name]["policy_groups"] = g["used_for"]
     fixed_vals = [v["val_to_route_end"] for k, v in runs.items() if k.startswith("fixed")]
     out = {"scenario": Path(args.scenario).stem, "duration": base.duration, "runs": runs,
            "adaptive_beats_every_fixed_gait": bool(runs["adaptive"]["val_to_route_end"]

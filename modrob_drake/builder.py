@@ -285,7 +285,8 @@ def _add_perception(builder: DiagramBuilder, plant: MultibodyPlant, scene_graph,
             raise ValueError(f"scenario key 'supervisor.policy': {e}") from None
         sup = builder.AddSystem(GaitSupervisor(
             policy, formation.name, controller.params.to_vector(),
-            hold_time=scenario.supervisor.hold_time, period=scenario.supervisor.period))
+            hold_time=scenario.supervisor.hold_time, period=scenario.supervisor.period,
+            hold_first=scenario.supervisor.hold_first))
         sup.set_name("gait_supervisor")
         builder.Connect(handles["vector_port"], sup.get_estimate_input_port())
         builder.Connect(sup.get_parameters_output_port(), controller.get_parameters_input_port())

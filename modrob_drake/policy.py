@@ -13,12 +13,20 @@ File layout (plain YAML)::
     version: 1
     entries:
       - group: [1, 1]
-        terrain: flat                 # the terrain class the entry was found on
+        terrain: flat                 # the terrain class the gait was optimised on
         formation: caterpillar-6
         controller: IjspeertCpg       # which parameter vector layout
         parameters: [1.0, 0.5, ...]   # the controller's `parameters` port vector
         val: 25.4                     # mean Val on unseen instances
         success: 1.0                  # share of unseen instances crossed
+
+A study with cross-evaluation (``modrob_drake.study.run.choose_gaits``) writes
+one entry per (group, formation): the gait, among all that formation's
+optimised gaits, with the lowest mean Val over unseen instances of every
+terrain of the group, so ``terrain`` may differ from the group's own terrains
+and ``val``/``success`` are those over the group's terrains. Without it, one
+entry per study cell (the terrain's own gait, scored on that terrain). Both
+are the same layout (version 1); :meth:`GaitPolicy.best` reads either.
 """
 
 from __future__ import annotations
@@ -156,17 +164,27 @@ class GaitPolicy:
         return cls.from_dict(read_yaml_file(path, "policy file"), str(path))
 
 
+_NO_UNSET = object()
+
+
 def hysteresis_step(active: Any, candidate: Any, since: float, t: float, observed: Any,
-                    hold_time: float) -> tuple[Any, Any, float]:
-    """One step of the supervisor's hysteresis: ``(active, candidate, since)`` after ``observed`` at ``t``.
+                    hold_time: float, *, unset: Any = _NO_UNSET) -> tuple[Any, Any, float]:
+    """One step of the supervisor's hysteresis (SPEC §6).
+
+    Returns ``(active, candidate, since)`` after ``observed`` at time ``t``.
 
     A candidate replaces ``active`` once it has been observed without
     interruption for ``hold_time`` seconds; an invalid observation (None)
     neither confirms nor resets the candidate; observing ``active`` again
-    cancels a pending candidate.
+    cancels a pending candidate. While ``active == unset`` (no choice made yet,
+    e.g. the scenario's preset gait still runs) the first valid observation
+    is adopted at once: the hysteresis guards *changes* of the choice against
+    a flickering class, it is no reason to keep a gait nobody chose.
     """
     if observed is None:
         return active, candidate, since
+    if unset is not _NO_UNSET and active == unset:
+        return observed, observed, t
     if observed == active:
         return active, observed, t
     if observed != candidate:
@@ -177,26 +195,30 @@ def hysteresis_step(active: Any, candidate: Any, since: float, t: float, observe
 
 
 class HysteresisSwitch:
-    """Switch to a new discrete value only after it has persisted for ``hold_time``.
+    """Switch to a new discrete value only after it has persisted for ``hold_time`` (SPEC §6).
 
-    The supervisor's guard against chattering gaits (SPEC §6): a candidate
-    group replaces the active one once it has been observed without
-    interruption for ``hold_time`` seconds; an invalid observation (None)
-    neither confirms nor resets the candidate.
+    The supervisor's guard against chattering gaits: a candidate group
+    replaces the active one once it has been observed without interruption
+    for ``hold_time`` seconds; an invalid observation (None) neither confirms
+    nor resets the candidate. With ``hold_first=False`` the ``initial`` value
+    stands for "nothing chosen yet" and the first valid observation replaces
+    it at once (see :func:`hysteresis_step`).
     """
 
-    def __init__(self, initial: Any, hold_time: float):
+    def __init__(self, initial: Any, hold_time: float, *, hold_first: bool = True):
         if not (math.isfinite(hold_time) and hold_time >= 0):
             raise ValueError(f"hold_time must be a non-negative number of seconds; got {hold_time!r}")
         self.hold_time = float(hold_time)
         self.active = initial
         self.candidate = initial
         self.since = -math.inf
+        self._unset = _NO_UNSET if hold_first else initial
 
     def update(self, t: float, observed: Any) -> Any:
         """Feed the observation at time ``t``; return the active value."""
         self.active, self.candidate, self.since = hysteresis_step(
-            self.active, self.candidate, self.since, t, observed, self.hold_time)
+            self.active, self.candidate, self.since, t, observed, self.hold_time,
+            unset=self._unset)
         return self.active
 
 

@@ -223,6 +223,9 @@ class SupervisorSpec:
     policy: str = ""
     # A new class must persist this long before the gait switches [s].
     hold_time: float = 1.0
+    # Make the first choice wait hold_time too (default: the first estimate's
+    # gait replaces the scenario's own gait at once).
+    hold_first: bool = False
     # Supervisor update period [s].
     period: float = 0.1
 

@@ -150,3 +150,9 @@ def test_reused_simulator_starts_afresh():
     assert len(a.state_t) == len(b.state_t) and b.state_t[0] == 0.0
     np.testing.assert_allclose(a.com_p, b.com_p)
     assert a.score.val == b.score.val
+
+
+def test_supervisor_hold_first_is_read_from_yaml():
+    s = sc.load_scenario(data="a:\n  camera: {enabled: true}\n  supervisor: {policy: p.yaml, hold_first: true}\n")
+    assert s.supervisor.hold_first is True
+    assert sc.load_scenario(data="a:\n  camera: {enabled: true}\n  supervisor: {policy: p.yaml}\n").supervisor.hold_first is False

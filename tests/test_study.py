@@ -44,6 +44,22 @@ def test_tiny_study_writes_a_consistent_table_and_policy(tiny_study):
         assert min(cell["holdout_seeds"]) >= 1000
         e = policy.best(tuple(cell["group"]), r["formation"])
         assert e is not None
+    # The cross-evaluation ran every gait of a formation on every terrain, and the
+    # policy has one entry per (formation, group): one of that formation's gaits.
+    cross = list(csv.DictReader((out / "cross.csv").open()))
+    assert len(cross) == len(st.formations) * len(st.terrains) ** 2
+    assert len(list((out / "cross").glob("*.json"))) == len(cross)
+    assert sorted({(e.formation, e.group) for e in policy.entries}) == \
+        sorted((f, terrain_group(t)) for f in st.formations for t in st.terrains)
+    for f in st.formations:
+        for t in st.terrains:
+            assert policy.best(terrain_group(t), f) is not None
+    for e in (policy.best(terrain_group(t), f) for f in st.formations for t in st.terrains):
+        cell = json.loads((out / "cells" / f"{e.formation}__{e.terrain}" / "cell.json").read_text())
+        assert list(e.parameters) == pytest.approx(cell["parameters"])
+        chosen = [r for r in cross if r["formation"] == e.formation
+                  and r["chosen_for_group"] == "True" and r["group"] == "(%d;%d)" % e.group]
+        assert {r["gait_terrain"] for r in chosen} == {e.terrain}
     for t in st.terrains:
         assert summary["best"][t] in st.formations
         assert (out / "recordings" / f"{t}.html").is_file()
@@ -87,3 +103,65 @@ def test_systems_files_use_the_preset_gaits(name, formation):
     assert s.controller.frequency == g.frequency
     assert s.controller.amplitude == g.amplitude
     assert s.controller.phase_offsets == g.phase_offsets
+
+
+def _cell(terrain, group, freq):
+    return {"formation": "caterpillar-6", "terrain": terrain, "group": list(group),
+            "controller": "IjspeertCpg", "parameters": [freq] + [0.5] * 6 + [0.0] * 6 + [1.0],
+            "val_mean": 10.0, "success": 1.0}
+
+
+def _cross(gait, terrain, group, vals, successes):
+    return {"formation": "caterpillar-6", "gait_terrain": gait, "terrain": terrain,
+            "group": list(group), "val_mean": sum(vals) / len(vals),
+            "instances": [{"val": v, "success": s} for v, s in zip(vals, successes)]}
+
+
+def test_choose_gaits_picks_the_cross_best_gait_per_group():
+    from modrob_drake.study import choose_gaits, make_policy
+
+    cells = [_cell("flat", (1, 1), 1.2), _cell("rough_small", (1, 2), 1.0),
+             _cell("stairs_up_small", (1, 2), 0.8), _cell("arc_hump_small", (2, 2), 0.7)]
+    ok, bad = [True, True], [True, False]
+    cross = [
+        # (1,1): flat's own gait is best on flat.
+        _cross("flat", "flat", (1, 1), [30, 30], ok),
+        _cross("rough_small", "flat", (1, 1), [40, 40], ok),
+        _cross("stairs_up_small", "flat", (1, 1), [35, 35], ok),
+        _cross("arc_hump_small", "flat", (1, 1), [31, 31], ok),
+        # (1,2) = rough_small and stairs_up_small: the flat gait is best over both
+        # terrains (mean 40) although each terrain's own gait wins on its own.
+        _cross("flat", "rough_small", (1, 2), [41, 41], ok),
+        _cross("flat", "stairs_up_small", (1, 2), [39, 39], ok),
+        _cross("rough_small", "rough_small", (1, 2), [40, 40], ok),
+        _cross("rough_small", "stairs_up_small", (1, 2), [60, 60], ok),
+        _cross("stairs_up_small", "rough_small", (1, 2), [50, 50], ok),
+        _cross("stairs_up_small", "stairs_up_small", (1, 2), [38, 38], ok),
+        # ... and the arc gait is lower still but crosses only half the instances.
+        _cross("arc_hump_small", "rough_small", (1, 2), [20, 20], bad),
+        _cross("arc_hump_small", "stairs_up_small", (1, 2), [20, 20], bad),
+        # (2,2): nobody reaches 80 %: the lowest Val among all is taken.
+        _cross("flat", "arc_hump_small", (2, 2), [25, 25], bad),
+        _cross("rough_small", "arc_hump_small", (2, 2), [22, 22], bad),
+        _cross("stairs_up_small", "arc_hump_small", (2, 2), [float("nan"), 23], bad),
+        _cross("arc_hump_small", "arc_hump_small", (2, 2), [24, 24], bad),
+    ]
+    chosen = choose_gaits(cells, cross)
+    assert chosen[("caterpillar-6", (1, 1))]["gait_terrain"] == "flat"
+    c12 = chosen[("caterpillar-6", (1, 2))]
+    assert c12["gait_terrain"] == "flat"
+    assert c12["val"] == pytest.approx(40.0) and c12["success"] == 1.0
+    assert c12["terrains"] == ["rough_small", "stairs_up_small"]
+    assert c12["candidates"]["arc_hump_small"] == [pytest.approx(20.0), 0.5]
+    assert chosen[("caterpillar-6", (2, 2))]["gait_terrain"] == "rough_small"
+    policy = make_policy(cells, chosen)
+    # Every gait with a finite Val is listed per group (4 + 4 + 3), each with its
+    # cross-evaluated score; the supervisor's lookup gives the cross-best gait.
+    assert len(policy.entries) == 11
+    e = policy.best((1, 2), "caterpillar-6")
+    assert e.terrain == "flat" and e.parameters[0] == 1.2 and e.val == pytest.approx(40.0)
+    assert policy.best((2, 2), "caterpillar-6").terrain == "rough_small"
+    # Without the cross-evaluation the policy keeps each cell's own gait and score.
+    own = make_policy(cells)
+    assert [e.terrain for e in own.entries] == [c["terrain"] for c in cells]
+    assert all(e.val == 10.0 and e.group == tuple(c["group"]) for e, c in zip(own.entries, cells))

@@ -65,14 +65,22 @@ def test_hysteresis_switches_after_hold_and_not_before():
     assert got == ["a", "a", "a", "a", "b"]
 
 
+def test_hysteresis_adopts_the_first_choice_at_once_then_holds_changes():
+    # None = nothing chosen yet: an invalid observation keeps it unset, the first
+    # valid one is adopted at once; later changes wait the hold time as before.
+    h = HysteresisSwitch(None, hold_time=1.0, hold_first=False)
+    seq = [(0.0, None), (0.1, "b"), (0.2, "a"), (0.7, "a"), (1.1, "a"), (1.25, "a")]
+    got = [h.update(t, o) for t, o in seq]
+    assert got == [None, "b", "b", "b", "b", "a"]
+
+
 def test_group_from_vector():
     assert group_from_vector([3.0, 1, 2, 0, 0, 1, 0]) == (1, 2)
     assert group_from_vector([np.nan] * 7) is None
     assert group_from_vector([0.0, 3, 1, 0, 0, 1, 0]) is None
 
 
-def test_supervisor_in_a_diagram_switches_after_hold_time():
-    hold = 0.5
+def _run_supervisor(hold, **kwargs):
     # The estimate says (1,1) until t = 1, then (1,3).
     est_a = [0.0, 1, 1, 0, 0, 1, 0]
     est_b = [0.0, 1, 3, 0, 0, 1, 0]
@@ -82,7 +90,7 @@ def test_supervisor_in_a_diagram_switches_after_hold_time():
     builder = DiagramBuilder()
     src = builder.AddSystem(TrajectorySource(traj))
     sup = builder.AddSystem(GaitSupervisor(_policy(), "caterpillar-6", _params(2.0),
-                                           hold_time=hold, period=0.1))
+                                           hold_time=hold, period=0.1, **kwargs))
     builder.Connect(src.get_output_port(), sup.get_estimate_input_port())
     log = LogVectorOutput(sup.GetOutputPort("parameters"), builder, 0.05)
     glog = LogVectorOutput(sup.GetOutputPort("active_group"), builder, 0.05)
@@ -90,16 +98,33 @@ def test_supervisor_in_a_diagram_switches_after_hold_time():
     sim = Simulator(diagram)
     sim.AdvanceTo(2.5)
     data = log.FindLog(sim.get_context())
-    t, freq = data.sample_times(), data.data()[0]
-    groups = glog.FindLog(sim.get_context()).data()
-    # Before the first update the default gait (2 Hz) runs; then (1,1)'s 1 Hz gait
-    # is confirmed only after the hold time (the first observation starts the clock).
+    return data.sample_times(), data.data()[0], glog.FindLog(sim.get_context()).data()
+
+
+def test_supervisor_in_a_diagram_switches_after_hold_time():
+    hold = 0.5
+    t, freq, groups = _run_supervisor(hold, hold_first=True)
+    # Before the first update the default gait (2 Hz) runs; with hold_first the
+    # (1,1) 1 Hz gait is confirmed only after the hold time (the first
+    # observation starts the clock).
     assert freq[0] == 2.0
+    assert np.all(freq[(t > 0.05) & (t < 0.5 - 1e-9)] == 2.0)
     assert np.all(freq[(t > 0.65) & (t < 1.45)] == 1.0)
     # (1,3) appears at t = 1; the switch comes at 1.5 (+ one period), not before.
     assert np.all(freq[(t > 0.65) & (t < 1.5 - 1e-9)] == 1.0)
     assert np.all(freq[t > 1.65] == 0.5)
     assert np.all(groups[:, t > 1.65] == np.array([[1], [3]]))
+
+
+def test_supervisor_adopts_the_first_estimate_at_once():
+    hold = 0.5
+    t, freq, groups = _run_supervisor(hold)
+    # The first estimate (1,1) replaces the default 2 Hz gait within one period ...
+    assert np.all(freq[t >= 0.1 - 1e-9] != 2.0)
+    assert np.all(freq[(t >= 0.1 - 1e-9) & (t < 1.5 - 1e-9)] == 1.0)
+    assert np.all(groups[:, (t >= 0.1 - 1e-9) & (t < 1.5 - 1e-9)] == np.array([[1], [1]]))
+    # ... while the change to (1,3) at t = 1 still waits the hold time.
+    assert np.all(freq[t > 1.65] == 0.5)
 
 
 def test_supervisor_rejects_a_policy_without_its_formation():

@@ -17,6 +17,10 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--budget", type=int, default=40, help="evaluations per cell")
     p.add_argument("--instances", type=int, default=3,
                    help="unseen terrain instances each best gait is re-scored on")
+    p.add_argument("--cross-instances", type=int,
+                   help="held-out instances per (gait, terrain) pair of the cross-evaluation "
+                   "that picks each group's gait (default: --instances; 0: each terrain's "
+                   "own gait)")
     p.add_argument("--train-instances", type=int, default=1,
                    help="terrain instances averaged per evaluation during optimisation")
     p.add_argument("--optimizer", choices=("cmaes", "powell", "ga"), default="cmaes")
@@ -41,7 +45,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
                        terrains=tuple(s for s in args.terrains.split(",") if s),
                        budget=args.budget, instances=args.instances,
                        train_instances=args.train_instances, optimizer=args.optimizer,
-                       duration=args.duration, seed=args.seed)
+                       duration=args.duration, seed=args.seed,
+                       cross_instances=args.cross_instances)
     try:
         summary = study(st, args.out, workers=args.workers, executor=args.executor,
                         address=args.address, resume=args.resume, progress=not args.quiet,

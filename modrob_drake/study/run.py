@@ -13,7 +13,13 @@ Outputs in ``out``:
 * ``cells/<formation>__<terrain>/`` — each cell's optimisation (journal,
   best.yaml, history.csv, convergence.png) and ``cell.json`` (its re-scores);
 * ``table.csv`` (one row per cell), ``table.md`` (terrain × formation);
-* ``policy.yaml`` (:class:`~modrob_drake.policy.GaitPolicy`);
+* ``cross/<formation>__<gait terrain>__on__<terrain>.json`` — the
+  cross-evaluation: every optimised gait of a formation re-scored on
+  held-out instances of every terrain of the study (:func:`cross_evaluate`),
+  summarised in ``cross.csv`` and ``cross.md``;
+* ``policy.yaml`` (:class:`~modrob_drake.policy.GaitPolicy`): per surface group
+  and formation, the gait that the cross-evaluation found best on that group's
+  terrains (:func:`choose_gaits`) — not necessarily the gait optimised on it;
 * ``heatmap.png``;
 * ``recordings/<terrain>.html`` — the best formation on each terrain.
 
@@ -49,6 +55,10 @@ DEFAULT_TERRAINS = ("flat", "incline_10", "rough_small", "arc_hump_small",
 TARGET_SPEED = {"caterpillar": 0.08, "snake": 0.15, "quadruped": 0.1}
 #: Seeds of the held-out instances start here (training uses random_seed + 0..K-1).
 HOLDOUT_SEED_BASE = 1000
+#: Seeds of the cross-evaluation's instances start here: used neither during
+#: optimisation nor for the table's re-scores, so the gait chosen for a group is
+#: chosen on instances of its own.
+CROSS_SEED_BASE = 2000
 #: A cell "can cross" a terrain when at least this share of unseen instances succeed.
 MIN_SUCCESS = 0.8
 #: Where the formation's centre of mass starts (x, y) [m], on the course's flat run-in.
@@ -156,6 +166,10 @@ class StudySettings:
     optimizer: str = "cmaes"
     duration: float = 60.0
     seed: int = 0
+    #: Held-out instances per (gait, terrain) pair of the cross-evaluation
+    #: (None: ``instances``; 0: no cross-evaluation, the policy takes each
+    #: cell's own gait). Not part of :meth:`key`: it decides the policy, not a cell.
+    cross_instances: int | None = None
 
     def key(self) -> dict:
         """The settings that decide a cell's numbers (a cell is reused only for the same key)."""
@@ -182,6 +196,8 @@ def _validate(st: StudySettings) -> None:
         raise ValueError(f"--budget must be >= 1; got {st.budget}")
     if st.instances < 1:
         raise ValueError(f"--instances must be >= 1; got {st.instances}")
+    if st.cross_instances is not None and st.cross_instances < 0:
+        raise ValueError(f"--cross-instances must be >= 0; got {st.cross_instances}")
     if not (math.isfinite(st.duration) and st.duration > 0):
         raise ValueError(f"--duration must be positive; got {st.duration}")
 
@@ -278,17 +294,213 @@ def _best_formation(cells: list[dict], terrain: str) -> str | None:
     return min(good, key=lambda c: c["val_mean"])["formation"] if good else None
 
 
-def make_policy(cells: list[dict]) -> GaitPolicy:
-    """The policy: one entry per cell that produced a finite Val."""
-    entries = []
+def _cross_scenario(cell: dict, terrain: str, cell_dir: Path, duration: float, seed: int
+                    ) -> sc.Scenario:
+    """``terrain``'s study cell scenario driven by ``cell``'s optimised gait (its ``best.yaml``)."""
+    from ..builder import make_controller
+
+    best = sc.load_scenario(cell_dir / "best.yaml")
+    n = from_name(cell["formation"]).num_joints
+    vector = make_controller(best.controller, n).params.to_vector()
+    if type(best.controller).__name__ != cell["controller"] \
+            or not np.allclose(vector, cell["parameters"], rtol=1e-9, atol=1e-12):
+        raise ValueError(f"{cell_dir / 'best.yaml'}: its gait is not the one in cell.json")
+    s = cell_scenario(cell["formation"], terrain, duration=duration, seed=seed)
+    s.controller = copy.deepcopy(best.controller)
+    return s.validate()
+
+
+def _cross_job(job: tuple[dict, str, Path, float, int, list[int]]) -> list[dict]:
+    cell, terrain, cell_dir, duration, seed, seeds = job
+    return rescore(_cross_scenario(cell, terrain, cell_dir, duration, seed), seeds)
+
+
+def cross_evaluate(cells: list[dict], st: StudySettings, out: str | Path, *,
+                   workers: int | None = None, progress: bool = False) -> list[dict]:
+    """Re-score every optimised gait of a formation on every terrain of the study (SPEC §6).
+
+    The study optimises each terrain's gait on that terrain alone; which gait
+    to *use* for a surface group is a separate question, answered here on
+    held-out instances (seeds from :data:`CROSS_SEED_BASE`, used neither to
+    optimise nor for the table): for each formation, each of its cells' best
+    gaits runs on ``cross_instances`` instances of each terrain of the study
+    (:func:`rescore`: Val with T to the route's end, success = reached the
+    route's end). One JSON per (formation, gait, terrain) under
+    ``out/cross/``, reused when its gait, seeds and settings match (resumable).
+    Returns one dict per pair: ``formation``, ``gait_terrain`` (where the gait
+    was optimised), ``terrain``, ``group`` (the terrain's), ``instances``,
+    ``val_mean``, ``val_std``, ``success``.
+    """
+    k = st.instances if st.cross_instances is None else st.cross_instances
+    if k < 1:
+        return []
+    out = Path(out)
+    seeds = [CROSS_SEED_BASE + st.seed * 100 + j for j in range(k)]
+    terrains = list(dict.fromkeys(c["terrain"] for c in cells))
+    results: dict[tuple[str, str, str], dict] = {}
+    todo = []
     for c in cells:
-        if not math.isfinite(c["val_mean"]):
+        for t in terrains:
+            key = (c["formation"], c["terrain"], t)
+            path = out / "cross" / f"{key[0]}__{key[1]}__on__{key[2]}.json"
+            ident = {"settings": st.key(), "seeds": seeds, "parameters": list(c["parameters"]),
+                     "controller": c["controller"]}
+            if path.is_file():
+                old = json.loads(path.read_text())
+                if {k_: old.get(k_) for k_ in ident} == ident:
+                    results[key] = old
+                    continue
+            cell_dir = out / "cells" / f"{c['formation']}__{c['terrain']}"
+            todo.append((key, path, ident, (c, t, cell_dir, st.duration, st.seed, seeds)))
+
+    def store(item, rows: list[dict]) -> None:
+        key, path, ident, _ = item
+        rec: dict[str, Any] = {"formation": key[0], "gait_terrain": key[1], "terrain": key[2],
+                               "group": list(terrain_group(key[2])), **ident, "instances": rows}
+        rec["val_mean"], rec["val_std"] = _stats(rows, "val")
+        rec["success"] = float(np.mean([r["success"] for r in rows]))
+        atomic_write_json(path, rec)  # one file per pair: an interrupted run resumes here
+        results[key] = rec
+
+    if workers and workers > 1 and len(todo) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=min(workers, len(todo))) as pool:
+            for item, rows in zip(todo, pool.map(_cross_job, [j[3] for j in todo])):
+                store(item, rows)
+    else:
+        for i, item in enumerate(todo):
+            if progress:
+                print(f"cross-evaluation {i + 1}/{len(todo)}: gait of "
+                      f"{item[0][0]}__{item[0][1]} on {item[0][2]}", flush=True)
+            store(item, _cross_job(item[3]))
+    return [results[(c["formation"], c["terrain"], t)] for c in cells for t in terrains]
+
+
+def choose_gaits(cells: list[dict], cross: list[dict], *, min_success: float = MIN_SUCCESS
+                 ) -> dict[tuple[str, tuple[int, int]], dict]:
+    """Per (formation, surface group): the gait with the lowest cross-evaluated Val (SPEC §6).
+
+    For each formation and each group of the study's terrains, every gait of
+    that formation (one per cell) is scored by its mean Val over the group's
+    terrains (each terrain's mean over its cross-evaluation instances, the
+    terrains weighted equally) and its success (share of all those instances
+    that reached the route's end). Gaits with success ≥ ``min_success`` are
+    preferred; among them (or, if none, among all with a finite Val) the lowest
+    mean Val wins. Returns ``{(formation, group): choice}`` where a choice
+    holds ``gait_terrain``, ``controller``, ``parameters``, ``val``,
+    ``success``, ``terrains`` (the group's terrains) and ``candidates``
+    (every gait's ``[val, success]``, by the terrain it was optimised on).
+    """
+    by_cell = {(c["formation"], c["terrain"]): c for c in cells}
+    rows: dict[tuple[str, tuple[int, int]], dict[str, list[dict]]] = {}
+    for r in cross:
+        key = (r["formation"], tuple(int(v) for v in r["group"]))
+        rows.setdefault(key, {}).setdefault(r["gait_terrain"], []).append(r)
+    chosen = {}
+    for key, per_gait in sorted(rows.items()):
+        cands = {}
+        for gait_terrain, recs in per_gait.items():
+            vals = [r["val_mean"] for r in recs]
+            insts = [i for r in recs for i in r["instances"]]
+            val = float(np.mean(vals)) if all(math.isfinite(v) for v in vals) else float("nan")
+            succ = float(np.mean([i["success"] for i in insts])) if insts else 0.0
+            cands[gait_terrain] = (val, succ, sorted(r["terrain"] for r in recs))
+        finite = {g: c for g, c in cands.items() if math.isfinite(c[0])}
+        good = {g: c for g, c in finite.items() if c[1] >= min_success} or finite
+        if not good:
             continue
-        entries.append(PolicyEntry(group=tuple(c["group"]), formation=c["formation"],
-                                   controller=c["controller"],
-                                   parameters=tuple(c["parameters"]), val=c["val_mean"],
-                                   terrain=c["terrain"], success=c["success"]))
-    return GaitPolicy(tuple(entries))
+        best = min(sorted(good), key=lambda g: good[g][0])
+        cell = by_cell[(key[0], best)]
+        chosen[key] = {"gait_terrain": best, "controller": cell["controller"],
+                       "parameters": list(cell["parameters"]), "val": good[best][0],
+                       "success": good[best][1], "terrains": good[best][2],
+                       "candidates": {g: [c[0], c[1]] for g, c in sorted(cands.items())}}
+    return chosen
+
+
+def make_policy(cells: list[dict], chosen: dict | None = None) -> GaitPolicy:
+    """The policy (SPEC §6): surface group → formation → gait.
+
+    With ``chosen`` (:func:`choose_gaits`): for each (formation, group), one
+    entry per gait of that formation with a finite cross-evaluated Val — its
+    ``val``/``success`` those over the group's terrains, ``terrain`` the
+    terrain class it was optimised on — so that
+    :meth:`~modrob_drake.policy.GaitPolicy.best` (the supervisor's lookup)
+    returns exactly the cross-evaluation's choice, and the file still lists
+    every gait that was considered. Without: one entry per cell that produced
+    a finite Val (each terrain's own gait, scored on that terrain only).
+    """
+    by_cell = {(c["formation"], c["terrain"]): c for c in cells}
+    entries = []
+    if chosen is None:
+        for c in cells:
+            if not math.isfinite(c["val_mean"]):
+                continue
+            entries.append(PolicyEntry(group=tuple(c["group"]), formation=c["formation"],
+                                       controller=c["controller"],
+                                       parameters=tuple(c["parameters"]), val=c["val_mean"],
+                                       terrain=c["terrain"], success=c["success"]))
+        return GaitPolicy(tuple(entries))
+    for (formation, group), ch in sorted(chosen.items()):
+        for gait_terrain, (val, success) in ch["candidates"].items():
+            if not math.isfinite(val):
+                continue
+            cell = by_cell[(formation, gait_terrain)]
+            entries.append(PolicyEntry(group=group, formation=formation,
+                                       controller=cell["controller"],
+                                       parameters=tuple(cell["parameters"]), val=val,
+                                       terrain=gait_terrain, success=success))
+    policy = GaitPolicy(tuple(entries))
+    for (formation, group), ch in chosen.items():
+        best = policy.best(group, formation, min_success=MIN_SUCCESS)
+        if best is None or best.terrain != ch["gait_terrain"]:
+            raise AssertionError(f"policy lookup for {formation} {group} gives "
+                                 f"{best and best.terrain!r}, not the cross-evaluation's "
+                                 f"{ch['gait_terrain']!r}")
+    return policy
+
+
+def cross_csv(cross: list[dict], chosen: dict) -> str:
+    """``cross.csv`` (SPEC §6): one row per (formation, gait, terrain) of the cross-evaluation."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["formation", "gait_terrain", "terrain", "group", "val_mean", "val_std",
+                "success", "chosen_for_group"])
+    for r in cross:
+        g = tuple(r["group"])
+        ch = chosen.get((r["formation"], g))
+        w.writerow([r["formation"], r["gait_terrain"], r["terrain"], "(%d;%d)" % g,
+                    f"{r['val_mean']:.6g}", f"{r['val_std']:.6g}", f"{r['success']:.6g}",
+                    bool(ch and ch["gait_terrain"] == r["gait_terrain"])])
+    return buf.getvalue()
+
+
+def cross_md(cross: list[dict], chosen: dict) -> str:
+    """``cross.md`` (SPEC §6): per formation, gait × terrain → Val (success); * = chosen."""
+    lines = []
+    for f in dict.fromkeys(r["formation"] for r in cross):
+        rs = [r for r in cross if r["formation"] == f]
+        terrains = list(dict.fromkeys(r["terrain"] for r in rs))
+        gaits = list(dict.fromkeys(r["gait_terrain"] for r in rs))
+        by = {(r["gait_terrain"], r["terrain"]): r for r in rs}
+        heads = [f"{t} (%d;%d)" % terrain_group(t) for t in terrains]
+        lines += [f"### {f}", "", "| gait optimised on | " + " | ".join(heads) + " |",
+                  "|---|" + "---|" * len(terrains)]
+        for g in gaits:
+            cells_ = []
+            for t in terrains:
+                r = by[(g, t)]
+                ch = chosen.get((f, tuple(r["group"])))
+                mark = " *" if ch and ch["gait_terrain"] == g else ""
+                cells_.append(f"{r['val_mean']:.2f} ({r['success']:.0%}){mark}")
+            lines.append(f"| {g} | " + " | ".join(cells_) + " |")
+        lines.append("")
+    lines.append("Val (eq. 21, T to the route's end) on the cross-evaluation's held-out instances; "
+                 "(x%) = share that reached the route's end; * = the gait the policy uses for "
+                 "that terrain's group (lowest mean Val over the group's terrains, success ≥ "
+                 f"{MIN_SUCCESS:.0%} preferred).")
+    return "\n".join(lines) + "\n"
 
 
 def plot_heatmap(cells: list[dict], formations: Sequence[str], terrains: Sequence[str],
@@ -370,7 +582,13 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
                                   resume=resume, progress=progress))
     atomic_write_text(out / "table.csv", table_csv(cells))
     atomic_write_text(out / "table.md", table_md(cells, settings.formations, settings.terrains))
-    make_policy(cells).write(out / "policy.yaml")
+    cross = cross_evaluate(cells, settings, out, workers=workers if executor == "process"
+                           else None, progress=progress)
+    chosen = choose_gaits(cells, cross) if cross else None
+    if cross:
+        atomic_write_text(out / "cross.csv", cross_csv(cross, chosen))
+        atomic_write_text(out / "cross.md", cross_md(cross, chosen))
+    make_policy(cells, chosen).write(out / "policy.yaml")
     plot_heatmap(cells, settings.formations, settings.terrains, out / "heatmap.png")
     recordings = []
     if record:
@@ -379,4 +597,6 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
             if p is not None:
                 recordings.append(str(p))
     return {"cells": len(cells), "out": str(out), "recordings": recordings,
-            "best": {t: _best_formation(cells, t) for t in settings.terrains}}
+            "best": {t: _best_formation(cells, t) for t in settings.terrains},
+            "policy_gaits": {f"{f} ({g[0]};{g[1]})": ch["gait_terrain"]
+                             for (f, g), ch in sorted((chosen or {}).items())}}

@@ -9,6 +9,9 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from ..policy import GROUPS, GaitPolicy, group_from_vector, hysteresis_step
 
+#: ``active_group`` while the scenario's default gait runs (no group chosen yet).
+_DEFAULT_GROUP = (0, 0)
+
 
 class GaitSupervisor(LeafSystem):
     """Chooses the gait from the policy for the surface group the camera reports.
@@ -28,10 +31,18 @@ class GaitSupervisor(LeafSystem):
     :attr:`formations` of the formation the policy recommends for the active group.
 
     Groups without an entry for this formation keep the current gait.
+
+    The first valid estimate with a gait in the policy is adopted at once
+    (``hold_first=False``, the default): the scenario's own gait is nobody's
+    choice for the surface ahead, and the hysteresis is for changes between
+    chosen gaits. ``hold_first=True`` makes the first choice wait ``hold_time``
+    as well (the behaviour before; it kept the preset gait — which alone gets
+    stuck on the mixed course — for the first 26.7 s of
+    ``mixed_course_adaptive``).
     """
 
     def __init__(self, policy: GaitPolicy, formation: str, default_parameters, *,
-                 hold_time: float = 1.0, period: float = 0.1):
+                 hold_time: float = 1.0, period: float = 0.1, hold_first: bool = False):
         super().__init__()
         if not (math.isfinite(period) and period > 0):
             raise ValueError(f"period must be positive; got {period!r}")
@@ -53,6 +64,7 @@ class GaitSupervisor(LeafSystem):
         self._recommend = {g: self.formations.index(policy.recommend_formation(g))
                            for g in GROUPS if policy.recommend_formation(g) is not None}
         self._hold = float(hold_time)
+        self._hold_first = bool(hold_first)
         self._period = float(period)
         self._default = default
         self._estimate_port = self.DeclareVectorInputPort(name="estimate", size=7)
@@ -80,8 +92,9 @@ class GaitSupervisor(LeafSystem):
             if self._estimate_port.HasValue(context) else None
         if observed is not None and observed not in self._table:
             observed = None  # no gait for it: keep what runs
+        kw = {} if self._hold_first else {"unset": _DEFAULT_GROUP}
         active, candidate, since = hysteresis_step(
-            active, candidate, float(book[4]), context.get_time(), observed, self._hold)
+            active, candidate, float(book[4]), context.get_time(), observed, self._hold, **kw)
         params = self._table.get(active, self._default)
         discrete_state.get_mutable_vector(self._params_group).SetFromVector(params)
         discrete_state.get_mutable_vector(self._book_group).SetFromVector(

@@ -1,8 +1,40 @@
-# Policy of a caterpillar-6 study (SPEC §6), made with:
+# Policy of a caterpillar-6 study (SPEC §6). The gaits were optimised with:
 #   modrob study --formations caterpillar-6 --terrains flat,rough_small,arc_hump_small,stairs_up_small --budget 40 --instances 2 --duration 60 --workers 2 --out out/study_caterpillar40
-# (its policy.yaml, copied here for mixed_course_adaptive.yaml).
+# and each group's gait was then chosen by cross-evaluation (every optimised
+# gait re-scored on 2 held-out instances, seeds 2000-2001, of every terrain;
+# lowest mean Val over the group's terrains with success >= 80 % wins), by
+# rerunning that command with --resume (finished cells are reused, only the
+# cross-evaluation runs):
+#   modrob study --formations caterpillar-6 --terrains flat,rough_small,arc_hump_small,stairs_up_small --budget 40 --instances 2 --duration 60 --workers 1 --out out/study_caterpillar40 --resume --no-recording
+# (its policy.yaml, copied here for mixed_course_adaptive.yaml; cross.md there
+# has the whole gait x terrain matrix). Each group lists every gait with its
+# cross-evaluated val/success; `terrain` = where the gait was optimised.
+# Chosen: (1;1) arc_hump_small's gait, (1;2) stairs_up_small's, (2;2) arc_hump_small's.
 version: 1
 entries:
+- group:
+  - 1
+  - 1
+  terrain: arc_hump_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 0.6849147962056323
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 1.4005971725421913
+  val: 31.91457838239804
+  success: 1.0
 - group:
   - 1
   - 1
@@ -24,7 +56,99 @@ entries:
   - -0.09282331336762162
   - -0.09282331336762162
   - 1.999485880881353
-  val: 33.043026110756585
+  val: 33.04302724309603
+  success: 1.0
+- group:
+  - 1
+  - 1
+  terrain: rough_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 1.0
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 1.0
+  val: 40.82835715186264
+  success: 1.0
+- group:
+  - 1
+  - 1
+  terrain: stairs_up_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 0.8474665935615108
+  - 0.7094241526275291
+  - 0.7094241526275291
+  - 0.7094241526275291
+  - 0.7094241526275291
+  - 0.7094241526275291
+  - 0.7094241526275291
+  - -0.048673928830434865
+  - -0.048673928830434865
+  - -0.048673928830434865
+  - -0.048673928830434865
+  - -0.048673928830434865
+  - -0.048673928830434865
+  - 1.6956006677179443
+  val: 37.87198886704748
+  success: 1.0
+- group:
+  - 1
+  - 2
+  terrain: arc_hump_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 0.6849147962056323
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 1.4005971725421913
+  val: 75.07351389639618
+  success: 0.5
+- group:
+  - 1
+  - 2
+  terrain: flat
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 1.2014480271174617
+  - 0.734576353511528
+  - 0.734576353511528
+  - 0.734576353511528
+  - 0.734576353511528
+  - 0.734576353511528
+  - 0.734576353511528
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - 1.999485880881353
+  val: 49.18438532461511
   success: 1.0
 - group:
   - 1
@@ -47,30 +171,7 @@ entries:
   - 0.0
   - 0.0
   - 1.0
-  val: 43.874483724640186
-  success: 1.0
-- group:
-  - 2
-  - 2
-  terrain: arc_hump_small
-  formation: caterpillar-6
-  controller: IjspeertCpg
-  parameters:
-  - 0.6849147962056323
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 1.4005971725421913
-  val: 22.04405181126025
+  val: 51.68717041605072
   success: 1.0
 - group:
   - 1
@@ -93,5 +194,97 @@ entries:
   - -0.048673928830434865
   - -0.048673928830434865
   - 1.6956006677179443
-  val: 39.78562053631823
+  val: 39.175044249105866
+  success: 1.0
+- group:
+  - 2
+  - 2
+  terrain: arc_hump_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 0.6849147962056323
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.819567747466909
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 0.13507884392905456
+  - 1.4005971725421913
+  val: 22.4092152986779
+  success: 1.0
+- group:
+  - 2
+  - 2
+  terrain: flat
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 1.2014480271174617
+  - 0.734576353511528
+  - 0.734576353511528
+  - 0.734576353511528
+  - 0.734576353511528
+  - 0.734576353511528
+  - 0.734576353511528
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - 1.999485880881353
+  val: 25.243653791120348
+  success: 1.0
+- group:
+  - 2
+  - 2
+  terrain: rough_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 1.0
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 1.0
+  val: 30.051681218731506
+  success: 1.0
+- group:
+  - 2
+  - 2
+  terrain: stairs_up_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 0.8474665935615108
+  - 0.7094241526275291
+  - 0.7094241526275291
+  - 0.7094241526275291
+  - 0.7094241526275291
+  - 0.7094241526275291
+  - 0.7094241526275291
+  - -0.048673928830434865
+  - -0.048673928830434865
+  - -0.048673928830434865
+  - -0.048673928830434865
+  - -0.048673928830434865
+  - -0.048673928830434865
+  - 1.6956006677179443
+  val: 25.826485675348465
   success: 1.0

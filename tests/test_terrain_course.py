@@ -210,3 +210,25 @@ def test_label_image_shows_each_patch(name, tmp_path):
     image = camera.label_image_output_port().Eval(camera.GetMyContextFromRoot(context))
     seen = set(np.unique(image.data).tolist())
     assert set(labels) <= seen
+
+
+@pytest.mark.parametrize("name", ["incline_10", "incline_20", "stairs_up_small", "stairs_up_large"])
+def test_climbing_routes_end_on_top(name):
+    """A climbing preset's route never goes down: it ends on the top, before its far edge."""
+    from modrob_drake.terrain.presets import TOP_MARGIN
+
+    course = preset(name)
+    z = course.route[:, 2]
+    assert np.diff(z).min() > -1e-9 and z[-1] > 0.07
+    end = course.route[-1, 0]
+    top = course.height_at(end, 0.0)[0]
+    assert course.height_at(end + TOP_MARGIN - 0.05, 0.0)[0] == pytest.approx(top, abs=1e-9)
+    assert course.height_at(end + TOP_MARGIN + 0.05, 0.0)[0] < top - 0.05
+
+
+def test_small_stairs_down_are_group_1_2():
+    from modrob_drake.study.run import terrain_group
+
+    down = preset("stairs_down_small")
+    assert down.route[0, 2] == pytest.approx(0.06) and down.route[-1, 2] == 0.0
+    assert terrain_group("stairs_down_small") == (1, 2)

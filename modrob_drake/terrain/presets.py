@@ -1,10 +1,13 @@
 """Named courses sized for a ~0.6 m modular robot of 0.1 m modules.
 
 The robot walks along +x from x = 0. Every preset has a flat start zone on the
-ground for x ∈ [0, 1) m (``stairs_down`` starts on its top landing instead,
-x ∈ [0, 1) at z = n·h) and the feature from x = 1 m; features are 1 m wide
-(y ∈ [−0.5, 0.5]). Ground-truth groups (report Table 4) of each preset's
-feature patches:
+ground for x ∈ [0, 1) m (the ``stairs_down`` presets start on their top
+landing instead, x ∈ [0, 1) at z = n·h) and the feature from x = 1 m; features
+are 1 m wide (y ∈ [−0.5, 0.5]). Courses that climb (inclines, stairs up) end
+their route on the plateau or landing, :data:`TOP_MARGIN` before its edge:
+stepping off the far edge would be a drop of the whole rise (8–24 cm), a
+feature of another group than the one the preset stands for. Ground-truth
+groups (report Table 4) of each preset's feature patches:
 
 ==================  ===========================================  ==========
 preset              feature                                      group(s)
@@ -18,6 +21,7 @@ arc_hump_small      arc a=0.1, b=0.4, Cut=0.08: rise 2 cm        (2,2)
 arc_hump_large      arc a=0.2, b=0.5, Cut=0.14: rise 6 cm        (2,3)
 stairs_up_small     4 steps h = 2 cm, D = 0.2 m, 1 m landing     (1,2)
 stairs_up_large     4 steps h = 6 cm, D = 0.2 m, 1 m landing     (1,3)
+stairs_down_small   1 m top landing, 3 steps h = 2 cm down       (1,2)
 stairs_down         1 m top landing, 3 steps h = 6 cm down       (1,3)
 mixed               rough 2 cm, arc 2 cm, 3 steps up, 3 down     (1,2) (2,2) (1,2) (1,2)
 ==================  ===========================================  ==========
@@ -35,7 +39,7 @@ from .patch import Sectors
 
 PRESETS = ("flat", "incline_10", "incline_20", "rough_small", "rough_large",
            "arc_hump_small", "arc_hump_large", "stairs_up_small", "stairs_up_large",
-           "stairs_down", "mixed")
+           "stairs_down_small", "stairs_down", "mixed")
 
 #: Feature width across the route (m) and where features start (m).
 WIDTH = 1.0
@@ -57,10 +61,20 @@ def _plane(length: float, *, z: float = 0.0, tilt_deg: float = 0.0,
                         height_amplitude=height_amplitude, sectors=ROUGH_SECTORS, seed=seed)
 
 
+#: Where a climbing course's route ends: this far before the top's far edge [m]
+#: (the front of a 0.6 m formation whose centre of mass is there is still on top).
+TOP_MARGIN = 0.4
+
+
+def _ending_on_top(patches) -> Course:
+    """``patches`` along x from START, the route ending TOP_MARGIN before the last one's end."""
+    end = Course.along_x(patches, start=START).patches[-1].bounds[1, 0]
+    return Course.along_x(patches, start=START, route_x=(0.0, float(end) - TOP_MARGIN))
+
+
 def _ramp_plateau(tilt_deg: float, run: float, plateau: float) -> Course:
     rise = run * math.tan(math.radians(tilt_deg))
-    return Course.along_x([_plane(run, tilt_deg=tilt_deg), _plane(plateau, z=rise)],
-                          start=START)
+    return _ending_on_top([_plane(run, tilt_deg=tilt_deg), _plane(plateau, z=rise)])
 
 
 def preset(name: str, seed: int = 0) -> Course:
@@ -84,11 +98,12 @@ def preset(name: str, seed: int = 0) -> Course:
     if name == "arc_hump_large":
         return Course.along_x([arc_patch(0.2, 0.5, WIDTH, 0.14)], start=START)
     if name == "stairs_up_small":
-        return Course.along_x([stairs(1, WIDTH, 4, 0.02, 0.2, landing_depth=1.0)],
-                              start=START)
+        return _ending_on_top([stairs(1, WIDTH, 4, 0.02, 0.2, landing_depth=1.0)])
     if name == "stairs_up_large":
-        return Course.along_x([stairs(1, WIDTH, 4, 0.06, 0.2, landing_depth=1.0)],
-                              start=START)
+        return _ending_on_top([stairs(1, WIDTH, 4, 0.06, 0.2, landing_depth=1.0)])
+    if name == "stairs_down_small":
+        return Course.along_x([stairs(-1, WIDTH, 3, 0.02, 0.2, landing_depth=1.0)],
+                              start=0.0)
     if name == "stairs_down":
         return Course.along_x([stairs(-1, WIDTH, 3, 0.06, 0.2, landing_depth=1.0)],
                               start=0.0)

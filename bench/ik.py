@@ -5,9 +5,16 @@ it draws ``--targets`` random reachable targets (FK of random joint tuples,
 the evaluation stream of ``evaluate_ik``) and prints, as JSON, per method the
 success rate (end-point error ≤ 1e-6 m) and the wall time per target:
 
-* ``network``: the raw network, one batch;
+* ``network``: the raw network, one batch (torch);
+* ``network_single``: the raw network, one ``predict`` call per target
+  (numpy forward pass);
 * ``refined_batch``: network + LM refinement, one batch;
-* ``refined_single``: the same, one call per target (the control-loop case);
+* ``refined_single``: the same, one ``solve(p, refine=True)`` call per
+  target (numpy forward pass + LM in Python floats, ``refine_single``);
+* ``system_update``: ``LearnedIkSystem.solve`` — what the system does at
+  every control update: one target, two starts refined (the warm start and
+  the network's answer); warm start = the target's drawn tuple + N(0, 0.01
+  rad) per joint, as when tracking a target that moves a few mm per update;
 * ``lm_random_start``: LM from a random joint tuple, one batch;
 * ``drake_<solver>_random_start`` / ``drake_<solver>_network_start``:
   ``pydrake.multibody.inverse_kinematics.InverseKinematics`` with a position
@@ -18,8 +25,10 @@ success rate (end-point error ≤ 1e-6 m) and the wall time per target:
   network's answer (time of ``Solve`` only; the program is built once and
   its bounds are updated per target);
 
-plus the training figures stored in the weights file (chosen epochs,
-training MAE, training time) and the Table 3 figures of ``evaluate_ik``.
+plus ``refined_time_per_target_ms`` = ``{"batched", "single"}`` (the two
+refined rows side by side), the training figures stored in the weights file
+(targets, chosen epochs, training MAE, training time) and the Table 3
+figures of ``evaluate_ik``. Times are the best of three passes.
 
 Run: ``python bench/ik.py --models out/ik --targets 200`` (``--threads``:
 torch threads, default 1).
@@ -90,24 +99,40 @@ def bench_formation(name: str, model: Path, targets: int, seed: int) -> dict:
     ik.solve(p[:2], refine=True)  # warm-up
     rows: dict[str, dict] = {}
 
-    t0 = time.perf_counter()
-    q_net = ik.predict(p)
-    t_net = time.perf_counter() - t0
+    def best_of_three(fn):
+        best, out = np.inf, None
+        for _ in range(3):
+            t0 = time.perf_counter()
+            out = fn()
+            best = min(best, time.perf_counter() - t0)
+        return best, out
+
+    t_net, q_net = best_of_three(lambda: ik.predict(p))
     err_net = np.linalg.norm(ik.chain.end_point(q_net) - p, axis=1)
     rows["network"] = {"success_rate": float((err_net <= 1e-6).mean()),
                        "time_per_target_ms": 1e3 * t_net / targets,
                        "position_mae_m": float(err_net.mean())}
-    t0 = time.perf_counter()
-    res = ik.solve(p, refine=True)
-    t_ref = time.perf_counter() - t0
+    t_net1, q_net1 = best_of_three(lambda: np.vstack([ik.predict(pt) for pt in p]))
+    rows["network_single"] = {"time_per_target_ms": 1e3 * t_net1 / targets,
+                              "max_difference_to_batch_rad": float(np.abs(q_net1 - q_net).max())}
+    t_ref, res = best_of_three(lambda: ik.solve(p, refine=True))
     rows["refined_batch"] = {"success_rate": float(res.converged.mean()),
                              "time_per_target_ms": 1e3 * t_ref / targets,
                              "mean_iterations": float(res.iterations.mean())}
-    t0 = time.perf_counter()
-    ok = sum(bool(ik.solve(pt, refine=True).converged[0]) for pt in p)
-    t_single = time.perf_counter() - t0
-    rows["refined_single"] = {"success_rate": ok / targets,
-                              "time_per_target_ms": 1e3 * t_single / targets}
+    t_single, singles = best_of_three(lambda: [ik.solve(pt, refine=True) for pt in p])
+    rows["refined_single"] = {
+        "success_rate": float(np.mean([r.converged[0] for r in singles])),
+        "time_per_target_ms": 1e3 * t_single / targets,
+        "mean_iterations": float(np.mean([r.iterations[0] for r in singles]))}
+    from modrob_drake.systems.learned_ik import LearnedIkSystem
+
+    system = LearnedIkSystem(ik)
+    q_warm = q_true + np.random.default_rng([seed, 98]).normal(0.0, 0.01, q_true.shape)
+    q_warm = np.clip(q_warm, ik.lower, ik.upper)
+    t_sys, q_sys = best_of_three(lambda: [system.solve(pt, qw) for pt, qw in zip(p, q_warm)])
+    err_sys = np.linalg.norm(ik.chain.end_point(np.array(q_sys)) - p, axis=1)
+    rows["system_update"] = {"success_rate": float((err_sys <= 1e-6).mean()),
+                             "time_per_target_ms": 1e3 * t_sys / targets}
     q_rand = sample_joint_tuples(f, targets, np.random.default_rng([seed, 99]))
     t0 = time.perf_counter()
     res_rand = refine_ik(ik.chain, p, q_rand)
@@ -123,10 +148,13 @@ def bench_formation(name: str, model: Path, targets: int, seed: int) -> dict:
         "formation": name,
         "targets": targets,
         "torch_threads": torch.get_num_threads(),
+        "refined_time_per_target_ms": {"batched": rows["refined_batch"]["time_per_target_ms"],
+                                       "single": rows["refined_single"]["time_per_target_ms"]},
         "methods": rows,
-        "training": {k: train.get(k) for k in ("num_samples", "tuples_drawn", "chosen_epochs",
-                                               "training_mae_deg", "cv_time_s",
-                                               "training_time_s", "torch_threads")},
+        "training": {k: train.get(k, "drawn" if k == "targets" else None)
+                     for k in ("targets", "num_samples", "tuples_drawn", "chosen_epochs",
+                               "training_mae_deg", "cv_time_s", "training_time_s",
+                               "torch_threads")},
         "table3": evaluate_ik(f, model, tuples=1000, seed=seed),
     }
 

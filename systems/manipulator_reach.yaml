@@ -2,8 +2,9 @@
 # its working point (the far end of the last module) following a 3 cm circle
 # in a vertical plane (inside the reachable shell with ±90° joints) with the learned IK (network + refinement, gravity-
 # compensated set-point). `modrob run manipulator_reach` prints the tracking
-# error. The weights are models/ik/manipulator-3.pt (regenerate with
-# `modrob ik train --formation manipulator-3 --out models/ik/manipulator-3.pt`).
+# error. The weights are models/ik/manipulator-3.pt, trained on canonical IK
+# targets (regenerate with `modrob ik train --formation manipulator-3
+# --threads 1 --out models/ik/manipulator-3.pt`).
 manipulator_reach:
   formation:
     preset: manipulator-3

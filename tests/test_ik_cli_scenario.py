@@ -55,3 +55,16 @@ def test_learned_ik_needs_a_fixed_chain():
 
     with pytest.raises(ValueError, match="fixed-base chain"):
         load_scenario(data="s:\n  formation: {preset: snake-3}\n  controller: !LearnedIk {}\n")
+
+
+def test_ik_train_keeps_the_reports_drawn_targets_as_an_option(tmp_path):
+    import torch
+
+    for targets in ("drawn", "canonical"):
+        out = tmp_path / f"m3-{targets}.pt"
+        assert main(["ik", "train", "--formation", "manipulator-3", "--samples", "300",
+                     "--epochs-max", "2", "--out", str(out), "--quiet", "--targets", targets,
+                     "--threads", "1"]) == 0
+        meta = torch.load(out, weights_only=True)["meta"]
+        assert meta["training"]["targets"] == targets
+        assert meta["training"]["torch_threads"] == 1

@@ -151,3 +151,69 @@ def test_samples_file_roundtrip_and_validation(tmp_path):
 def test_chain_fk_rejects_unknown_method():
     with pytest.raises(ValueError, match="method"):
         chain_fk("manipulator-2", "numerical")
+
+
+# ------------------------------------------------- single-configuration FK, canonical branch
+@pytest.mark.parametrize("formation", [manipulator(1), manipulator(2), manipulator(3), snake(3),
+                                       snake(2, ModuleSpec(joints=2, size=0.07))],
+                         ids=lambda f: f"{f.name}-{f.num_joints}j")
+def test_single_configuration_fk_matches_the_batched_dh(formation):
+    chain = DhChain(formation)
+    q = _tuples(formation, 25, seed=9)
+    p, J = chain.end_point_and_jacobian(q)
+    for b in range(q.shape[0]):
+        p1, cols = chain.end_point_and_jacobian_single(q[b].tolist())
+        np.testing.assert_allclose(p1, p[b], rtol=0, atol=1e-14)
+        np.testing.assert_allclose(np.array(cols).T, J[b], rtol=0, atol=1e-14)
+
+
+def test_canonical_solution_does_not_depend_on_the_drawn_branch():
+    """Two different solutions of one end point (elbow up / down) give one canonical tuple."""
+    from modrob_drake.kinematics import canonical_solutions, refine_ik
+
+    f = manipulator(3)
+    chain = DhChain(f)
+    q_a = sample_joint_tuples(f, 400, seed=11)
+    p = chain.end_point(q_a)
+    # The other elbow: refine from the mirrored elbow (q3 -> -q3, q2 shifted back).
+    start = q_a * np.array([1.0, 1.0, -1.0]) + np.array([0.0, 1.0, 0.0]) * q_a[:, 2:3]
+    res = refine_ik(chain, p, start, tol=1e-11, max_iters=200)
+    q_b = res.q
+    other = res.converged & (np.abs(q_b - q_a).max(axis=1) > 0.05)
+    assert other.mean() > 0.5  # most end points have a second solution within the limits
+    c_a = canonical_solutions(f, p, q_a)
+    c_b = canonical_solutions(f, p[other], q_b[other])
+    np.testing.assert_allclose(c_a[other], c_b, atol=1e-6)
+    # Canonical tuples reach the same points, inside the limits, elbow angle the larger one.
+    assert np.linalg.norm(chain.end_point(c_a) - p, axis=1).max() <= 1e-9
+    assert np.all(np.abs(c_a) <= f.module.joint_limit + 1e-12)
+    assert np.all(c_a[other, 2] >= np.maximum(q_a[other, 2], q_b[other, 2]) - 1e-6)
+    # Some drawn tuples were on the other branch: the targets really changed.
+    assert np.mean(np.abs(c_a - q_a).max(axis=1) > 0.05) > 0.2
+
+
+@pytest.mark.parametrize("name", ["manipulator-1", "manipulator-2"])
+def test_canonical_targets_equal_drawn_where_ik_is_unique(name):
+    drawn = generate_samples(name, tuples=600, seed=2, children=False)[name]
+    canon = generate_samples(name, tuples=600, seed=2, children=False, targets="canonical")[name]
+    assert canon.targets == "canonical" and drawn.targets == "drawn"
+    np.testing.assert_array_equal(canon.p, drawn.p)
+    assert np.abs(canon.q - drawn.q).max() < 1e-6
+
+
+def test_canonical_samples_file_roundtrip_and_children(tmp_path):
+    s = generate_samples("manipulator-3", tuples=300, seed=4, targets="canonical")
+    assert all(v.targets == "canonical" for v in s.values())
+    for name, v in s.items():  # children too: every formation's own canonical solutions
+        assert np.linalg.norm(chain_fk(name).end_point(v.q) - v.p, axis=1).max() <= 1e-9
+    path = save_samples(s["manipulator-3"], tmp_path / "m3.samples.npz")
+    back = load_samples(path, "manipulator-3")
+    assert back.targets == "canonical"
+    np.testing.assert_array_equal(back.q, s["manipulator-3"].q)
+    # A file written before the option (no `targets` entry) holds drawn tuples.
+    with np.load(path) as z:
+        old = {k: z[k] for k in z.files if k != "targets"}
+    np.savez(tmp_path / "old.npz", **old)
+    assert load_samples(tmp_path / "old.npz").targets == "drawn"
+    with pytest.raises(ValueError, match="targets"):
+        generate_samples("manipulator-2", tuples=10, targets="mean")

@@ -138,7 +138,43 @@ def test_evaluate_ik_reports_table3(m3_model):
     assert out["position_max_m"] >= out["position_mae_m"] > 0
     assert out["refined_position_max_m"] <= 1e-6 < out["position_mae_m"]
     assert out["refined_success_rate"] == 1.0
-    assert set(out["time_per_target_ms"]) == {"raw", "refined"}
+    assert set(out["time_per_target_ms"]) == {"raw", "refined", "refined_single"}
+    assert out["targets"] == "canonical" == out["training"]["targets"]
+    # The net answers the canonical branch: closer to it than to the drawn tuples.
+    assert out["canonical_angle_mae_deg"] < out["angle_mae_deg"]
+
+
+@pytest.mark.parametrize("name", ["manipulator-1", "manipulator-2", "manipulator-3", "snake-3"])
+def test_single_target_refinement_is_the_batched_iteration(name):
+    from modrob_drake.kinematics import refine_single
+
+    chain = chain_fk(name)
+    f = chain.formation
+    q_true = evaluation_tuples(f, 60, seed=5)
+    p = chain.end_point(q_true)
+    rng = np.random.default_rng(0)
+    q0 = q_true + rng.normal(0.0, 0.3, q_true.shape)  # some starts outside the limits
+    p[0] = [1.0, 0.0, 0.0]  # unreachable
+    batch = refine_ik(chain, p, q0)  # 60 rows: the numpy batch
+    for b in range(p.shape[0]):
+        q, err, iters = refine_single(chain, p[b], np.clip(q0[b], chain.lower, chain.upper))
+        np.testing.assert_allclose(q, batch.q[b], rtol=0, atol=1e-9)
+        assert abs(err - batch.position_error[b]) <= 1e-12
+        assert iters == batch.iterations[b]
+    # Up to SMALL_BATCH rows refine_ik itself takes the per-row path: same answers.
+    few = refine_ik(chain, p[:3], q0[:3])
+    np.testing.assert_allclose(few.q, batch.q[:3], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(few.converged, batch.converged[:3])
+    assert not batch.converged[0] and batch.converged[1:].mean() > 0.9
+
+
+def test_single_target_network_matches_the_torch_batch(m3_model):
+    ik = LearnedIk.load(m3_model.path)
+    p = ik.chain.end_point(evaluation_tuples(ik.formation, 40, seed=6))
+    q_batch = ik.predict(p)  # torch
+    q_single = np.vstack([ik.predict(pt) for pt in p])  # numpy forward pass
+    np.testing.assert_allclose(q_single, q_batch, rtol=0, atol=1e-5)
+    assert np.abs(q_batch).max() > 0.1
 
 
 def _simulate_manipulator3(ik, p_goal, **kwargs):
@@ -202,3 +238,27 @@ def test_ik_system_rejects_bad_arguments(m3_model):
         LearnedIkSystem(ik, update_period=0.0)
     with pytest.raises(ValueError, match="velocity"):
         LearnedIkSystem(ik, velocity="numeric")
+
+
+@pytest.mark.parametrize("prefer_warm_start", [True, False])
+def test_ik_system_update_picks_as_refining_both_starts(m3_model, prefer_warm_start):
+    """The system refines the other start only when the preferred one fails: same answer."""
+    from modrob_drake.systems.learned_ik import LearnedIkSystem
+
+    ik = LearnedIk.load(m3_model.path)
+    system = LearnedIkSystem(ik)
+    f = ik.formation
+    q_true = evaluation_tuples(f, 40, seed=8)
+    p = ik.chain.end_point(q_true)
+    p[:3] = [[1.0, 0.0, 0.0], [0.0, -0.6, 0.3], [-0.15, 0.0, 0.0]]  # unreachable
+    rng = np.random.default_rng(1)
+    # Good warm starts (tracking) and random ones (a jump of the target).
+    q_prev = np.where(rng.random((40, 1)) < 0.5, q_true + rng.normal(0, 0.01, q_true.shape),
+                      rng.uniform(-1.5, 1.5, q_true.shape))
+    for b in range(40):
+        starts = np.stack([np.clip(q_prev[b], ik.lower, ik.upper), ik.predict(p[b])[0]])
+        both = refine_ik(ik.chain, np.repeat(p[b:b + 1], 2, axis=0), starts, max_iters=50)
+        pref = 0 if prefer_warm_start else 1
+        want = both.q[pref] if both.converged[pref] else both.q[int(np.argmin(both.position_error))]
+        got = system.solve(p[b], q_prev[b], prefer_warm_start=prefer_warm_start)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)

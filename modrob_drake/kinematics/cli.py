@@ -17,6 +17,12 @@ def register(subparsers) -> argparse.ArgumentParser:
     train.add_argument("--samples", type=int, default=5000, help="joint tuples drawn")
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--epochs-max", type=int, default=200)
+    train.add_argument("--targets", choices=("canonical", "drawn"), default="canonical",
+                       help="training targets: the canonical IK solution of each sample "
+                            "(default: single-valued p -> q) or the drawn tuples (the report's "
+                            "baseline, averages IK branches)")
+    train.add_argument("--threads", type=int, default=None,
+                       help="torch.set_num_threads for the training (default: torch's)")
     train.add_argument("--out", required=True, help="weights file (.pt)")
     train.add_argument("--quiet", action="store_true", help="no progress bar")
     train.set_defaults(func=_cmd_train)
@@ -34,6 +40,8 @@ def register(subparsers) -> argparse.ArgumentParser:
     samples.add_argument("--tuples", type=int, default=5000)
     samples.add_argument("--seed", type=int, default=0)
     samples.add_argument("--method", choices=("dh", "drake"), default="dh")
+    samples.add_argument("--targets", choices=("drawn", "canonical"), default="drawn",
+                         help="store the drawn tuples (report) or their canonical IK solutions")
     samples.add_argument("--out", required=True, help="folder")
     samples.set_defaults(func=_cmd_samples)
     return ik
@@ -52,11 +60,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
     try:
         report = train_ik(args.formation, samples=args.samples, seed=args.seed, out=out,
                           epochs_max=args.epochs_max, progress=not args.quiet,
-                          learning_curve_png=out.with_suffix(".cv.png"))
+                          learning_curve_png=out.with_suffix(".cv.png"), targets=args.targets,
+                          num_threads=args.threads)
     except ValueError as e:
         raise _error(e) from None
     print(json.dumps({"model": str(report.path), "formation": report.formation,
-                      "num_samples": report.num_samples, "chosen_epochs": report.chosen_epochs,
+                      "targets": args.targets, "num_samples": report.num_samples,
+                      "chosen_epochs": report.chosen_epochs,
                       "training_mae_deg": report.training_mae_deg,
                       "training_time_s": report.training_time_s,
                       "learning_curve_png": str(report.learning_curve_png)}, indent=2))
@@ -85,7 +95,7 @@ def _cmd_samples(args: argparse.Namespace) -> int:
 
     try:
         written = make_samples(args.formation, args.out, tuples=args.tuples, seed=args.seed,
-                               method=args.method)
+                               method=args.method, targets=args.targets)
     except ValueError as e:
         raise _error(e) from None
     for name, path in written.items():

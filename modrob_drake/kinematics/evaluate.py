@@ -4,7 +4,11 @@ The report's test (Table 3): 1000 random joint tuples, their FK positions
 given to the network, the predicted angles compared with the drawn ones
 (angle MAE) and — the honest figure where IK has several solutions — the
 end-point error of FK(predicted angles). We add the refined answer
-(LM from the network's start, :func:`~modrob_drake.kinematics.solve.refine_ik`).
+(LM from the network's start, :func:`~modrob_drake.kinematics.solve.refine_ik`),
+and — since a network trained on canonical targets
+(:mod:`~modrob_drake.kinematics.branches`) answers the canonical branch,
+not necessarily the drawn tuple's — the angle MAE against the canonical
+solution of each test target as well.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import numpy as np
 
 from modrob_drake.formation import Formation
 
+from .branches import canonical_solutions
 from .fk import as_formation
 from .solve import LearnedIk
 
@@ -47,15 +52,22 @@ def evaluate_ik(formation_name: Formation | str, model_path: str | os.PathLike, 
         seed: seed of the test tuples (a stream distinct from training's).
         max_iters: LM iterations at most for the refined answer.
 
-    Returns a dict: ``formation``, ``tuples``, ``angle_mae_deg`` (network
-    vs drawn angles, mean over tuples and joints), ``position_mae_m`` /
+    Returns a dict: ``formation``, ``tuples``, ``targets`` (the model's
+    training targets, ``"drawn"`` or ``"canonical"``), ``angle_mae_deg``
+    (network vs drawn angles, mean over tuples and joints — the report's
+    figure), ``canonical_angle_mae_deg`` (network vs the canonical IK
+    solution of each test target; equal to the former where IK is unique),
+    ``position_mae_m`` /
     ``position_max_m`` (end-point error of the network's angles),
     ``refined_angle_mae_deg``, ``refined_position_mae_m`` /
     ``refined_position_max_m``, ``refined_success_rate`` (fraction with
     error ≤ 1e-6 m), ``refined_mean_iterations``, ``time_per_target_ms`` =
-    ``{"raw": …, "refined": …}`` (one batch of all targets, wall time per
-    target, best of three runs; refined includes the network), and the training figures stored
-    in the file (``training``: chosen epochs, training MAE, training time).
+    ``{"raw": …, "refined": …, "refined_single": …}`` (``raw``, ``refined``:
+    one batch of all targets, wall time per target, best of three runs;
+    refined includes the network; ``refined_single``: one ``solve(p,
+    refine=True)`` call per target — the control-loop case — over the first
+    ≤ 200 targets, best of three), and the training figures stored in the
+    file (``training``: targets, chosen epochs, training MAE, training time).
     """
     f = as_formation(formation_name)
     if isinstance(tuples, bool) or not isinstance(tuples, numbers.Integral) or tuples < 1:
@@ -67,7 +79,8 @@ def evaluate_ik(formation_name: Formation | str, model_path: str | os.PathLike, 
     p = ik.chain.end_point(q_true)
     ik.solve(p[:2], refine=True)  # warm-up (first torch call)
 
-    t_raw = t_ref = math.inf
+    t_raw = t_ref = t_single = math.inf
+    singles = p[:200]
     for _ in range(3):  # best of three: the figures are the code's, not the machine's load
         t0 = time.perf_counter()
         raw = ik.solve(p, refine=False)
@@ -75,11 +88,18 @@ def evaluate_ik(formation_name: Formation | str, model_path: str | os.PathLike, 
         t0 = time.perf_counter()
         ref = ik.solve(p, refine=True, max_iters=max_iters)
         t_ref = min(t_ref, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        for pt in singles:
+            ik.solve(pt, refine=True, max_iters=max_iters)
+        t_single = min(t_single, time.perf_counter() - t0)
+    q_canon = canonical_solutions(f, p, q_true)
     train = ik.training
     return {
         "formation": f.name,
         "tuples": int(tuples),
+        "targets": train.get("targets", "drawn"),
         "angle_mae_deg": float(np.degrees(np.abs(raw.q - q_true)).mean()),
+        "canonical_angle_mae_deg": float(np.degrees(np.abs(raw.q - q_canon)).mean()),
         "position_mae_m": float(raw.position_error.mean()),
         "position_max_m": float(raw.position_error.max()),
         "refined_angle_mae_deg": float(np.degrees(np.abs(ref.q - q_true)).mean()),
@@ -87,7 +107,9 @@ def evaluate_ik(formation_name: Formation | str, model_path: str | os.PathLike, 
         "refined_position_max_m": float(ref.position_error.max()),
         "refined_success_rate": float(ref.converged.mean()),
         "refined_mean_iterations": float(ref.iterations.mean()),
-        "time_per_target_ms": {"raw": 1e3 * t_raw / tuples, "refined": 1e3 * t_ref / tuples},
-        "training": {k: train.get(k) for k in ("num_samples", "tuples_drawn", "chosen_epochs",
-                                               "training_mae_deg", "training_time_s")},
+        "time_per_target_ms": {"raw": 1e3 * t_raw / tuples, "refined": 1e3 * t_ref / tuples,
+                               "refined_single": 1e3 * t_single / len(singles)},
+        "training": {k: train.get(k, "drawn" if k == "targets" else None)
+                     for k in ("targets", "num_samples", "tuples_drawn", "chosen_epochs",
+                               "training_mae_deg", "training_time_s", "torch_threads")},
     }

@@ -297,6 +297,65 @@ class DhChain:
         """Translational Jacobian (B, 3, n) of the working point, in ``m0``."""
         return self.end_point_and_jacobian(q)[1]
 
+    def end_point_and_jacobian_single(self, q) -> tuple[list[float], list[list[float]]]:
+        """One joint tuple: working point (3 floats) and Jacobian columns (n × 3 floats).
+
+        The same modified DH product as :meth:`end_point_and_jacobian`, in
+        plain Python floats for a *single* configuration — the control-loop
+        case (SPEC §3: refined IK ≤ 0.2 ms per target), where numpy's
+        per-call overhead on (1, 4, 4) arrays dominates. Per joint ``j``:
+        ``R ← R·Rx(α_j)``, ``o ← o + a_j x``, ``R ← R·Rz(θ_j)``,
+        ``o ← o + d_j z``; column ``j`` of ``J`` is ``z_j × (p − o_j)``
+        (``J[j]`` is that column; zero beyond the last module's last joint).
+        """
+        consts = self._single_consts
+        X = consts[0]
+        x0, x1, x2, y0, y1, y2, z0, z1, z2, o0, o1, o2 = X
+        zs: list[tuple[float, float, float]] = []
+        os_: list[tuple[float, float, float]] = []
+        for (ca, sa, a, d, t0), qj in zip(consts[1], q):
+            # R·Rx(α): x stays, y' = ca y + sa z, z' = −sa y + ca z; o += a x.
+            o0 += a * x0
+            o1 += a * x1
+            o2 += a * x2
+            y0, y1, y2, z0, z1, z2 = (ca * y0 + sa * z0, ca * y1 + sa * z1, ca * y2 + sa * z2,
+                                      ca * z0 - sa * y0, ca * z1 - sa * y1, ca * z2 - sa * y2)
+            th = qj + t0
+            c, s = math.cos(th), math.sin(th)
+            x0, x1, x2, y0, y1, y2 = (c * x0 + s * y0, c * x1 + s * y1, c * x2 + s * y2,
+                                      c * y0 - s * x0, c * y1 - s * x1, c * y2 - s * x2)
+            o0 += d * z0
+            o1 += d * z1
+            o2 += d * z2
+            zs.append((z0, z1, z2))
+            os_.append((o0, o1, o2))
+        t0_, t1_, t2_ = consts[2]
+        p0 = o0 + t0_ * x0 + t1_ * y0 + t2_ * z0
+        p1 = o1 + t0_ * x1 + t1_ * y1 + t2_ * z1
+        p2 = o2 + t0_ * x2 + t1_ * y2 + t2_ * z2
+        cols = []
+        for j, ((a0, a1, a2), (b0, b1, b2)) in enumerate(zip(zs, os_)):
+            if j > consts[3]:
+                cols.append([0.0, 0.0, 0.0])
+                continue
+            r0, r1, r2 = p0 - b0, p1 - b1, p2 - b2
+            cols.append([a1 * r2 - a2 * r1, a2 * r0 - a0 * r2, a0 * r1 - a1 * r0])
+        return [p0, p1, p2], cols
+
+    @functools.cached_property
+    def _single_consts(self):
+        """Constants of :meth:`end_point_and_jacobian_single` as Python floats."""
+        P = self.params
+        X = P.X_M_D0
+        start = tuple(float(v) for v in (*X[:3, 0], *X[:3, 1], *X[:3, 2], *X[:3, 3]))
+        joints = tuple((math.cos(al), math.sin(al), float(a), float(d), float(t))
+                       for al, a, d, t in zip(P.alpha, P.a, P.d, P.theta0))
+        # The working point is the last module's tool point in frame tool_joint[-1] = n − 1.
+        last = int(P.tool_joint[-1])
+        if last != self.num_joints - 1:
+            raise RuntimeError("the working point must hang on the last joint's frame")
+        return start, joints, tuple(float(v) for v in P.tool[-1]), last
+
 
 # ---------------------------------------------------------------------- Drake
 class DrakeChainFk:

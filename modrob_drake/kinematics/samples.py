@@ -12,6 +12,11 @@
   With 0.1 m modules this leaves few samples of the 1- and 2-module chains
   (their working points lie on a curve / a surface): that is the report's
   rule, kept as the default; ``dedup_decimals=None`` turns it off;
+* training targets (``targets``): ``"drawn"`` — the report's: the drawn
+  tuple itself; ``"canonical"`` — the canonical IK solution of the same
+  working point (:func:`~modrob_drake.kinematics.branches.canonical_solutions`),
+  which makes ``p → q`` single-valued where IK has several solutions (the
+  3-module elbow); computed after de-duplication, per formation;
 * sample files are ``.npz`` (no pickles) written whole, with the formation
   name, joint names, limits, seed and FK method; :func:`load_samples`
   validates them.
@@ -19,6 +24,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import numbers
 import os
 from dataclasses import dataclass
@@ -29,6 +35,7 @@ import numpy as np
 from modrob_drake._io import atomic_path
 from modrob_drake.formation import Formation
 
+from .branches import TARGETS, canonical_solutions
 from .fk import FK_METHODS, as_formation, chain_fk, check_joint_batch
 
 __all__ = ["IkSamples", "deduplicate", "generate_samples", "load_samples", "make_samples",
@@ -71,8 +78,11 @@ class IkSamples:
             or its parent).
         tuples_drawn: number of joint tuples drawn (before de-duplication).
         dedup_decimals: rounding used for de-duplication, ``None`` if off.
-        q: joint angles (N, n) [rad].
+        q: joint angles (N, n) [rad] — the drawn tuples, or their canonical
+            solutions (``targets``).
         p: working point (N, 3) in the base module frame ``m0`` [m].
+        targets: ``"drawn"`` (report §3) or ``"canonical"`` (see
+            :mod:`~modrob_drake.kinematics.branches`).
     """
 
     formation: str
@@ -86,8 +96,11 @@ class IkSamples:
     dedup_decimals: int | None
     q: np.ndarray
     p: np.ndarray
+    targets: str = "drawn"
 
     def __post_init__(self) -> None:
+        if self.targets not in TARGETS:
+            raise ValueError(f"IkSamples.targets must be one of {TARGETS}; got {self.targets!r}")
         n = len(self.joint_names)
         if self.q.ndim != 2 or self.q.shape[1] != n:
             raise ValueError(f"IkSamples.q must have shape (N, {n}); got {self.q.shape}")
@@ -134,8 +147,15 @@ def deduplicate(p, decimals: int = DEDUP_DECIMALS) -> np.ndarray:
     return np.sort(first)
 
 
+def _check_targets_kind(targets) -> str:
+    if targets not in TARGETS:
+        raise ValueError(f"targets must be one of {TARGETS}; got {targets!r}")
+    return targets
+
+
 def samples_from_parent(parent: Formation | str, q, *, method: str = "dh", seed: int = 0,
-                        dedup_decimals: int | None = DEDUP_DECIMALS) -> dict[str, IkSamples]:
+                        dedup_decimals: int | None = DEDUP_DECIMALS,
+                        targets: str = "drawn") -> dict[str, IkSamples]:
     """One FK of the parent's joint tuples → samples of the parent and every child (report §3).
 
     Args:
@@ -145,6 +165,9 @@ def samples_from_parent(parent: Formation | str, q, *, method: str = "dh", seed:
         seed: recorded in the samples (the seed that drew ``q``).
         dedup_decimals: de-duplication rounding (each formation separately),
             ``None`` for none.
+        targets: ``"drawn"`` (report §3: the drawn tuples) or
+            ``"canonical"`` (each de-duplicated sample's canonical IK
+            solution, :func:`~modrob_drake.kinematics.branches.canonical_solutions`).
 
     Returns ``{name: IkSamples}``: the parent first, then the children
     (``Formation.children()``, largest first). Child ``k`` gets the first
@@ -154,6 +177,7 @@ def samples_from_parent(parent: Formation | str, q, *, method: str = "dh", seed:
     f = as_formation(parent)
     seed = _check_seed(seed)
     decimals = _check_decimals(dedup_decimals)
+    targets = _check_targets_kind(targets)
     q, _ = check_joint_batch(q, f.num_joints)
     lim = f.module.joint_limit
     if np.any(np.abs(q) > lim + 1e-12):
@@ -168,27 +192,37 @@ def samples_from_parent(parent: Formation | str, q, *, method: str = "dh", seed:
         if decimals is not None:
             keep = deduplicate(pk, decimals)
             qk, pk = qk[keep], pk[keep]
+        if targets == "canonical":
+            qk = canonical_solutions(form, pk, qk)
         n = form.num_joints
         out[form.name] = IkSamples(
             formation=form.name, joint_names=tuple(form.joint_names),
             lower=np.full(n, -lim), upper=np.full(n, lim), seed=seed, fk_method=method,
             parent=f.name, tuples_drawn=int(q.shape[0]), dedup_decimals=decimals,
-            q=np.ascontiguousarray(qk), p=np.ascontiguousarray(pk))
+            q=np.ascontiguousarray(qk), p=np.ascontiguousarray(pk), targets=targets)
     return out
 
 
 def generate_samples(formation: Formation | str, *, tuples: int = 5000, seed: int = 0,
                      method: str = "dh", dedup_decimals: int | None = DEDUP_DECIMALS,
-                     children: bool = True) -> dict[str, IkSamples]:
+                     children: bool = True, targets: str = "drawn") -> dict[str, IkSamples]:
     """Draw ``tuples`` joint tuples of ``formation`` (seeded) and sample it and its children.
 
-    See :func:`samples_from_parent`; with ``children=False`` only the
-    formation itself is returned.
+    See :func:`samples_from_parent` (``targets``: drawn tuples or canonical
+    solutions); with ``children=False`` only the formation itself is
+    returned (and only it is canonicalised).
     """
     f = as_formation(formation)
     q = sample_joint_tuples(f, tuples, seed)
-    out = samples_from_parent(f, q, method=method, seed=seed, dedup_decimals=dedup_decimals)
-    return out if children else {f.name: out[f.name]}
+    if not children:
+        s = samples_from_parent(f, q, method=method, seed=seed, dedup_decimals=dedup_decimals,
+                                targets="drawn")[f.name]
+        if _check_targets_kind(targets) == "canonical":
+            s = dataclasses.replace(s, q=canonical_solutions(f, s.p, s.q), targets=targets)
+        return {f.name: s}
+    out = samples_from_parent(f, q, method=method, seed=seed, dedup_decimals=dedup_decimals,
+                              targets=targets)
+    return out
 
 
 def save_samples(samples: IkSamples, path: str | os.PathLike) -> Path:
@@ -208,7 +242,7 @@ def save_samples(samples: IkSamples, path: str | os.PathLike) -> Path:
                 tuples_drawn=np.array(samples.tuples_drawn),
                 dedup_decimals=np.array(-1 if samples.dedup_decimals is None
                                         else samples.dedup_decimals),
-                q=samples.q, p=samples.p)
+                q=samples.q, p=samples.p, targets=np.array(samples.targets))
     return path
 
 
@@ -227,6 +261,8 @@ def load_samples(path: str | os.PathLike, formation: Formation | str | None = No
             if missing:
                 raise ValueError(f"{path}: not an IK sample file (missing {sorted(missing)})")
             data = {k: z[k] for k in keys}
+            # Files written before the ``targets`` option hold the drawn tuples.
+            targets = str(z["targets"]) if "targets" in z.files else "drawn"
     except (OSError, EOFError) as exc:
         raise ValueError(f"{path}: cannot read an IK sample file ({exc})") from exc
     if str(data["format"]) != _FORMAT:
@@ -238,7 +274,8 @@ def load_samples(path: str | os.PathLike, formation: Formation | str | None = No
         lower=np.asarray(data["lower"], dtype=float), upper=np.asarray(data["upper"], dtype=float),
         seed=int(data["seed"]), fk_method=str(data["fk_method"]), parent=str(data["parent"]),
         tuples_drawn=int(data["tuples_drawn"]), dedup_decimals=None if dd < 0 else dd,
-        q=np.asarray(data["q"], dtype=float), p=np.asarray(data["p"], dtype=float))
+        q=np.asarray(data["q"], dtype=float), p=np.asarray(data["p"], dtype=float),
+        targets=targets)
     if formation is not None:
         f = as_formation(formation)
         lim = f.module.joint_limit
@@ -254,13 +291,15 @@ def load_samples(path: str | os.PathLike, formation: Formation | str | None = No
 
 def make_samples(formation: Formation | str, out_dir: str | os.PathLike, *, tuples: int = 5000,
                  seed: int = 0, method: str = "dh",
-                 dedup_decimals: int | None = DEDUP_DECIMALS) -> dict[str, Path]:
+                 dedup_decimals: int | None = DEDUP_DECIMALS,
+                 targets: str = "drawn") -> dict[str, Path]:
     """Sample ``formation`` and its children and write ``<out_dir>/<name>.samples.npz`` each.
 
-    The CLI entry point for sample generation; returns ``{name: path}``.
+    The CLI entry point for sample generation (SPEC §3); ``targets`` as in
+    :func:`samples_from_parent`. Returns ``{name: path}``.
     """
     out = {}
     for name, s in generate_samples(formation, tuples=tuples, seed=seed, method=method,
-                                    dedup_decimals=dedup_decimals).items():
+                                    dedup_decimals=dedup_decimals, targets=targets).items():
         out[name] = save_samples(s, Path(out_dir) / f"{name}.samples.npz")
     return out

@@ -12,6 +12,14 @@ Procedure (:func:`fit_ik`):
 4. retrain one network on all samples for that many epochs; its MAE on the
    training samples is the report's "training MAE".
 
+Training targets (``train_ik(targets=...)``): ``"canonical"`` (default) —
+each sample's canonical IK solution
+(:mod:`~modrob_drake.kinematics.branches`), so that ``p → q`` is a function
+where IK has several solutions; ``"drawn"`` — the report's baseline, the
+drawn tuples themselves (for 3 modules the network then averages the elbow
+branches: ≈ 13 mm end-point MAE; kept so that Table 3 can be compared).
+For 1 and 2 modules the two are the same data.
+
 Adam with an exponentially decaying learning rate (see ``lr_decay``);
 mini-batches of ``batch_size`` (default 32, fewer for tiny sets; the report
 gives none) from a seeded ``torch.Generator``; weight initialisation and dropout from
@@ -21,6 +29,7 @@ gives none) from a seeded ``torch.Generator``; weight initialisation and dropout
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 import os
@@ -38,6 +47,7 @@ from modrob_drake.formation import Formation
 
 from .fk import as_formation
 from .model import ACTIVATIONS, IkMlp, Normalization, default_architecture, save_model_file
+from .branches import TARGETS, canonical_solutions
 from .samples import DEDUP_DECIMALS, IkSamples, generate_samples, load_samples
 
 __all__ = ["FitResult", "TrainReport", "fit_ik", "train_ik", "write_learning_curve"]
@@ -270,7 +280,7 @@ def train_ik(formation_name: Formation | str, *, samples: int = 5000, seed: int 
              lr_decay: float = 0.98, folds: int = 5,
              fk_method: str = "dh", dedup_decimals: int | None = DEDUP_DECIMALS,
              samples_path: str | os.PathLike | None = None,
-             num_threads: int | None = None) -> TrainReport:
+             num_threads: int | None = None, targets: str = "canonical") -> TrainReport:
     """Sample, train (5-fold CV + retrain) and save the learned IK of one chain (SPEC §3).
 
     Args:
@@ -292,22 +302,35 @@ def train_ik(formation_name: Formation | str, *, samples: int = 5000, seed: int 
             the child samples of a parent formation) instead of drawing.
         num_threads: ``torch.set_num_threads`` for the run (restored after);
             ``None`` keeps the current setting.
+        targets: ``"canonical"`` (default: canonical IK solution per sample,
+            single-valued) or ``"drawn"`` (the report's baseline); a sample
+            file of drawn tuples is canonicalised on load when
+            ``targets="canonical"``.
 
     Returns a :class:`TrainReport`; the file holds the weights and the
     metadata (see :mod:`modrob_drake.kinematics.model`).
     """
     f = as_formation(formation_name)
     seed = _check_pos_int("seed", seed, 0)
+    if targets not in TARGETS:
+        raise ValueError(f"targets must be one of {TARGETS}; got {targets!r}")
     if num_threads is not None:
         num_threads = _check_pos_int("num_threads", num_threads)
     out = Path(out)
     t0 = time.perf_counter()
     if samples_path is not None:
         data = load_samples(samples_path, f)
+        if targets == "canonical" and data.targets != "canonical":
+            data = dataclasses.replace(data, q=canonical_solutions(f, data.p, data.q),
+                                       targets="canonical")
+        elif targets == "drawn" and data.targets != "drawn":
+            raise ValueError(f"{samples_path}: holds canonical targets; the drawn tuples "
+                             "(targets='drawn') are not in it")
     else:
         samples = _check_pos_int("samples", samples)
         data = generate_samples(f, tuples=samples, seed=seed, method=fk_method,
-                                dedup_decimals=dedup_decimals, children=False)[f.name]
+                                dedup_decimals=dedup_decimals, children=False,
+                                targets=targets)[f.name]
     t_samples = time.perf_counter() - t0
     old_threads = torch.get_num_threads()
     if num_threads is not None:
@@ -336,6 +359,7 @@ def train_ik(formation_name: Formation | str, *, samples: int = 5000, seed: int 
         "activation": activation,
         "training": {
             "num_samples": len(data),
+            "targets": data.targets,
             "tuples_drawn": data.tuples_drawn,
             "samples_parent": data.parent,
             "seed": seed,

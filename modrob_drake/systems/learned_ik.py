@@ -16,7 +16,7 @@ import numbers
 import numpy as np
 from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort
 
-from modrob_drake.kinematics import DrakeChainFk, LearnedIk, refine_ik
+from modrob_drake.kinematics import CONVERGED_TOL, DrakeChainFk, LearnedIk, refine_single
 
 __all__ = ["LearnedIkSystem"]
 
@@ -36,16 +36,20 @@ class LearnedIkSystem(LeafSystem):
     At every update (period ``update_period``, offset 0) the system reads
     ``p_target`` and solves the IK:
 
-    * with ``refine=True`` (default) it refines two starts in one batch —
-      the previous desired ``q`` (warm start) and the network's answer — and
-      keeps the warm start when it converges (error ≤ 1e-6 m), otherwise the
-      start that ends closer to the target; this keeps the arm on one IK
+    * with ``refine=True`` (default) it refines two starts — the previous
+      desired ``q`` (warm start) and the network's answer — and keeps the
+      warm start when it converges (error ≤ 1e-6 m), otherwise the start
+      that ends closer to the target; this keeps the arm on one IK
       branch while the target moves and still recovers when the warm start
       is stuck (unreachable target: the closest configuration found);
     * with ``refine=False`` it outputs the network's answer.
 
     The first update prefers the network's answer (the initial ``q`` is no
-    solution yet); later updates prefer the warm start.
+    solution yet); later updates prefer the warm start. One update is a
+    single-target problem: the network runs as a numpy forward pass and the
+    preferred start through ``refine_single`` (Python floats), the other one
+    (and, for the warm start, the network) only when the preferred one does
+    not converge (``bench/ik.py``'s ``system_update`` row times it).
 
     Gravity: the joint PD alone sags under gravity (manipulator-3 with the
     default 4 N·m/rad gains, target FK(0.5, −0.6, 0.9): ≈ 0.07 rad at the
@@ -159,17 +163,29 @@ class LearnedIkSystem(LeafSystem):
 
     # ------------------------------------------------------------ update
     def solve(self, p_target, q_prev, *, prefer_warm_start: bool = True) -> np.ndarray:
-        """One control step's IK answer ``q*`` for ``p_target`` given the previous answer."""
+        """One control step's IK answer ``q*`` for ``p_target`` (SPEC §3), warm-started."""
         p = np.asarray(p_target, dtype=float).reshape(1, 3)
-        q_net = self._ik.predict(p)[0]
         if not self._refine:
-            return q_net
-        starts = np.stack([np.asarray(q_prev, dtype=float), q_net])
-        res = refine_ik(self._ik.chain, np.repeat(p, 2, axis=0), starts, tol=self._tol,
-                        max_iters=self._max_iters)
-        preferred = 0 if prefer_warm_start else 1
-        best = preferred if res.converged[preferred] else int(np.argmin(res.position_error))
-        return res.q[best]
+            return self._ik.predict(p)[0]
+        # Refine the preferred start first; the other one only if it does not converge
+        # (the answer is the same as refining both: the preferred one when it converges,
+        # else the closer one, the warm start on a tie).
+        chain, tol, iters = self._ik.chain, self._tol, self._max_iters
+        if prefer_warm_start:
+            q_w, err_w, _ = refine_single(chain, p[0], np.asarray(q_prev, dtype=float), tol=tol,
+                                          max_iters=iters)
+            if err_w <= CONVERGED_TOL:
+                return q_w
+            q_n, err_n, _ = refine_single(chain, p[0], self._ik.predict(p)[0], tol=tol,
+                                          max_iters=iters)
+        else:
+            q_n, err_n, _ = refine_single(chain, p[0], self._ik.predict(p)[0], tol=tol,
+                                          max_iters=iters)
+            if err_n <= CONVERGED_TOL:
+                return q_n
+            q_w, err_w, _ = refine_single(chain, p[0], np.asarray(q_prev, dtype=float), tol=tol,
+                                          max_iters=iters)
+        return q_w if err_w <= err_n else q_n
 
     def gravity_setpoint(self, q: np.ndarray) -> np.ndarray:
         """``q − τ_g(q) / k_p`` (gravity-shaped set-point), or ``q`` without compensation."""

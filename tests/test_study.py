@@ -165,3 +165,35 @@ def test_choose_gaits_picks_the_cross_best_gait_per_group():
     own = make_policy(cells)
     assert [e.terrain for e in own.entries] == [c["terrain"] for c in cells]
     assert all(e.val == 10.0 and e.group == tuple(c["group"]) for e, c in zip(own.entries, cells))
+
+
+def test_warm_start_cells_start_from_the_named_terrains_gait(tmp_path):
+    """With warm_start, every other terrain's optimisation starts at that terrain's best gait."""
+    kw = dict(formations=("caterpillar-6",), budget=2, instances=1, duration=0.6,
+              cross_instances=0)
+    study(StudySettings(terrains=("flat",), **kw), tmp_path, executor="serial",
+          progress=False, record=False)
+    # Make the flat cell's best gait one the stairs cell could not start from by chance.
+    flat_dir = tmp_path / "cells" / "caterpillar-6__flat"
+    best = (flat_dir / "best.yaml").read_text()
+    assert "    frequency: 1.0\n" in best and "    phase_lag: 1.0\n" in best
+    (flat_dir / "best.yaml").write_text(best.replace("    frequency: 1.0\n", "    frequency: 1.3\n")
+                                        .replace("    phase_lag: 1.0\n", "    phase_lag: 1.4\n"))
+    cell = json.loads((flat_dir / "cell.json").read_text())
+    cell["parameters"][0], cell["parameters"][-1] = 1.3, 1.4
+    (flat_dir / "cell.json").write_text(json.dumps(cell))
+    study(StudySettings(terrains=("stairs_up_small", "flat"), warm_start="flat", **kw), tmp_path,
+          executor="serial", progress=False, record=False, resume=True)
+    stairs_dir = tmp_path / "cells" / "caterpillar-6__stairs_up_small"
+    stairs = json.loads((stairs_dir / "cell.json").read_text())
+    assert json.loads((flat_dir / "cell.json").read_text())["warm_start"] is None
+    assert stairs["warm_start"] == "flat"
+    lines = (stairs_dir / "journal.jsonl").read_text().splitlines()
+    header, first = json.loads(lines[0]), json.loads(lines[1])
+    # The search space is centred on the flat cell's best gait, which is evaluated first.
+    space = header["config"]["space"]
+    centre = dict(zip(space["names"], space["preset"]))
+    assert centre["frequency"] == pytest.approx(1.3) and centre["phase_lag"] == pytest.approx(1.4)
+    assert first["parameters"]["frequency"] == pytest.approx(1.3)
+    with pytest.raises(ValueError, match="--warm-start"):
+        study(StudySettings(terrains=("flat",), warm_start="rough_small"), tmp_path / "bad")

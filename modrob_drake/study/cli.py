@@ -21,6 +21,10 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="held-out instances per (gait, terrain) pair of the cross-evaluation "
                    "that picks each group's gait (default: --instances; 0: each terrain's "
                    "own gait)")
+    p.add_argument("--warm-start", metavar="TERRAIN",
+                   help="optimise this terrain's cells first and start every other terrain's "
+                   "optimisation from their best gait (default: every cell starts from the "
+                   "preset gait)")
     p.add_argument("--train-instances", type=int, default=1,
                    help="terrain instances averaged per evaluation during optimisation")
     p.add_argument("--optimizer", choices=("cmaes", "powell", "ga"), default="cmaes")
@@ -46,7 +50,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
                        budget=args.budget, instances=args.instances,
                        train_instances=args.train_instances, optimizer=args.optimizer,
                        duration=args.duration, seed=args.seed,
-                       cross_instances=args.cross_instances)
+                       cross_instances=args.cross_instances, warm_start=args.warm_start)
     try:
         summary = study(st, args.out, workers=args.workers, executor=args.executor,
                         address=args.address, resume=args.resume, progress=not args.quiet,

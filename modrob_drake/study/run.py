@@ -23,6 +23,13 @@ Outputs in ``out``:
 * ``heatmap.png``;
 * ``recordings/<terrain>.html`` — the best formation on each terrain.
 
+Warm start (``StudySettings.warm_start``, ``--warm-start TERRAIN``): the
+named terrain's cells run first, and every other cell of the same formation
+starts its optimisation from that cell's best gait instead of the preset — a
+general gait first, then one refined per terrain. The optimiser evaluates its
+start, so each terrain's gait is at least as good as the general one on its
+training instance; without it, a small budget often ends near the preset.
+
 Resumable: a cell whose ``cell.json`` exists (for the same settings) is
 skipped; an interrupted cell resumes its optimisation journal.
 """
@@ -170,6 +177,9 @@ class StudySettings:
     #: (None: ``instances``; 0: no cross-evaluation, the policy takes each
     #: cell's own gait). Not part of :meth:`key`: it decides the policy, not a cell.
     cross_instances: int | None = None
+    #: Terrain whose optimised gait starts every other terrain's optimisation
+    #: (None: all start from the formation's preset gait). Recorded per cell.
+    warm_start: str | None = None
 
     def key(self) -> dict:
         """The settings that decide a cell's numbers (a cell is reused only for the same key)."""
@@ -196,6 +206,8 @@ def _validate(st: StudySettings) -> None:
         raise ValueError(f"--budget must be >= 1; got {st.budget}")
     if st.instances < 1:
         raise ValueError(f"--instances must be >= 1; got {st.instances}")
+    if st.warm_start is not None and st.warm_start not in st.terrains:
+        raise ValueError(f"--warm-start: {st.warm_start!r} is not one of --terrains {list(st.terrains)}")
     if st.cross_instances is not None and st.cross_instances < 0:
         raise ValueError(f"--cross-instances must be >= 0; got {st.cross_instances}")
     if not (math.isfinite(st.duration) and st.duration > 0):
@@ -204,18 +216,29 @@ def _validate(st: StudySettings) -> None:
 
 def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
              workers: int | None, executor: str, address: str | None, resume: bool,
-             progress: bool) -> dict:
-    """Optimise one (formation, terrain) cell and re-score it on unseen instances."""
+             progress: bool, start: dict | None = None) -> dict:
+    """Optimise one (formation, terrain) cell and re-score it on unseen instances.
+
+    ``start``: a finished cell of the same formation, with its folder as
+    ``start["dir"]``, whose best gait the optimisation starts from (the study's
+    warm start); None = the preset gait.
+    """
     from ..optimize import optimize
 
     done = cell_dir / "cell.json"
+    warm = None if start is None else start["terrain"]
     if done.is_file():
         cell = json.loads(done.read_text())
-        if cell.get("settings") == st.key():
+        if cell.get("settings") == st.key() and cell.get("warm_start") == warm:
             return cell
         if not resume:
             raise ValueError(f"{done} exists for other settings; use another --out")
     scenario = cell_scenario(formation, terrain, duration=st.duration, seed=st.seed)
+    if start is not None:
+        if start["formation"] != formation:
+            raise ValueError(f"warm start from a {start['formation']} cell for {formation}")
+        scenario.controller = copy.deepcopy(
+            sc.load_scenario(Path(start["dir"]) / "best.yaml").controller)
     start = time.perf_counter()
     result = optimize(scenario, optimizer=st.optimizer, objective="val", budget=st.budget,
                       workers=workers, executor=executor, address=address, seed=st.seed,
@@ -231,7 +254,7 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
     vector = make_controller(best.controller, n).params.to_vector()
     cell: dict[str, Any] = {
         "formation": formation, "terrain": terrain, "group": list(terrain_group(terrain)),
-        "settings": st.key(), "holdout_seeds": seeds, "instances": rows,
+        "settings": st.key(), "warm_start": warm, "holdout_seeds": seeds, "instances": rows,
         "controller": type(best.controller).__name__, "parameters": vector.tolist(),
         "train_val": float(result.best_objective), "start_train_val": result.start_value(),
         "evaluations": result.evaluations, "wall_s": time.perf_counter() - start,
@@ -574,12 +597,19 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
         if old.get("settings") != meta["settings"] and not resume:
             raise ValueError(f"{out} holds a study with other settings; use another --out")
     atomic_write_json(prev, meta)
-    cells = []
-    for t in settings.terrains:
+    first = [settings.warm_start] if settings.warm_start else []
+    order = first + [t for t in settings.terrains if t not in first]
+    by_key: dict[tuple[str, str], dict] = {}
+    for t in order:
         for f in settings.formations:
-            cells.append(run_cell(f, t, settings, out / "cells" / f"{f}__{t}",
-                                  workers=workers, executor=executor, address=address,
-                                  resume=resume, progress=progress))
+            start = None
+            if settings.warm_start and t != settings.warm_start:
+                start = dict(by_key[(f, settings.warm_start)],
+                             dir=str(out / "cells" / f"{f}__{settings.warm_start}"))
+            by_key[(f, t)] = run_cell(f, t, settings, out / "cells" / f"{f}__{t}",
+                                      workers=workers, executor=executor, address=address,
+                                      resume=resume, progress=progress, start=start)
+    cells = [by_key[(f, t)] for t in settings.terrains for f in settings.formations]
     atomic_write_text(out / "table.csv", table_csv(cells))
     atomic_write_text(out / "table.md", table_md(cells, settings.formations, settings.terrains))
     cross = cross_evaluate(cells, settings, out, workers=workers if executor == "process"

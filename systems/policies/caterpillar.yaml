@@ -1,15 +1,11 @@
-# Policy of a caterpillar-6 study (SPEC §6). The gaits were optimised with:
-#   modrob study --formations caterpillar-6 --terrains flat,rough_small,arc_hump_small,stairs_up_small --budget 40 --instances 2 --duration 60 --workers 2 --out out/study_caterpillar40
-# and each group's gait was then chosen by cross-evaluation (every optimised
-# gait re-scored on 2 held-out instances, seeds 2000-2001, of every terrain;
-# lowest mean Val over the group's terrains with success >= 80 % wins), by
-# rerunning that command with --resume (finished cells are reused, only the
-# cross-evaluation runs):
-#   modrob study --formations caterpillar-6 --terrains flat,rough_small,arc_hump_small,stairs_up_small --budget 40 --instances 2 --duration 60 --workers 1 --out out/study_caterpillar40 --resume --no-recording
-# (its policy.yaml, copied here for mixed_course_adaptive.yaml; cross.md there
-# has the whole gait x terrain matrix). Each group lists every gait with its
-# cross-evaluated val/success; `terrain` = where the gait was optimised.
-# Chosen: (1;1) arc_hump_small's gait, (1;2) stairs_up_small's, (2;2) arc_hump_small's.
+# Policy of a caterpillar-6 study (SPEC §6), made by:
+#   modrob study --formations caterpillar-6 --terrains flat,rough_small,arc_hump_small,stairs_up_small,stairs_down_small --budget 40 --instances 2 --duration 60 --workers 2 --out out/study_caterpillar5t --no-recording
+# Each terrain's gait is optimised from the preset on that terrain; each
+# group's gait is then chosen by cross-evaluation: every optimised gait
+# re-scored on 2 held-out instances (seeds 2000-2001) of every terrain, lowest
+# mean Val over the group's terrains with success >= 80 % wins (cross.md there
+# has the matrix). Each group lists every gait with its cross-evaluated
+# val/success; `terrain` = where the gait was optimised.
 version: 1
 entries:
 - group:
@@ -19,21 +15,21 @@ entries:
   formation: caterpillar-6
   controller: IjspeertCpg
   parameters:
-  - 0.6849147962056323
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 1.4005971725421913
-  val: 31.91457838239804
+  - 1.0
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 1.0
+  val: 40.82835715186264
   success: 1.0
 - group:
   - 1
@@ -65,6 +61,52 @@ entries:
   formation: caterpillar-6
   controller: IjspeertCpg
   parameters:
+  - 0.9355904658504474
+  - 0.676672958553196
+  - 0.676672958553196
+  - 0.676672958553196
+  - 0.676672958553196
+  - 0.676672958553196
+  - 0.676672958553196
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - 1.7024369515775712
+  val: 36.83775936410935
+  success: 1.0
+- group:
+  - 1
+  - 1
+  terrain: stairs_down_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 0.33244405958854095
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - 1.0549755689641769
+  val: 54.76769130476444
+  success: 1.0
+- group:
+  - 1
+  - 1
+  terrain: stairs_up_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
   - 1.0
   - 0.5
   - 0.5
@@ -83,50 +125,27 @@ entries:
   success: 1.0
 - group:
   - 1
-  - 1
-  terrain: stairs_up_small
-  formation: caterpillar-6
-  controller: IjspeertCpg
-  parameters:
-  - 0.8474665935615108
-  - 0.7094241526275291
-  - 0.7094241526275291
-  - 0.7094241526275291
-  - 0.7094241526275291
-  - 0.7094241526275291
-  - 0.7094241526275291
-  - -0.048673928830434865
-  - -0.048673928830434865
-  - -0.048673928830434865
-  - -0.048673928830434865
-  - -0.048673928830434865
-  - -0.048673928830434865
-  - 1.6956006677179443
-  val: 37.87198886704748
-  success: 1.0
-- group:
-  - 1
   - 2
   terrain: arc_hump_small
   formation: caterpillar-6
   controller: IjspeertCpg
   parameters:
-  - 0.6849147962056323
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 1.4005971725421913
-  val: 75.07351389639618
-  success: 0.5
+  - 1.0
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 1.0
+  val: 46.28283684167777
+  success: 1.0
 - group:
   - 1
   - 2
@@ -148,7 +167,7 @@ entries:
   - -0.09282331336762162
   - -0.09282331336762162
   - 1.999485880881353
-  val: 49.18438532461511
+  val: 42.35396514612059
   success: 1.0
 - group:
   - 1
@@ -157,21 +176,44 @@ entries:
   formation: caterpillar-6
   controller: IjspeertCpg
   parameters:
-  - 1.0
-  - 0.5
-  - 0.5
-  - 0.5
-  - 0.5
-  - 0.5
-  - 0.5
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 0.0
-  - 1.0
-  val: 51.68717041605072
+  - 0.9355904658504474
+  - 0.676672958553196
+  - 0.676672958553196
+  - 0.676672958553196
+  - 0.676672958553196
+  - 0.676672958553196
+  - 0.676672958553196
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - 1.7024369515775712
+  val: 60.84569075294669
+  success: 0.6666666666666666
+- group:
+  - 1
+  - 2
+  terrain: stairs_down_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 0.33244405958854095
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - 1.0549755689641769
+  val: 49.72607234234047
   success: 1.0
 - group:
   - 1
@@ -180,21 +222,21 @@ entries:
   formation: caterpillar-6
   controller: IjspeertCpg
   parameters:
-  - 0.8474665935615108
-  - 0.7094241526275291
-  - 0.7094241526275291
-  - 0.7094241526275291
-  - 0.7094241526275291
-  - 0.7094241526275291
-  - 0.7094241526275291
-  - -0.048673928830434865
-  - -0.048673928830434865
-  - -0.048673928830434865
-  - -0.048673928830434865
-  - -0.048673928830434865
-  - -0.048673928830434865
-  - 1.6956006677179443
-  val: 39.175044249105866
+  - 1.0
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 1.0
+  val: 46.28283684167777
   success: 1.0
 - group:
   - 2
@@ -203,21 +245,21 @@ entries:
   formation: caterpillar-6
   controller: IjspeertCpg
   parameters:
-  - 0.6849147962056323
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.819567747466909
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 0.13507884392905456
-  - 1.4005971725421913
-  val: 22.4092152986779
+  - 1.0
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 1.0
+  val: 30.051681218731506
   success: 1.0
 - group:
   - 2
@@ -249,6 +291,52 @@ entries:
   formation: caterpillar-6
   controller: IjspeertCpg
   parameters:
+  - 0.9355904658504474
+  - 0.676672958553196
+  - 0.676672958553196
+  - 0.676672958553196
+  - 0.676672958553196
+  - 0.676672958553196
+  - 0.676672958553196
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - 1.7024369515775712
+  val: 25.153146917701783
+  success: 1.0
+- group:
+  - 2
+  - 2
+  terrain: stairs_down_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 0.33244405958854095
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - 1.0549755689641769
+  val: 32.413100232150924
+  success: 1.0
+- group:
+  - 2
+  - 2
+  terrain: stairs_up_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
   - 1.0
   - 0.5
   - 0.5
@@ -264,27 +352,4 @@ entries:
   - 0.0
   - 1.0
   val: 30.051681218731506
-  success: 1.0
-- group:
-  - 2
-  - 2
-  terrain: stairs_up_small
-  formation: caterpillar-6
-  controller: IjspeertCpg
-  parameters:
-  - 0.8474665935615108
-  - 0.7094241526275291
-  - 0.7094241526275291
-  - 0.7094241526275291
-  - 0.7094241526275291
-  - 0.7094241526275291
-  - 0.7094241526275291
-  - -0.048673928830434865
-  - -0.048673928830434865
-  - -0.048673928830434865
-  - -0.048673928830434865
-  - -0.048673928830434865
-  - -0.048673928830434865
-  - 1.6956006677179443
-  val: 25.826485675348465
   success: 1.0

@@ -64,9 +64,9 @@ def plant_only(path: Path, duration: float) -> dict:
     scenario = load_scenario(path)
     if scenario.terrain.preset or scenario.terrain.spec_file:
         raise ValueError("plant_only compares flat-ground scenarios only")
-    n = make_formation(scenario.formation).num_joints
+    formation = make_formation(scenario.formation)
     b = DiagramBuilder()
-    ctrl = b.AddSystem(make_controller(scenario.controller, n))
+    ctrl = b.AddSystem(make_controller(scenario.controller, formation.num_joints))
     logger = LogVectorOutput(ctrl.get_output_port(0), b, ctrl.update_period)
     sim = Simulator(b.Build())
     sim.AdvanceTo(duration + 2 * ctrl.update_period)
@@ -75,7 +75,6 @@ def plant_only(path: Path, duration: float) -> dict:
     b = DiagramBuilder()
     plant, _ = AddMultibodyPlant(scenario.plant_config, b)
     _add_flat_ground(plant, scenario.ground.mu)
-    formation = make_formation(scenario.formation)
     instance = add_formation(plant, formation, formation_start_pose(formation, scenario.formation))
     plant.Finalize()
     src = b.AddSystem(TrajectorySource(source))

@@ -403,6 +403,7 @@ class IjspeertCpg:
         omega = 2.0 * np.pi * params.frequency
         # d/dt [r, ṙ, x, ẋ] = lin @ [r, ṙ, x, ẋ] + const
         lin = np.zeros((4 * n, 4 * n))
+        const = np.zeros(4 * n)
         eye = np.eye(n)
         for k, (a, target) in enumerate(((params.a_r, params.amplitude),
                                          (params.a_x, params.offset))):
@@ -410,9 +411,7 @@ class IjspeertCpg:
             lin[o:o + n, o + n:o + 2 * n] = eye
             lin[o + n:o + 2 * n, o:o + n] = -0.25 * a * a * eye
             lin[o + n:o + 2 * n, o + n:o + 2 * n] = -a * eye
-        const = np.zeros(4 * n)
-        const[n:2 * n] = 0.25 * params.a_r ** 2 * params.amplitude
-        const[3 * n:] = 0.25 * params.a_x ** 2 * params.offset
+            const[o + n:o + 2 * n] = 0.25 * a * a * target
         sin, cos, concat, matvec = np.sin, np.cos, np.concatenate, np.dot
 
         def phase_rate(phi, r):

@@ -219,8 +219,8 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
              progress: bool, start: dict | None = None) -> dict:
     """Optimise one (formation, terrain) cell and re-score it on unseen instances.
 
-    ``start``: a finished cell of the same formation, with its folder as
-    ``start["dir"]``, whose best gait the optimisation starts from (the study's
+    ``start``: a finished cell of the same formation (its folder a sibling of
+    ``cell_dir``) whose best gait the optimisation starts from (the study's
     warm start); None = the preset gait.
     """
     from ..optimize import optimize
@@ -233,13 +233,14 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
             return cell
         if not resume:
             raise ValueError(f"{done} exists for other settings; use another --out")
-    scenario = cell_scenario(formation, terrain, duration=st.duration, seed=st.seed)
-    if start is not None:
+    if start is None:
+        scenario = cell_scenario(formation, terrain, duration=st.duration, seed=st.seed)
+    else:
         if start["formation"] != formation:
             raise ValueError(f"warm start from a {start['formation']} cell for {formation}")
-        scenario.controller = copy.deepcopy(
-            sc.load_scenario(Path(start["dir"]) / "best.yaml").controller)
-    start = time.perf_counter()
+        scenario = _cross_scenario(start, terrain, cell_dir.parent / f"{formation}__{warm}",
+                                   st.duration, st.seed)
+    started = time.perf_counter()
     result = optimize(scenario, optimizer=st.optimizer, objective="val", budget=st.budget,
                       workers=workers, executor=executor, address=address, seed=st.seed,
                       out=cell_dir, resume=resume or (cell_dir / "journal.jsonl").exists(),
@@ -257,7 +258,7 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
         "settings": st.key(), "warm_start": warm, "holdout_seeds": seeds, "instances": rows,
         "controller": type(best.controller).__name__, "parameters": vector.tolist(),
         "train_val": float(result.best_objective), "start_train_val": result.start_value(),
-        "evaluations": result.evaluations, "wall_s": time.perf_counter() - start,
+        "evaluations": result.evaluations, "wall_s": time.perf_counter() - started,
     }
     for key in ("val", "tr", "v_tr", "a_tr", "speed"):
         cell[f"{key}_mean"], cell[f"{key}_std"] = _stats(rows, key)
@@ -602,10 +603,8 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
     by_key: dict[tuple[str, str], dict] = {}
     for t in order:
         for f in settings.formations:
-            start = None
-            if settings.warm_start and t != settings.warm_start:
-                start = dict(by_key[(f, settings.warm_start)],
-                             dir=str(out / "cells" / f"{f}__{settings.warm_start}"))
+            start = by_key[(f, settings.warm_start)] \
+                if settings.warm_start and t != settings.warm_start else None
             by_key[(f, t)] = run_cell(f, t, settings, out / "cells" / f"{f}__{t}",
                                       workers=workers, executor=executor, address=address,
                                       resume=resume, progress=progress, start=start)

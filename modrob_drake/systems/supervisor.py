@@ -64,7 +64,8 @@ class GaitSupervisor(LeafSystem):
         self._recommend = {g: self.formations.index(policy.recommend_formation(g))
                            for g in GROUPS if policy.recommend_formation(g) is not None}
         self._hold = float(hold_time)
-        self._hold_first = bool(hold_first)
+        # hysteresis_step's "nothing chosen yet" marker, unless the first choice waits too.
+        self._unset = {} if hold_first else {"unset": _DEFAULT_GROUP}
         self._period = float(period)
         self._default = default
         self._estimate_port = self.DeclareVectorInputPort(name="estimate", size=7)
@@ -92,9 +93,9 @@ class GaitSupervisor(LeafSystem):
             if self._estimate_port.HasValue(context) else None
         if observed is not None and observed not in self._table:
             observed = None  # no gait for it: keep what runs
-        kw = {} if self._hold_first else {"unset": _DEFAULT_GROUP}
         active, candidate, since = hysteresis_step(
-            active, candidate, float(book[4]), context.get_time(), observed, self._hold, **kw)
+            active, candidate, float(book[4]), context.get_time(), observed, self._hold,
+            **self._unset)
         params = self._table.get(active, self._default)
         discrete_state.get_mutable_vector(self._params_group).SetFromVector(params)
         discrete_state.get_mutable_vector(self._book_group).SetFromVector(

@@ -29,6 +29,7 @@ mixed               rough 2 cm, arc 2 cm, 3 steps up, 3 down     (1,2) (2,2) (1,
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -68,8 +69,9 @@ TOP_MARGIN = 0.4
 
 def _ending_on_top(patches) -> Course:
     """``patches`` along x from START, the route ending TOP_MARGIN before the last one's end."""
-    end = Course.along_x(patches, start=START).patches[-1].bounds[1, 0]
-    return Course.along_x(patches, start=START, route_x=(0.0, float(end) - TOP_MARGIN))
+    course = Course.along_x(patches, start=START)
+    end = float(course.patches[-1].bounds[1, 0])
+    return dataclasses.replace(course, route_x=(0.0, end - TOP_MARGIN))
 
 
 def _ramp_plateau(tilt_deg: float, run: float, plateau: float) -> Course:

@@ -1,13 +1,15 @@
 """Rollout benchmark: realtime factor of snake-8 (Ijspeert CPG, flat ground), and a time-step study.
 
     python bench/rollout.py [--duration 30] [--scenario systems/snake_flat.yaml] [--repeats 3]
+                            [--steps 0.0005,0.001,0.002,0.004]
 
 Prints one JSON object: ``realtime_factor`` (best of ``--repeats`` runs at the
 scenario's default time step, no recording, single process), ``time_step``,
 ``cpu_realtime_factor`` (simulated time over this process's CPU time — the
 figure to trust when other jobs share the cores), ``distance`` (CoM path length), ``progress`` (along the route), and ``study``:
-distance / progress / Val / realtime factor at dt = 0.5, 1, 2, 4 ms and the
-default, with each distance's relative difference to the dt = 0.5 ms run;
+distance / progress / Val / realtime factor at dt = 0.5, 1, 2, 4 ms (or
+``--steps``, seconds, comma-separated) and the default, with each distance's relative difference to the smallest step's run (0.5 ms by default),
+``distance_rel_diff_to_smallest_step``;
 ``plant_only_realtime_factor``: the same plant, ground and formation driven by
 the CPG's set-points replayed from a C++ ``TrajectorySource`` (no Python
 system in the diagram), i.e. the Drake/SAP floor of this rollout, and
@@ -92,6 +94,9 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-study", action="store_true")
+    ap.add_argument("--steps", default="0.0005,0.001,0.002,0.004",
+                    help="time steps [s] of the study, comma-separated (the smallest is the "
+                    "reference; the scenario's default is always added)")
     args = ap.parse_args()
     path = Path(args.scenario)
     runs = [rollout(path, args.duration) for _ in range(max(1, args.repeats))]
@@ -107,11 +112,11 @@ def main() -> None:
     out["plant_only_realtime_factor"] = floor
     out["python_share"] = 1.0 - out["cpu_realtime_factor"] / floor
     if not args.no_study:
-        steps = sorted({0.0005, 0.001, 0.002, 0.004, best["time_step"]})
+        steps = sorted({float(v) for v in args.steps.split(",") if v} | {best["time_step"]})
         study = [rollout(path, args.duration, dt) for dt in steps]
         ref = study[0]["distance"]
         for row in study:
-            row["distance_rel_diff_to_0.5ms"] = abs(row["distance"] - ref) / ref
+            row["distance_rel_diff_to_smallest_step"] = abs(row["distance"] - ref) / ref
         out["study"] = study
     print(json.dumps(out, indent=2))
 

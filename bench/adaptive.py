@@ -1,14 +1,19 @@
 """The adaptive robot against fixed gaits on the mixed course (SPEC §6, issue: the report's aim).
 
-    python bench/adaptive.py [--scenario systems/mixed_course_adaptive.yaml] [--duration S] [--json OUT]
+    python bench/adaptive.py [--scenario systems/mixed_course_adaptive.yaml] [--terrain PRESET]
+                             [--policy FILE] [--switch-on seen|reached] [--hold-time S]
+                             [--seeds 0,1,2] [--duration S] [--json OUT]
 
 Runs the adaptive scenario (camera → SurfaceClassifier → GaitSupervisor →
 CPG parameters) and then the same formation on the same course with
 every gait the policy lists for that formation held fixed (no camera, no
 supervisor; ``policy_groups``: the groups the policy uses it for), plus the
-scenario's own preset gait. Prints JSON: per run Val with T the time
+scenario's own preset gait (:func:`modrob_drake.study.adaptive.compare_adaptive`). Prints JSON, per random seed (``--seeds``: the
+terrain instance and the camera's noise): per run Val with T the time
 along the whole route (``val_to_route_end``), whether and when it reached the
-route's end, progress, and the gait switches of the adaptive run.
+route's end, progress, and the gait switches of the adaptive run (time,
+group, x of the centre of mass); then each run's mean Val over the seeds and
+on how many seeds the adaptive run beat every fixed gait.
 """
 
 from __future__ import annotations
@@ -26,76 +31,55 @@ sys.path.insert(0, str(ROOT))
 
 from modrob_drake import scenario as sc  # noqa: E402
 from modrob_drake._io import atomic_write_json  # noqa: E402
-from modrob_drake.builder import build, resolve_data_path  # noqa: E402
+from modrob_drake.builder import resolve_data_path  # noqa: E402
 from modrob_drake.policy import GaitPolicy  # noqa: E402
-from modrob_drake.simulate import simulate  # noqa: E402
-
-
-def _figures(result) -> dict:
-    s = result.summary()
-    return {k: s[k] for k in ("val", "val_to_route_end", "route_completed", "completion_time",
-                              "progress", "tr", "v_tr", "a_tr", "total_time", "wall_time")}
-
-
-def _fixed(base: sc.Scenario, vector: np.ndarray) -> sc.Scenario:
-    """The base scenario with the gait of a policy vector fixed, no camera, no supervisor."""
-    s = copy.deepcopy(base)
-    c = s.controller
-    n = (len(vector) - 2) // 2
-    c.frequency = float(vector[0])
-    c.amplitude = [float(v) for v in vector[1:1 + n]]
-    c.offset = [float(v) for v in vector[1 + n:1 + 2 * n]]
-    if c.phase_offsets:
-        c.phase_offsets = [float(vector[-1]) * p for p in c.phase_offsets]
-    else:
-        c.phase_lag = float(vector[-1])
-    s.camera.enabled = False
-    s.supervisor.policy = ""
-    return s
+from modrob_drake.study.adaptive import compare_adaptive  # noqa: E402
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(ROOT / "systems" / "mixed_course_adaptive.yaml"))
+    ap.add_argument("--terrain", help="terrain preset instead of the scenario's "
+                    "(e.g. mixed: the small-feature course)")
+    ap.add_argument("--policy", help="policy file instead of the scenario's")
+    ap.add_argument("--switch-on", choices=("seen", "reached"),
+                    help="the supervisor's switch_on instead of the scenario's")
+    ap.add_argument("--hold-time", type=float, help="the supervisor's hold_time [s]")
+    ap.add_argument("--seeds", default="",
+                    help="comma-separated random seeds (terrain instance and camera noise); "
+                    "default the scenario's")
     ap.add_argument("--duration", type=float)
     ap.add_argument("--json")
     args = ap.parse_args()
     base = sc.load_scenario(args.scenario)
     if args.duration:
         base.duration = args.duration
+    if args.terrain:
+        base.terrain.preset = args.terrain
+    if args.policy:
+        base.supervisor.policy = args.policy
+    if args.switch_on:
+        base.supervisor.switch_on = args.switch_on
+    if args.hold_time is not None:
+        base.supervisor.hold_time = args.hold_time
+    base.validate()
     policy = GaitPolicy.load(resolve_data_path(base.supervisor.policy))
-    runs = {}
-    built = build(base)
-    r = simulate(built, progress=False)
-    runs["adaptive"] = _figures(r)
-    g = r.timeline["active_group"][1]
-    t = r.timeline["active_group"][0]
-    switches = [(float(t[k]), [int(v) for v in g[k]]) for k in range(1, len(t))
-                if np.any(g[k] != g[k - 1])]
-    runs["adaptive"]["switches"] = switches
-    preset = copy.deepcopy(base)
-    preset.camera.enabled = False
-    preset.supervisor.policy = ""
-    runs["fixed: preset gait"] = _figures(simulate(build(preset), progress=False))
-    # Every gait the policy lists for this formation (a cross-evaluated policy lists
-    # every optimised gait under each group, not only the chosen ones), each once.
-    gaits: dict[tuple, dict] = {}
-    for e in policy.entries:
-        if e.formation != built.formation.name:
-            continue
-        g = gaits.setdefault(e.parameters, {"terrain": e.terrain, "used_for": []})
-        best = policy.best(e.group, e.formation)
-        if best is not None and best.parameters == e.parameters \
-                and list(e.group) not in g["used_for"]:
-            g["used_for"].append(list(e.group))
-    for params, g in gaits.items():
-        name = f"fixed: gait of {g['terrain']}"
-        runs[name] = _figures(simulate(build(_fixed(base, np.asarray(params))), progress=False))
-        runs[name]["policy_groups"] = g["used_for"]
-    fixed_vals = [v["val_to_route_end"] for k, v in runs.items() if k.startswith("fixed")]
-    out = {"scenario": Path(args.scenario).stem, "duration": base.duration, "runs": runs,
-           "adaptive_beats_every_fixed_gait": bool(runs["adaptive"]["val_to_route_end"]
-                                                   < min(fixed_vals))}
+    seeds = [int(v) for v in args.seeds.split(",") if v.strip()] or [base.random_seed]
+    per_seed = {}
+    for seed in seeds:
+        s = copy.deepcopy(base)
+        s.random_seed = seed
+        per_seed[str(seed)] = compare_adaptive(s, policy)
+    names = list(per_seed[str(seeds[0])]["runs"])
+    mean_val = {k: float(np.mean([per_seed[str(sd)]["runs"][k]["val_to_route_end"]
+                                  for sd in seeds])) for k in names}
+    sup = base.supervisor
+    out = {"scenario": Path(args.scenario).stem, "terrain": base.terrain.preset,
+           "policy": sup.policy, "switch_on": sup.switch_on, "hold_time": sup.hold_time,
+           "duration": base.duration, "seeds": seeds, "per_seed": per_seed,
+           "mean_val_to_route_end": mean_val,
+           "adaptive_beats_every_fixed_gait_on": sum(
+               per_seed[str(sd)]["adaptive_beats_every_fixed_gait"] for sd in seeds)}
     text = json.dumps(out, indent=2)
     if args.json:
         atomic_write_json(args.json, out)

@@ -257,7 +257,7 @@ def add_formation(plant: MultibodyPlant, formation: Formation, X_WM0: RigidTrans
 
 def _add_perception(builder: DiagramBuilder, plant: MultibodyPlant, scene_graph,
                     scenario: sc.Scenario, formation: Formation, instance, controller,
-                    meshcat) -> dict:
+                    meshcat, com) -> dict:
     """Camera on the chosen module → SurfaceClassifier (→ GaitSupervisor → CPG parameters)."""
     from .perception.camera import D435Config, X_BC_horizontal
     from .systems.surface_classifier import add_camera_and_classifier
@@ -286,13 +286,21 @@ def _add_perception(builder: DiagramBuilder, plant: MultibodyPlant, scene_graph,
         sup = builder.AddSystem(GaitSupervisor(
             policy, formation.name, controller.params.to_vector(),
             hold_time=scenario.supervisor.hold_time, period=scenario.supervisor.period,
-            hold_first=scenario.supervisor.hold_first))
+            hold_first=scenario.supervisor.hold_first, switch_on=scenario.supervisor.switch_on,
+            lead=scenario.supervisor.lead, radius=scenario.supervisor.radius))
         sup.set_name("gait_supervisor")
         builder.Connect(handles["vector_port"], sup.get_estimate_input_port())
+        if sup.switch_on == "reached":
+            builder.Connect(handles["classifier"].get_center_output_port(),
+                            sup.get_center_input_port())
+            builder.Connect(com.get_com_state_output_port(), sup.get_com_state_input_port())
         builder.Connect(sup.get_parameters_output_port(), controller.get_parameters_input_port())
         out["supervisor"] = sup
         out["timeline_loggers"]["active_group"] = LogVectorOutput(
             sup.GetOutputPort("active_group"), builder, period)
+        if sup.switch_on == "reached":
+            out["timeline_loggers"]["reached_group"] = LogVectorOutput(
+                sup.GetOutputPort("observed_group"), builder, period)
         out["timeline_loggers"]["parameters"] = LogVectorOutput(
             sup.get_parameters_output_port(), builder, period)
     return out
@@ -440,7 +448,7 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
     # 7b. Camera, surface classifier and gait supervisor (SPEC §2, §6).
     if scenario.camera.enabled:
         extras.update(_add_perception(builder, plant, scene_graph, scenario, formation,
-                                      instance, controller, meshcat))
+                                      instance, controller, meshcat, com))
     # 8. Visualisation.
     visualizer = None
     if meshcat is not None:

@@ -228,6 +228,14 @@ class SupervisorSpec:
     hold_first: bool = False
     # Supervisor update period [s].
     period: float = 0.1
+    # Act on a class when it is "seen" ahead by the camera, or once the robot has
+    # "reached" the surface where it was seen (a memory of the estimates'
+    # centres; see GaitSupervisor).
+    switch_on: str = "seen"
+    # With "reached": the point looked up is this far ahead of the centre of mass [m] ...
+    lead: float = 0.0
+    # ... and the estimates whose centres lie within this distance of it vote [m].
+    radius: float = 0.2
 
 
 @dataclass
@@ -497,6 +505,11 @@ def _validate(s: Scenario) -> None:
             _fail("supervisor.policy", sup.policy, "needs an !IjspeertCpg or !MatsuokaCpg controller")
         _non_negative("supervisor.hold_time", sup.hold_time)
         _positive("supervisor.period", sup.period)
+        if sup.switch_on not in ("seen", "reached"):
+            _fail("supervisor.switch_on", sup.switch_on, "must be 'seen' or 'reached'")
+        if not (isinstance(sup.lead, (int, float)) and math.isfinite(sup.lead)):
+            _fail("supervisor.lead", sup.lead, "must be a finite distance [m]")
+        _positive("supervisor.radius", sup.radius)
     if isinstance(s.random_seed, bool) or not isinstance(s.random_seed, int) or s.random_seed < 0:
         _fail("random_seed", s.random_seed, "must be a non-negative integer")
 

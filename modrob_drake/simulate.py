@@ -295,7 +295,11 @@ def trajectory_csv(result: RunResult) -> str:
 
 
 def timeline_csv(result: RunResult) -> str:
-    """CSV of the perception/supervisor timeline: time, class seen, active gait, CoM speed."""
+    """CSV of the perception/supervisor timeline: time, class seen, active gait, CoM speed.
+
+    With a supervisor that switches where the surface is reached, also the
+    group remembered at the robot's position (0 for none).
+    """
     tl = result.timeline or {}
     t, surf = tl["surface"]
     buf = io.StringIO()
@@ -303,6 +307,8 @@ def timeline_csv(result: RunResult) -> str:
     cols = ["t", "slope_deg", "U_seen", "V_seen"]
     if "active_group" in tl:
         cols += ["U_active", "V_active", "frequency"]
+    if "reached_group" in tl:
+        cols += ["U_reached", "V_reached"]
     w.writerow(cols + ["speed"])
     speed = np.linalg.norm(result.com_v[:, :2], axis=1)
     for k, tk in enumerate(t):
@@ -310,6 +316,9 @@ def timeline_csv(result: RunResult) -> str:
         if "active_group" in tl:
             g = tl["active_group"][1][k]
             row += [f"{g[0]:.0f}", f"{g[1]:.0f}", f"{tl['parameters'][1][k, 0]:.4g}"]
+        if "reached_group" in tl:
+            h = tl["reached_group"][1][k]
+            row += [f"{h[0]:.0f}", f"{h[1]:.0f}"]
         j = min(int(np.searchsorted(result.com_t, tk)), len(speed) - 1)
         w.writerow(row + [f"{speed[j]:.4g}"])
     return buf.getvalue()
@@ -332,6 +341,10 @@ def plot_timeline(result: RunResult, path: Path) -> Path:
     axes[0].step(t, seen, where="post", label="seen (10·U + V)")
     if "active_group" in tl:
         g = tl["active_group"][1]
+        if "reached_group" in tl:
+            h = tl["reached_group"][1]
+            axes[0].step(t, np.where(h[:, 0] > 0, 10 * h[:, 0] + h[:, 1], np.nan), where="post",
+                         label="remembered where the robot is", alpha=0.7)
         axes[0].step(t, np.where(g[:, 0] > 0, 10 * g[:, 0] + g[:, 1], np.nan), where="post",
                      label="active gait's group")
         axes[1].step(t, tl["parameters"][1][:, 0], where="post")

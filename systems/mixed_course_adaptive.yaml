@@ -1,20 +1,23 @@
 # The report's aim online (SPEC §6): the camera-carrying caterpillar of
-# perception_mixed crosses the mixed course (rough patch, arc hump, stairs up
-# and down); the SurfaceClassifier reports the surface group ahead at 5 Hz and
-# the GaitSupervisor adopts the policy's gait for the first estimate at once,
-# then switches to another group's gait once that class has persisted for 5 s
-# (the camera sees the surface about 0.6–0.9 m ahead of the centre of mass: at
-# ~0.1 m/s the hold also delays the switch until the robot is about to reach
-# it). The policy comes from a study, each group's gait chosen by
-# cross-evaluation (systems/policies/caterpillar.yaml). `modrob run
-# mixed_course_adaptive` writes timeline.png (class seen, gait used, speed);
-# `python bench/adaptive.py` compares it with each gait held fixed.
+# perception_mixed crosses the mixed course with a significant feature,
+# mixed_large (down 6 cm stairs from a top landing, then a rough patch, an arc
+# hump, small stairs up and down). The SurfaceClassifier reports the surface
+# group ahead at 5 Hz; the GaitSupervisor remembers where each class was seen
+# (the estimates' centres) and switches to the policy's gait for a group once
+# the robot has reached ground seen as that group and it has persisted there
+# for 1 s (switch_on: reached; the camera looks 0.6–0.9 m ahead, so acting on
+# what it sees now changes the gait seconds too early). The first estimate's
+# gait replaces the preset at once. The policy comes from a study, each
+# group's gait chosen by cross-evaluation (systems/policies/caterpillar.yaml).
+# `modrob run mixed_course_adaptive` writes timeline.png (class seen, gait
+# used, speed); `python bench/adaptive.py` compares it with each gait held
+# fixed (`--terrain mixed` for the small-feature course).
 mixed_course_adaptive:
   formation:
     preset: caterpillar-6
   terrain:
-    preset: mixed
-  # The preset caterpillar gait (which alone gets stuck on this course) runs only
+    preset: mixed_large
+  # The preset caterpillar gait (slow here; alone it gets stuck on mixed's arc) runs only
   # until the classifier's first estimate (0.1 s).
   controller: !IjspeertCpg
     frequency: 1.0
@@ -27,7 +30,10 @@ mixed_course_adaptive:
     xyz: [0.055, 0.0, 0.15]
   supervisor:
     policy: systems/policies/caterpillar.yaml
-    hold_time: 5.0
+    hold_time: 1.0
+    switch_on: reached
+    lead: 0.0
+    radius: 0.2
   duration: 80.0
   route:
     target_speed: 0.08

@@ -80,6 +80,10 @@ def test_live_output_ports_give_the_same_trajectory():
     ("a:\n  score: {num_windows: 0}\n", "score.num_windows"),
     ("a:\n  plant_config: {discrete_contact_approximation: tamsi}\n",
      "plant_config.discrete_contact_approximation"),
+    ("a:\n  camera: {enabled: true}\n  controller: !IjspeertCpg {}\n"
+     "  supervisor: {policy: p.yaml, switch_on: heard}\n", "supervisor.switch_on"),
+    ("a:\n  camera: {enabled: true}\n  controller: !IjspeertCpg {}\n"
+     "  supervisor: {policy: p.yaml, radius: 0}\n", "supervisor.radius"),
 ])
 def test_bad_scenarios_name_the_key(text, key):
     with pytest.raises(ValueError, match=key.replace(".", r"\.")):

@@ -232,3 +232,16 @@ def test_small_stairs_down_are_group_1_2():
     down = preset("stairs_down_small")
     assert down.route[0, 2] == pytest.approx(0.06) and down.route[-1, 2] == 0.0
     assert terrain_group("stairs_down_small") == (1, 2)
+
+
+def test_mixed_large_descends_the_large_stairs_then_crosses_mixed():
+    """mixed_large: (1,3) stairs from an 18 cm top landing, then mixed's small features."""
+    course = preset("mixed_large", seed=3)
+    groups = [tuple(p["group"]) for p in course.sidecar()["patches"]]
+    assert groups == [(1, 3), (1, 2), (2, 2), (1, 2), (1, 2)]
+    z = course.route[:, 2]
+    assert z[0] == pytest.approx(0.18) and z[-1] == 0.0
+    # Down 18 cm first, then up 6 cm and down again.
+    assert course.height_at(0.5, 0.0)[0] == pytest.approx(0.18)
+    assert course.height_at(1.7, 0.0)[0] == 0.0
+    assert z.max() == pytest.approx(0.18) and np.ptp(z[course.route[:, 0] > 2.0]) > 0.05

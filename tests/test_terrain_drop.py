@@ -57,6 +57,9 @@ def spots(name, course):
         return [(lo[0] + 1.0 + 1.5 * 0.2, 0.0, 2 * 0.06)]  # tread 1 after the top landing
     if name == "mixed":
         return [(lo[2] + 3 * 0.2 + 0.2, 0.0, 3 * 0.02)]    # landing between the stairs
+    if name == "mixed_large":
+        return [(lo[0] + 0.5, 0.0, 3 * 0.06),               # the top landing
+                (lo[0] + 1.0 + 1.5 * 0.2, 0.0, 2 * 0.06)]   # tread 1 of the 6 cm stairs
     xs, ys, Z = height_map(course, 0.01)
     k = int(SIZE / 0.01) + 1
     level = (maximum_filter(Z, k) - minimum_filter(Z, k)) < 0.002

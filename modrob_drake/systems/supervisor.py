@@ -7,10 +7,13 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..policy import GROUPS, GaitPolicy, group_from_vector, hysteresis_step
+from ..policy import GROUPS, GaitPolicy, SurfaceMemory, group_from_vector, hysteresis_step
 
 #: ``active_group`` while the scenario's default gait runs (no group chosen yet).
 _DEFAULT_GROUP = (0, 0)
+#: When the supervisor acts on a class: as soon as it is seen ahead, or once the
+#: robot reaches the surface where it was seen.
+SWITCH_ON = ("seen", "reached")
 
 
 class GaitSupervisor(LeafSystem):
@@ -28,9 +31,29 @@ class GaitSupervisor(LeafSystem):
     ``parameters`` input (the CPG's state converges, so the joint set-points stay
     continuous through a switch); ``active_group`` — (U, V) of the active gait,
     (0, 0) while the default gait runs; ``recommended_formation`` — index into
-    :attr:`formations` of the formation the policy recommends for the active group.
+    :attr:`formations` of the formation the policy recommends for the active group;
+    ``observed_group`` — the group the latest update fed to the hysteresis
+    (with ``switch_on="reached"`` the one remembered where the robot is), (0, 0)
+    for none.
 
     Groups without an entry for this formation keep the current gait.
+
+    ``switch_on`` — which class is the observation fed to the hysteresis:
+
+    * ``"seen"`` (default): the classifier's latest estimate, i.e. the
+      surface the camera sees ahead (0.6–0.9 m ahead of the centre of mass
+      for the caterpillar's camera): the gait changes before the robot gets
+      there, by as much as ``hold_time`` makes up;
+    * ``"reached"``: the class of the surface the robot is on. Each estimate's
+      centre P_c (input ``center``, world frame) and group go into a
+      :class:`~modrob_drake.policy.SurfaceMemory` of ``memory`` rows; each
+      update recalls the group seen most often within ``radius`` of the point
+      ``lead`` metres ahead of the centre of mass (input ``com_state``, its
+      first three entries; "ahead" = towards the latest estimate's centre),
+      None — keep what runs — while no remembered centre is that close
+      (until the first gait is chosen, the estimate seen is used instead).
+      The gait then changes where the surface changes, and ``hold_time``
+      only guards against a class that flickers there.
 
     The first valid estimate with a gait in the policy is adopted at once
     (``hold_first=False``, the default): the scenario's own gait is nobody's
@@ -42,12 +65,20 @@ class GaitSupervisor(LeafSystem):
     """
 
     def __init__(self, policy: GaitPolicy, formation: str, default_parameters, *,
-                 hold_time: float = 1.0, period: float = 0.1, hold_first: bool = False):
+                 hold_time: float = 1.0, period: float = 0.1, hold_first: bool = False,
+                 switch_on: str = "seen", lead: float = 0.0, radius: float = 0.2,
+                 memory: int = 128):
         super().__init__()
         if not (math.isfinite(period) and period > 0):
             raise ValueError(f"period must be positive; got {period!r}")
         if not (math.isfinite(hold_time) and hold_time >= 0):
             raise ValueError(f"hold_time must be >= 0; got {hold_time!r}")
+        if switch_on not in SWITCH_ON:
+            raise ValueError(f"switch_on must be one of {SWITCH_ON}; got {switch_on!r}")
+        if not math.isfinite(lead):
+            raise ValueError(f"lead must be a finite distance [m]; got {lead!r}")
+        if not (math.isfinite(radius) and radius > 0):
+            raise ValueError(f"radius must be a positive distance [m]; got {radius!r}")
         default = np.asarray(default_parameters, dtype=float)
         self._table: dict[tuple[int, int], np.ndarray] = {}
         for g in GROUPS:
@@ -69,14 +100,25 @@ class GaitSupervisor(LeafSystem):
         self._period = float(period)
         self._default = default
         self._estimate_port = self.DeclareVectorInputPort(name="estimate", size=7)
+        self.switch_on = switch_on
+        self._lead, self._radius = float(lead), float(radius)
+        self._center_port = self._com_port = self._memory_group = None
+        if switch_on == "reached":
+            self._center_port = self.DeclareVectorInputPort(name="center", size=3)
+            self._com_port = self.DeclareVectorInputPort(name="com_state", size=6)
+            self._memory_group = self.DeclareDiscreteState(
+                SurfaceMemory(memory).to_vector())
         self._params_group = self.DeclareDiscreteState(default)
-        # [active U, active V, candidate U, candidate V, candidate since, recommended]
+        # [active U, active V, candidate U, candidate V, candidate since, recommended,
+        #  observed U, observed V]
         self._book_group = self.DeclareDiscreteState(
-            np.array([0.0, 0.0, 0.0, 0.0, -1e9, -1.0]))
+            np.array([0.0, 0.0, 0.0, 0.0, -1e9, -1.0, 0.0, 0.0]))
         self.DeclareStateOutputPort("parameters", self._params_group)
         self.DeclareVectorOutputPort("active_group", 2, self._CalcActiveGroup,
                                      prerequisites_of_calc={self.xd_ticket()})
         self.DeclareVectorOutputPort("recommended_formation", 1, self._CalcRecommended,
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("observed_group", 2, self._CalcObserved,
                                      prerequisites_of_calc={self.xd_ticket()})
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._DoUpdate)
 
@@ -91,6 +133,14 @@ class GaitSupervisor(LeafSystem):
         candidate = (int(book[2]), int(book[3]))
         observed = group_from_vector(self._estimate_port.Eval(context)) \
             if self._estimate_port.HasValue(context) else None
+        shown = observed
+        if self.switch_on == "reached":
+            shown = recalled = self._recall(context, discrete_state, observed)
+            # Before the robot reaches any surface it has seen, the first choice
+            # comes from what it sees (nothing better is known yet).
+            if recalled is not None or active != _DEFAULT_GROUP:
+                observed = recalled
+        shown = shown if shown is not None else _DEFAULT_GROUP
         if observed is not None and observed not in self._table:
             observed = None  # no gait for it: keep what runs
         active, candidate, since = hysteresis_step(
@@ -100,11 +150,33 @@ class GaitSupervisor(LeafSystem):
         discrete_state.get_mutable_vector(self._params_group).SetFromVector(params)
         discrete_state.get_mutable_vector(self._book_group).SetFromVector(
             [active[0], active[1], candidate[0], candidate[1], since,
-             self._recommend.get(active, -1)])
+             self._recommend.get(active, -1), shown[0], shown[1]])
+
+    def _recall(self, context, discrete_state, seen):
+        """Remember the estimate seen now; the group remembered where the robot is."""
+        memory = SurfaceMemory.from_vector(
+            context.get_discrete_state(self._memory_group).get_value())
+        center = np.asarray(self._center_port.Eval(context))
+        if seen is not None and np.all(np.isfinite(center[:2])):
+            if memory.add(center[:2], seen):
+                discrete_state.get_mutable_vector(self._memory_group).SetFromVector(
+                    memory.to_vector())
+        p = np.asarray(self._com_port.Eval(context))[:2]
+        last = memory.last()
+        if last is None or not np.all(np.isfinite(p)):
+            return None
+        ahead = last[0] - p
+        norm = float(np.hypot(*ahead))
+        point = p + (self._lead * ahead / norm if norm > 1e-9 else 0.0)
+        return memory.recall(point, self._radius)
 
     def _CalcActiveGroup(self, context, output: BasicVector):
         book = context.get_discrete_state(self._book_group).get_value()
         output.SetFromVector(book[:2])
+
+    def _CalcObserved(self, context, output: BasicVector):
+        book = context.get_discrete_state(self._book_group).get_value()
+        output.SetFromVector(book[6:8])
 
     def _CalcRecommended(self, context, output: BasicVector):
         book = context.get_discrete_state(self._book_group).get_value()
@@ -113,6 +185,14 @@ class GaitSupervisor(LeafSystem):
     def get_estimate_input_port(self):
         """The classifier's vector ``(slope_deg, U, V, A, B, C, D)``."""
         return self._estimate_port
+
+    def get_center_input_port(self):
+        """The classifier's ``center`` (world P_c); only with ``switch_on="reached"``."""
+        return self._center_port
+
+    def get_com_state_input_port(self):
+        """The formation's ``[p_WScm; v_WScm]``; only with ``switch_on="reached"``."""
+        return self._com_port
 
     def get_parameters_output_port(self):
         """The active gait's parameter vector (connect to the CPG's ``parameters`` input)."""

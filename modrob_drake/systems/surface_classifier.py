@@ -116,7 +116,11 @@ class SurfaceClassifier(LeafSystem):
     - output ``surface`` (vector 7): (slope_deg, U, V, A, B, C, D) of that
       estimate — NaN before the first valid one;
     - output ``status`` (vector 3): (updates, failures, num_points of the
-      latest estimate or 0).
+      latest estimate or 0);
+    - output ``center`` (vector 3): that estimate's centre P_c in the world
+      frame (eq. 5–8) — where the classified surface is, for
+      :class:`~modrob_drake.systems.supervisor.GaitSupervisor`'s surface
+      memory — NaN before the first.
 
     Update: a periodic unrestricted update every ``period`` s (default 0.2 s
     = 5 Hz, offset 0) reads the inputs, builds the mask, back-projects with
@@ -207,6 +211,9 @@ class SurfaceClassifier(LeafSystem):
         self._status_port = self.DeclareVectorOutputPort(
             "status", 3, self._CalcStatus,
             prerequisites_of_calc={self.abstract_state_ticket(self._state_index)})
+        self._center_port = self.DeclareVectorOutputPort(
+            "center", 3, self._CalcCenter,
+            prerequisites_of_calc={self.abstract_state_ticket(self._state_index)})
 
     # ------------------------------------------------------------------ ports
     def get_depth_input_port(self):
@@ -236,6 +243,10 @@ class SurfaceClassifier(LeafSystem):
     def get_status_output_port(self):
         """Output ``status``: (updates, failures, num_points)."""
         return self._status_port
+
+    def get_center_output_port(self):
+        """Output ``center``: P_c of the latest estimate in the world frame, NaN before one."""
+        return self._center_port
 
     @property
     def period(self) -> float:
@@ -297,6 +308,10 @@ class SurfaceClassifier(LeafSystem):
 
     def _CalcVector(self, context, output) -> None:
         output.SetFromVector(_estimate_vector(self.get_state(context).estimate))
+
+    def _CalcCenter(self, context, output) -> None:
+        est = self.get_state(context).estimate
+        output.SetFromVector(np.full(3, np.nan) if est is None else est.center)
 
     def _CalcStatus(self, context, output) -> None:
         s = self.get_state(context)

@@ -24,7 +24,14 @@ stairs_up_large     4 steps h = 6 cm, D = 0.2 m, 1 m landing     (1,3)
 stairs_down_small   1 m top landing, 3 steps h = 2 cm down       (1,2)
 stairs_down         1 m top landing, 3 steps h = 6 cm down       (1,3)
 mixed               rough 2 cm, arc 2 cm, 3 steps up, 3 down     (1,2) (2,2) (1,2) (1,2)
+mixed_large         1 m top landing, 3 steps h = 6 cm down, then (1,3) (1,2) (2,2)
+                    mixed's rough, arc, 3 steps up and 3 down    (1,2) (1,2)
 ==================  ===========================================  ==========
+
+``mixed`` has small features only; ``mixed_large`` starts with a significant
+one (the stairs of ``stairs_down``), so a course crosses two height classes:
+on it, the surface-adaptive robot of ``systems/mixed_course_adaptive.yaml``
+meets a group for which the study chooses another gait than for the rest.
 """
 
 from __future__ import annotations
@@ -40,7 +47,7 @@ from .patch import Sectors
 
 PRESETS = ("flat", "incline_10", "incline_20", "rough_small", "rough_large",
            "arc_hump_small", "arc_hump_large", "stairs_up_small", "stairs_up_large",
-           "stairs_down_small", "stairs_down", "mixed")
+           "stairs_down_small", "stairs_down", "mixed", "mixed_large")
 
 #: Feature width across the route (m) and where features start (m).
 WIDTH = 1.0
@@ -109,6 +116,14 @@ def preset(name: str, seed: int = 0) -> Course:
     if name == "stairs_down":
         return Course.along_x([stairs(-1, WIDTH, 3, 0.06, 0.2, landing_depth=1.0)],
                               start=0.0)
+    if name == "mixed_large":
+        # From a top landing down the 6 cm stairs, then mixed's small features.
+        return Course.along_x(
+            [stairs(-1, WIDTH, 3, 0.06, 0.2, landing_depth=1.0),
+             _plane(1.0, height_amplitude=0.02, seed=seed), arc_patch(0.1, 0.4, WIDTH, 0.08),
+             stairs(1, WIDTH, 3, 0.02, 0.2, landing_depth=0.4),
+             stairs(-1, WIDTH, 3, 0.02, 0.2, landing_depth=0.0)],
+            start=0.0, gap=[0.3, 0.3, 0.3, 0.0])
     # mixed: rough, gap, arc, gap, stairs up onto a landing, straight down again.
     return Course.along_x(
         [_plane(1.0, height_amplitude=0.02, seed=seed), arc_patch(0.1, 0.4, WIDTH, 0.08),

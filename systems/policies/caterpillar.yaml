@@ -1,11 +1,16 @@
 # Policy of a caterpillar-6 study (SPEC §6), made by:
-#   modrob study --formations caterpillar-6 --terrains flat,rough_small,arc_hump_small,stairs_up_small,stairs_down_small --budget 40 --instances 2 --duration 60 --workers 2 --out out/study_caterpillar5t --no-recording
+#   modrob study --formations caterpillar-6 --terrains flat,rough_small,arc_hump_small,stairs_up_small,stairs_down_small,stairs_down --budget 40 --instances 2 --duration 60 --workers 2 --out out/study_caterpillar6t --no-recording
+# (the five small-feature cells were those of the earlier 5-terrain study,
+# reused by --resume: same settings; stairs_down, group (1;3), is new.)
 # Each terrain's gait is optimised from the preset on that terrain; each
 # group's gait is then chosen by cross-evaluation: every optimised gait
 # re-scored on 2 held-out instances (seeds 2000-2001) of every terrain, lowest
 # mean Val over the group's terrains with success >= 80 % wins (cross.md there
 # has the matrix). Each group lists every gait with its cross-evaluated
-# val/success; `terrain` = where the gait was optimised.
+# val/success; `terrain` = where the gait was optimised. Chosen: (1;1), (1;2)
+# -> the gait optimised on flat; (2;2), (1;3) -> the gait optimised on
+# rough_small (on stairs_down: Val 28.95 against the flat gait's 43.16, A_tr
+# 5.4 against 20.3 — it descends the 6 cm steps smoothly).
 version: 1
 entries:
 - group:
@@ -76,6 +81,29 @@ entries:
   - -0.02964138970496466
   - 1.7024369515775712
   val: 36.83775936410935
+  success: 1.0
+- group:
+  - 1
+  - 1
+  terrain: stairs_down
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 1.0
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 1.0
+  val: 40.82835715186264
   success: 1.0
 - group:
   - 1
@@ -195,6 +223,29 @@ entries:
 - group:
   - 1
   - 2
+  terrain: stairs_down
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 1.0
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 1.0
+  val: 46.28283684167777
+  success: 1.0
+- group:
+  - 1
+  - 2
   terrain: stairs_down_small
   formation: caterpillar-6
   controller: IjspeertCpg
@@ -237,6 +288,144 @@ entries:
   - 0.0
   - 1.0
   val: 46.28283684167777
+  success: 1.0
+- group:
+  - 1
+  - 3
+  terrain: arc_hump_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 1.0
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 1.0
+  val: 41.83251706872387
+  success: 1.0
+- group:
+  - 1
+  - 3
+  terrain: flat
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 1.2014480271174617
+  - 0.734576353511528
+  - 0.734576353511528
+  - 0.734576353511528
+  - 0.734576353511528
+  - 0.734576353511528
+  - 0.734576353511528
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - -0.09282331336762162
+  - 1.999485880881353
+  val: 43.15590613646721
+  success: 1.0
+- group:
+  - 1
+  - 3
+  terrain: rough_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 0.9355904658504474
+  - 0.676672958553196
+  - 0.676672958553196
+  - 0.676672958553196
+  - 0.676672958553196
+  - 0.676672958553196
+  - 0.676672958553196
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - -0.02964138970496466
+  - 1.7024369515775712
+  val: 28.94902234150067
+  success: 1.0
+- group:
+  - 1
+  - 3
+  terrain: stairs_down
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 1.0
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 1.0
+  val: 41.83251706872387
+  success: 1.0
+- group:
+  - 1
+  - 3
+  terrain: stairs_down_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 0.33244405958854095
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - 0.8327628499535158
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - -0.10335721570504558
+  - 1.0549755689641769
+  val: 37.041820228083076
+  success: 1.0
+- group:
+  - 1
+  - 3
+  terrain: stairs_up_small
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 1.0
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 1.0
+  val: 41.83251706872387
   success: 1.0
 - group:
   - 2
@@ -306,6 +495,29 @@ entries:
   - -0.02964138970496466
   - 1.7024369515775712
   val: 25.153146917701783
+  success: 1.0
+- group:
+  - 2
+  - 2
+  terrain: stairs_down
+  formation: caterpillar-6
+  controller: IjspeertCpg
+  parameters:
+  - 1.0
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.5
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 0.0
+  - 1.0
+  val: 30.051681218731506
   success: 1.0
 - group:
   - 2

@@ -287,12 +287,12 @@ def _add_perception(builder: DiagramBuilder, plant: MultibodyPlant, scene_graph,
             policy, formation.name, controller.params.to_vector(),
             hold_time=scenario.supervisor.hold_time, period=scenario.supervisor.period,
             hold_first=scenario.supervisor.hold_first, switch_on=scenario.supervisor.switch_on,
-            lead=scenario.supervisor.lead, radius=scenario.supervisor.radius))
+            lead=scenario.supervisor.lead, margin=scenario.supervisor.margin))
         sup.set_name("gait_supervisor")
         builder.Connect(handles["vector_port"], sup.get_estimate_input_port())
         if sup.switch_on == "reached":
-            builder.Connect(handles["classifier"].get_center_output_port(),
-                            sup.get_center_input_port())
+            builder.Connect(handles["classifier"].get_extent_output_port(),
+                            sup.get_extent_input_port())
             builder.Connect(com.get_com_state_output_port(), sup.get_com_state_input_port())
         builder.Connect(sup.get_parameters_output_port(), controller.get_parameters_input_port())
         out["supervisor"] = sup

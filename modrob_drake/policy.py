@@ -234,33 +234,37 @@ def group_from_vector(estimate: np.ndarray) -> tuple[int, int] | None:
 class SurfaceMemory:
     """Where each surface group was seen: the supervisor's map of the ground ahead (SPEC §6).
 
-    The camera classifies the surface 0.6–0.9 m ahead of the robot (SPEC §2:
-    the estimate's centre P_c, eq. 5–8, is in the world frame), so the class
-    it reports *now* is the class of ground the robot reaches only seconds
-    later. The memory stores each estimate's centre (x, y) and group in a ring
-    buffer of ``capacity`` rows; :meth:`recall` answers "which group was seen
-    here": the most frequent group among the remembered centres within
-    ``radius`` of a point (ties: the group seen last), None when none lies
-    that close. The plurality vote also steadies a class that flickers
-    between frames of the same patch.
+    The camera classifies the surface 0.6–0.9 m ahead of the robot, so the
+    class it reports *now* is the class of ground the robot reaches only
+    seconds later. Each estimate covers an area: the horizontal bounding box
+    of its edge points P1..P4 (SPEC §2, eq. 5–8: the surface points nearest
+    the corners of the points' xy bounding box), in the world frame. The memory
+    stores each box (x_min, y_min, x_max, y_max) with its group in a ring buffer
+    of ``capacity`` rows; :meth:`recall` answers "which group was seen
+    here": the most frequent group among the remembered boxes that contain a
+    point, grown by ``margin`` (ties: the group seen last), None when none
+    does (e.g. the bare ground between two patches). The plurality vote also
+    steadies a class that flickers between frames of the same patch.
 
     The rows live in a flat vector (:meth:`to_vector` / :meth:`from_vector`:
-    ``capacity`` × (x, y, U, V) followed by the count of rows ever added), so a
-    ``LeafSystem`` keeps them in its discrete state.
+    ``capacity`` × (x_min, y_min, x_max, y_max, U, V) followed by the count of
+    rows ever added), so a ``LeafSystem`` keeps them in its discrete state.
     """
+
+    COLUMNS = 6
 
     def __init__(self, capacity: int = 128):
         if isinstance(capacity, bool) or not isinstance(capacity, (int, np.integer)) \
                 or capacity < 1:
             raise ValueError(f"capacity must be an integer >= 1; got {capacity!r}")
         self.capacity = int(capacity)
-        self.rows = np.zeros((self.capacity, 4))
+        self.rows = np.zeros((self.capacity, self.COLUMNS))
         self.count = 0
 
     @classmethod
     def vector_size(cls, capacity: int) -> int:
         """Length of :meth:`to_vector` for ``capacity`` rows."""
-        return 4 * int(capacity) + 1
+        return cls.COLUMNS * int(capacity) + 1
 
     def to_vector(self) -> np.ndarray:
         """The rows and the count as one flat vector."""
@@ -270,10 +274,11 @@ class SurfaceMemory:
     def from_vector(cls, v: np.ndarray) -> "SurfaceMemory":
         """The memory stored in ``v`` (:meth:`to_vector`'s layout)."""
         v = np.asarray(v, dtype=float)
-        if v.size < 5 or (v.size - 1) % 4:
-            raise ValueError(f"a surface-memory vector has 4·capacity + 1 entries; got {v.size}")
-        m = cls((v.size - 1) // 4)
-        m.rows = v[:-1].reshape(m.capacity, 4).copy()
+        if v.size < cls.COLUMNS + 1 or (v.size - 1) % cls.COLUMNS:
+            raise ValueError(f"a surface-memory vector has {cls.COLUMNS}·capacity + 1 entries; "
+                             f"got {v.size}")
+        m = cls((v.size - 1) // cls.COLUMNS)
+        m.rows = v[:-1].reshape(m.capacity, cls.COLUMNS).copy()
         m.count = int(round(v[-1]))
         return m
 
@@ -284,38 +289,43 @@ class SurfaceMemory:
         return np.roll(self.rows, -start, axis=0)[:n]
 
     def last(self) -> tuple[np.ndarray, tuple[int, int]] | None:
-        """The centre (x, y) and group of the latest row, or None if empty."""
+        """The box (x_min, y_min, x_max, y_max) and group of the latest row, or None."""
         if self.count == 0:
             return None
         r = self.rows[(self.count - 1) % self.capacity]
-        return r[:2].copy(), (int(r[2]), int(r[3]))
+        return r[:4].copy(), (int(r[4]), int(r[5]))
 
-    def add(self, center_xy, group) -> bool:
-        """Remember that ``group`` was seen centred at ``center_xy``.
+    def add(self, box, group) -> bool:
+        """Remember that ``group`` was seen over ``box`` = (x_min, y_min, x_max, y_max).
 
         A row equal to the latest one (the classifier kept its previous
         estimate) is not added again. Returns whether a row was added.
         """
-        c = np.asarray(center_xy, dtype=float)[:2]
-        if not np.all(np.isfinite(c)) or tuple(group) not in GROUPS:
-            raise ValueError(f"need a finite centre and a group of {GROUPS}; got {c}, {group}")
+        b = np.asarray(box, dtype=float).reshape(-1)
+        if b.size != 4 or not np.all(np.isfinite(b)) or b[2] < b[0] or b[3] < b[1]:
+            raise ValueError(f"box must be finite (x_min, y_min, x_max, y_max); got {box!r}")
+        if tuple(group) not in GROUPS:
+            raise ValueError(f"group must be one of {GROUPS}; got {group!r}")
         last = self.last()
-        if last is not None and np.array_equal(last[0], c) and last[1] == tuple(group):
+        if last is not None and np.array_equal(last[0], b) and last[1] == tuple(group):
             return False
-        self.rows[self.count % self.capacity] = [c[0], c[1], group[0], group[1]]
+        self.rows[self.count % self.capacity] = [*b, group[0], group[1]]
         self.count += 1
         return True
 
-    def recall(self, point_xy, radius: float) -> tuple[int, int] | None:
-        """The group seen most often within ``radius`` of ``point_xy`` (ties: seen last)."""
+    def recall(self, point_xy, margin: float = 0.0) -> tuple[int, int] | None:
+        """The group seen most often over ``point_xy`` (boxes grown by ``margin``; ties: seen last)."""
         rows = self._valid()
         if not len(rows):
             return None
-        p = np.asarray(point_xy, dtype=float)[:2]
-        near = rows[np.hypot(rows[:, 0] - p[0], rows[:, 1] - p[1]) <= radius]
+        x, y = np.asarray(point_xy, dtype=float)[:2]
+        m = float(margin)
+        inside = (rows[:, 0] - m <= x) & (x <= rows[:, 2] + m) & \
+            (rows[:, 1] - m <= y) & (y <= rows[:, 3] + m)
+        near = rows[inside]
         if not len(near):
             return None
-        groups = [(int(u), int(v)) for u, v in near[:, 2:4]]
+        groups = [(int(u), int(v)) for u, v in near[:, 4:6]]
         counts: dict[tuple[int, int], int] = {}
         for g in groups:
             counts[g] = counts.get(g, 0) + 1

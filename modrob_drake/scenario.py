@@ -230,12 +230,13 @@ class SupervisorSpec:
     period: float = 0.1
     # Act on a class when it is "seen" ahead by the camera, or once the robot has
     # "reached" the surface where it was seen (a memory of the estimates'
-    # centres; see GaitSupervisor).
+    # areas; see GaitSupervisor).
     switch_on: str = "seen"
-    # With "reached": the point looked up is this far ahead of the centre of mass [m] ...
+    # With "reached": the point looked up is this far ahead of the centre of
+    # mass [m] (e.g. the distance to the robot's front) ...
     lead: float = 0.0
-    # ... and the estimates whose centres lie within this distance of it vote [m].
-    radius: float = 0.2
+    # ... and the estimates whose areas, grown by this much [m], cover it vote.
+    margin: float = 0.05
 
 
 @dataclass
@@ -509,7 +510,7 @@ def _validate(s: Scenario) -> None:
             _fail("supervisor.switch_on", sup.switch_on, "must be 'seen' or 'reached'")
         if not (isinstance(sup.lead, (int, float)) and math.isfinite(sup.lead)):
             _fail("supervisor.lead", sup.lead, "must be a finite distance [m]")
-        _positive("supervisor.radius", sup.radius)
+        _non_negative("supervisor.margin", sup.margin)
     if isinstance(s.random_seed, bool) or not isinstance(s.random_seed, int) or s.random_seed < 0:
         _fail("random_seed", s.random_seed, "must be a non-negative integer")
 

@@ -32,8 +32,10 @@ mixed_course_adaptive:
     policy: systems/policies/caterpillar.yaml
     hold_time: 1.0
     switch_on: reached
-    lead: 0.0
-    radius: 0.2
+    # The point looked up is the robot's front: half the 0.6 m caterpillar ahead
+    # of its centre of mass.
+    lead: 0.3
+    margin: 0.05
   duration: 80.0
   route:
     target_speed: 0.08

@@ -133,54 +133,57 @@ def test_supervisor_rejects_a_policy_without_its_formation():
 
 
 # --------------------------------------------------------------- surface memory
-def test_surface_memory_recalls_the_group_seen_most_often_nearby():
+def test_surface_memory_recalls_the_group_seen_most_often_over_a_point():
     from modrob_drake.policy import SurfaceMemory
 
     m = SurfaceMemory(capacity=8)
-    assert m.recall([0.0, 0.0], 0.2) is None and m.last() is None
-    assert m.add([1.0, 0.0], (1, 1))
-    assert not m.add([1.0, 0.0], (1, 1))        # the classifier kept its estimate: no new row
-    m.add([1.05, 0.0], (1, 2))
-    m.add([1.1, 0.0], (1, 2))
-    m.add([2.0, 0.0], (1, 3))
-    assert m.recall([1.0, 0.0], 0.2) == (1, 2)  # plurality of the three rows within 0.2 m
-    assert m.recall([1.0, 0.0], 0.07) == (1, 2)  # (1,1) and (1,2) once each: the one seen last
-    assert m.recall([0.0, 0.0], 0.07) is None
-    assert m.recall([1.0, 0.0], 0.04) == (1, 1)
-    assert m.recall([2.1, 0.0], 0.2) == (1, 3)
+    assert m.recall([0.0, 0.0]) is None and m.last() is None
+    assert m.add([0.8, -0.5, 1.2, 0.5], (1, 1))
+    assert not m.add([0.8, -0.5, 1.2, 0.5], (1, 1))  # the classifier kept its estimate
+    m.add([1.0, -0.5, 1.4, 0.5], (1, 2))
+    m.add([1.1, -0.5, 1.5, 0.5], (1, 2))
+    m.add([2.0, -0.5, 2.5, 0.5], (1, 3))
+    assert m.recall([1.15, 0.0]) == (1, 2)         # three boxes cover it: plurality
+    assert m.recall([1.05, 0.0]) == (1, 2)         # (1,1) and (1,2) once each: seen last
+    assert m.recall([0.9, 0.0]) == (1, 1)
+    assert m.recall([1.7, 0.0]) is None            # bare ground between the patches
+    assert m.recall([1.9, 0.0], margin=0.15) == (1, 3)
+    assert m.recall([2.2, 0.6]) is None and m.recall([2.2, 0.6], margin=0.15) == (1, 3)
     again = SurfaceMemory.from_vector(m.to_vector())
     assert again.count == 4 and np.array_equal(again.rows, m.rows)
     # A full ring buffer forgets the oldest rows first.
     for k in range(8):
-        m.add([5.0 + 0.01 * k, 0.0], (2, 2))
-    assert m.recall([1.0, 0.0], 0.2) is None and m.recall([2.0, 0.0], 0.2) is None
-    assert m.recall([5.0, 0.0], 0.2) == (2, 2) and m.last()[1] == (2, 2)
+        m.add([5.0, -0.5, 5.5 + 0.01 * k, 0.5], (2, 2))
+    assert m.recall([1.1, 0.0]) is None and m.recall([2.2, 0.0]) is None
+    assert m.recall([5.2, 0.0]) == (2, 2) and m.last()[1] == (2, 2)
     with pytest.raises(ValueError, match="group"):
-        m.add([0.0, 0.0], (3, 1))
+        m.add([0.0, 0.0, 1.0, 1.0], (3, 1))
+    with pytest.raises(ValueError, match="box"):
+        m.add([1.0, 0.0, 0.0, 1.0], (1, 1))
     with pytest.raises(ValueError, match="capacity"):
         SurfaceMemory(0)
 
 
 def _run_reached(hold, lead=0.0, switch_on="reached", t_end=3.0):
-    # The camera reports (1,1) centred at x = 1 until t = 1, then (1,3) centred at
-    # x = 2; the centre of mass moves along x at 1 m/s from x = 0.
+    # The camera reports (1,1) over x in [0.9, 1.1] until t = 1, then (1,3) over
+    # x in [1.9, 2.5]; the centre of mass moves along x at 1 m/s from x = 0.
     est_a = [0.0, 1, 1, 0, 0, 1, 0]
     est_b = [0.0, 1, 3, 0, 0, 1, 0]
     times = [0.0, 0.999, 1.0, t_end]
     est = PiecewisePolynomial.ZeroOrderHold(times, np.array([est_a, est_a, est_b, est_b]).T)
-    ctr = PiecewisePolynomial.ZeroOrderHold(
-        times, np.array([[1.0, 0, 0], [1.0, 0, 0], [2.0, 0, 0], [2.0, 0, 0]]).T)
+    box_a, box_b = [0.9, -0.5, 1.1, 0.5], [1.9, -0.5, 2.5, 0.5]
+    ext = PiecewisePolynomial.ZeroOrderHold(times, np.array([box_a, box_a, box_b, box_b]).T)
     com = PiecewisePolynomial.FirstOrderHold(
         [0.0, t_end], np.array([[0.0, 0, 0.05, 1, 0, 0], [t_end, 0, 0.05, 1, 0, 0]]).T)
     builder = DiagramBuilder()
     sup = builder.AddSystem(GaitSupervisor(_policy(), "caterpillar-6", _params(2.0),
                                            hold_time=hold, period=0.1, switch_on=switch_on,
-                                           lead=lead, radius=0.2))
+                                           lead=lead, margin=0.05))
     builder.Connect(builder.AddSystem(TrajectorySource(est)).get_output_port(),
                     sup.get_estimate_input_port())
     if switch_on == "reached":
-        builder.Connect(builder.AddSystem(TrajectorySource(ctr)).get_output_port(),
-                        sup.get_center_input_port())
+        builder.Connect(builder.AddSystem(TrajectorySource(ext)).get_output_port(),
+                        sup.get_extent_input_port())
         builder.Connect(builder.AddSystem(TrajectorySource(com)).get_output_port(),
                         sup.get_com_state_input_port())
     log = LogVectorOutput(sup.GetOutputPort("parameters"), builder, 0.05)
@@ -188,41 +191,38 @@ def _run_reached(hold, lead=0.0, switch_on="reached", t_end=3.0):
     sim = Simulator(builder.Build())
     sim.AdvanceTo(t_end - 0.2)
     data = log.FindLog(sim.get_context())
-    if switch_on == "reached" and lead == 0.0:
-        _run_reached.observed = olog.FindLog(sim.get_context()).data()
-    return data.sample_times(), data.data()[0]
+    return data.sample_times(), data.data()[0], olog.FindLog(sim.get_context()).data()
 
 
 def test_supervisor_switches_where_the_seen_surface_is_reached():
     hold = 0.3
-    t, freq = _run_reached(hold)
+    t, freq, obs = _run_reached(hold)
     # The first estimate's gait is adopted at once (nothing is reached yet) ...
-    assert np.all(freq[(t >= 0.1 - 1e-9) & (t < 2.1 - 1e-9)] == 1.0)
-    # ... (1,3) is seen from t = 1 but centred at x = 2: the robot comes within the
-    # 0.2 m radius at t = 1.8, and the switch follows the hold time later, not before.
-    assert np.all(freq[t > 2.15] == 0.5)
-    # What the memory recalls at the centre of mass: (1,1) within 0.2 m of x = 1,
-    # nothing between, (1,3) from x = 1.8 (each update lands one period later).
-    obs = _run_reached.observed
+    assert np.all(freq[(t >= 0.1 - 1e-9) & (t < 2.15 - 1e-9)] == 1.0)
+    # ... (1,3) is seen from t = 1 over x >= 1.9: the robot is within the 0.05 m
+    # margin at t = 1.85, and the switch follows the hold time later, not before.
+    assert np.all(freq[t > 2.25] == 0.5)
+
+    # What the memory recalls at the centre of mass (each update lands within a period).
     def at(t0, t1):
-        return obs[:, (t > t0 + 0.11) & (t < t1)].T.tolist()
-    assert set(map(tuple, at(0.0, 0.8))) == {(0, 0)}
-    assert set(map(tuple, at(0.8, 1.2))) == {(1, 1)}
-    assert set(map(tuple, at(1.2, 1.8))) == {(0, 0)}
-    assert set(map(tuple, at(1.8, 2.2))) == {(1, 3)}
-    assert set(map(tuple, at(2.2, 2.7))) == {(0, 0)}  # past it: nothing remembered here
+        return set(map(tuple, obs[:, (t > t0 + 0.11) & (t < t1)].T.tolist()))
+    assert at(0.0, 0.85) == {(0, 0)}
+    assert at(0.85, 1.15) == {(1, 1)}
+    assert at(1.15, 1.85) == {(0, 0)}               # the ground between: keep the gait
+    assert at(1.85, 2.55) == {(1, 3)}
+    assert at(2.55, 2.8) == {(0, 0)}                # past it
     # Acting on what is seen switches at 1 + hold instead.
-    t2, freq2 = _run_reached(hold, switch_on="seen")
+    t2, freq2, _ = _run_reached(hold, switch_on="seen")
     assert np.all(freq2[(t2 > 1.45) & (t2 < 2.0)] == 0.5)
-    # With a lead of 0.5 m the point looked up reaches x = 1.8 at t = 1.3.
-    t3, freq3 = _run_reached(hold, lead=0.5)
-    assert np.all(freq3[(t3 >= 0.1 - 1e-9) & (t3 < 1.6 - 1e-9)] == 1.0)
-    assert np.all(freq3[t3 > 1.65] == 0.5)
+    # With a lead of 0.5 m the point looked up reaches x = 1.85 at t = 1.35.
+    t3, freq3, _ = _run_reached(hold, lead=0.5)
+    assert np.all(freq3[(t3 >= 0.1 - 1e-9) & (t3 < 1.65 - 1e-9)] == 1.0)
+    assert np.all(freq3[t3 > 1.75] == 0.5)
 
 
 @pytest.mark.parametrize("kwargs,message", [
     ({"switch_on": "heard"}, "switch_on"),
-    ({"radius": 0.0}, "radius"),
+    ({"margin": -0.1}, "margin"),
     ({"lead": float("nan")}, "lead"),
 ])
 def test_supervisor_rejects_bad_switch_settings(kwargs, message):

@@ -56,6 +56,7 @@ def test_classifier_in_a_diagram_outputs_estimate_and_vector(tmp_path):
     # before the first update: None / NaN
     assert clf.get_estimate_output_port().Eval(ctx) is None
     assert np.isnan(clf.get_vector_output_port().Eval(ctx)).all()
+    assert np.isnan(clf.get_extent_output_port().Eval(ctx)).all()
     sim.AdvanceTo(0.3)                                   # updates at t = 0 and 0.2
     ctx = clf.GetMyContextFromRoot(sim.get_context())
     est = clf.get_estimate_output_port().Eval(ctx)
@@ -65,6 +66,12 @@ def test_classifier_in_a_diagram_outputs_estimate_and_vector(tmp_path):
     assert vec.shape == (7,)
     np.testing.assert_allclose(vec, [est.slope_deg, 1, 3, *est.plane])
     assert 10.0 < vec[0] < 25.0                          # atan(6/22) = 15.3°
+    # The area is the world xy box of P1..P4, ahead of the camera at x = -0.9.
+    box = clf.get_extent_output_port().Eval(ctx)
+    xy = est.edge_points[:, :2]
+    np.testing.assert_allclose(box, [*xy.min(axis=0), *xy.max(axis=0)])
+    assert box[0] > -0.5 and box[2] > box[0] and box[3] > box[1]
+    assert box[0] <= est.center[0] <= box[2]
     updates, failures, num_points = clf.get_status_output_port().Eval(ctx)
     assert (updates, failures) == (2, 0) and num_points > 1000
     assert h["noise"] is not None and clf.period == pytest.approx(0.2)

@@ -1,4 +1,4 @@
-"""GaitSupervisor: the surface class seen ahead → the CPG's gait parameters (SPEC §6)."""
+"""GaitSupervisor: the surface class seen ahead, or reached, → the CPG's gait parameters (SPEC §6)."""
 
 from __future__ import annotations
 
@@ -44,16 +44,18 @@ class GaitSupervisor(LeafSystem):
       surface the camera sees ahead (0.6–0.9 m ahead of the centre of mass
       for the caterpillar's camera): the gait changes before the robot gets
       there, by as much as ``hold_time`` makes up;
-    * ``"reached"``: the class of the surface the robot is on. Each estimate's
-      centre P_c (input ``center``, world frame) and group go into a
-      :class:`~modrob_drake.policy.SurfaceMemory` of ``memory`` rows; each
-      update recalls the group seen most often within ``radius`` of the point
-      ``lead`` metres ahead of the centre of mass (input ``com_state``, its
-      first three entries; "ahead" = towards the latest estimate's centre),
-      None — keep what runs — while no remembered centre is that close
-      (until the first gait is chosen, the estimate seen is used instead).
-      The gait then changes where the surface changes, and ``hold_time``
-      only guards against a class that flickers there.
+    * ``"reached"``: the class of the surface the robot has reached. Each
+      estimate's area (input ``extent``: the world xy box of its edge points
+      P1..P4) and group go into a :class:`~modrob_drake.policy.SurfaceMemory`
+      of ``memory`` rows; each update recalls the group seen most often over
+      the point ``lead`` metres ahead of the centre of mass (input
+      ``com_state``, its first three entries; "ahead" = towards the latest
+      estimate's area; boxes grown by ``margin``), None — keep what runs —
+      where no remembered area covers it (until the first gait is chosen, the
+      estimate seen is used instead). With ``lead`` = the distance to the
+      robot's front, the gait changes when the front reaches a surface of
+      another group — a gait that cannot climb onto it still gets there — and
+      ``hold_time`` only guards against a class that flickers there.
 
     The first valid estimate with a gait in the policy is adopted at once
     (``hold_first=False``, the default): the scenario's own gait is nobody's
@@ -66,7 +68,7 @@ class GaitSupervisor(LeafSystem):
 
     def __init__(self, policy: GaitPolicy, formation: str, default_parameters, *,
                  hold_time: float = 1.0, period: float = 0.1, hold_first: bool = False,
-                 switch_on: str = "seen", lead: float = 0.0, radius: float = 0.2,
+                 switch_on: str = "seen", lead: float = 0.0, margin: float = 0.05,
                  memory: int = 128):
         super().__init__()
         if not (math.isfinite(period) and period > 0):
@@ -77,8 +79,8 @@ class GaitSupervisor(LeafSystem):
             raise ValueError(f"switch_on must be one of {SWITCH_ON}; got {switch_on!r}")
         if not math.isfinite(lead):
             raise ValueError(f"lead must be a finite distance [m]; got {lead!r}")
-        if not (math.isfinite(radius) and radius > 0):
-            raise ValueError(f"radius must be a positive distance [m]; got {radius!r}")
+        if not (math.isfinite(margin) and margin >= 0):
+            raise ValueError(f"margin must be a distance >= 0 [m]; got {margin!r}")
         default = np.asarray(default_parameters, dtype=float)
         self._table: dict[tuple[int, int], np.ndarray] = {}
         for g in GROUPS:
@@ -101,10 +103,10 @@ class GaitSupervisor(LeafSystem):
         self._default = default
         self._estimate_port = self.DeclareVectorInputPort(name="estimate", size=7)
         self.switch_on = switch_on
-        self._lead, self._radius = float(lead), float(radius)
-        self._center_port = self._com_port = self._memory_group = None
+        self._lead, self._margin = float(lead), float(margin)
+        self._extent_port = self._com_port = self._memory_group = None
         if switch_on == "reached":
-            self._center_port = self.DeclareVectorInputPort(name="center", size=3)
+            self._extent_port = self.DeclareVectorInputPort(name="extent", size=4)
             self._com_port = self.DeclareVectorInputPort(name="com_state", size=6)
             self._memory_group = self.DeclareDiscreteState(
                 SurfaceMemory(memory).to_vector())
@@ -156,19 +158,19 @@ class GaitSupervisor(LeafSystem):
         """Remember the estimate seen now; the group remembered where the robot is."""
         memory = SurfaceMemory.from_vector(
             context.get_discrete_state(self._memory_group).get_value())
-        center = np.asarray(self._center_port.Eval(context))
-        if seen is not None and np.all(np.isfinite(center[:2])):
-            if memory.add(center[:2], seen):
+        box = np.asarray(self._extent_port.Eval(context))
+        if seen is not None and np.all(np.isfinite(box)):
+            if memory.add(box, seen):
                 discrete_state.get_mutable_vector(self._memory_group).SetFromVector(
                     memory.to_vector())
         p = np.asarray(self._com_port.Eval(context))[:2]
         last = memory.last()
         if last is None or not np.all(np.isfinite(p)):
             return None
-        ahead = last[0] - p
+        ahead = 0.5 * (last[0][:2] + last[0][2:]) - p
         norm = float(np.hypot(*ahead))
         point = p + (self._lead * ahead / norm if norm > 1e-9 else 0.0)
-        return memory.recall(point, self._radius)
+        return memory.recall(point, self._margin)
 
     def _CalcActiveGroup(self, context, output: BasicVector):
         book = context.get_discrete_state(self._book_group).get_value()
@@ -186,9 +188,9 @@ class GaitSupervisor(LeafSystem):
         """The classifier's vector ``(slope_deg, U, V, A, B, C, D)``."""
         return self._estimate_port
 
-    def get_center_input_port(self):
-        """The classifier's ``center`` (world P_c); only with ``switch_on="reached"``."""
-        return self._center_port
+    def get_extent_input_port(self):
+        """The classifier's ``extent`` (world xy box of P1..P4); only with ``switch_on="reached"``."""
+        return self._extent_port
 
     def get_com_state_input_port(self):
         """The formation's ``[p_WScm; v_WScm]``; only with ``switch_on="reached"``."""

@@ -117,8 +117,9 @@ class SurfaceClassifier(LeafSystem):
       estimate — NaN before the first valid one;
     - output ``status`` (vector 3): (updates, failures, num_points of the
       latest estimate or 0);
-    - output ``center`` (vector 3): that estimate's centre P_c in the world
-      frame (eq. 5–8) — where the classified surface is, for
+    - output ``extent`` (vector 4): (x_min, y_min, x_max, y_max) of that
+      estimate's edge points P1..P4 (eq. 5–8) in the world frame — where the
+      classified surface is, for
       :class:`~modrob_drake.systems.supervisor.GaitSupervisor`'s surface
       memory — NaN before the first.
 
@@ -211,8 +212,8 @@ class SurfaceClassifier(LeafSystem):
         self._status_port = self.DeclareVectorOutputPort(
             "status", 3, self._CalcStatus,
             prerequisites_of_calc={self.abstract_state_ticket(self._state_index)})
-        self._center_port = self.DeclareVectorOutputPort(
-            "center", 3, self._CalcCenter,
+        self._extent_port = self.DeclareVectorOutputPort(
+            "extent", 4, self._CalcExtent,
             prerequisites_of_calc={self.abstract_state_ticket(self._state_index)})
 
     # ------------------------------------------------------------------ ports
@@ -244,9 +245,9 @@ class SurfaceClassifier(LeafSystem):
         """Output ``status``: (updates, failures, num_points)."""
         return self._status_port
 
-    def get_center_output_port(self):
-        """Output ``center``: P_c of the latest estimate in the world frame, NaN before one."""
-        return self._center_port
+    def get_extent_output_port(self):
+        """Output ``extent``: the world xy box of the latest estimate's P1..P4, NaN before one."""
+        return self._extent_port
 
     @property
     def period(self) -> float:
@@ -309,9 +310,13 @@ class SurfaceClassifier(LeafSystem):
     def _CalcVector(self, context, output) -> None:
         output.SetFromVector(_estimate_vector(self.get_state(context).estimate))
 
-    def _CalcCenter(self, context, output) -> None:
+    def _CalcExtent(self, context, output) -> None:
         est = self.get_state(context).estimate
-        output.SetFromVector(np.full(3, np.nan) if est is None else est.center)
+        if est is None:
+            output.SetFromVector(np.full(4, np.nan))
+            return
+        xy = np.asarray(est.edge_points)[:, :2]
+        output.SetFromVector(np.concatenate([xy.min(axis=0), xy.max(axis=0)]))
 
     def _CalcStatus(self, context, output) -> None:
         s = self.get_state(context)

@@ -341,12 +341,12 @@ def plot_timeline(result: RunResult, path: Path) -> Path:
     axes[0].step(t, seen, where="post", label="seen (10·U + V)")
     if "active_group" in tl:
         g = tl["active_group"][1]
+        axes[0].step(t, np.where(g[:, 0] > 0, 10 * g[:, 0] + g[:, 1], np.nan), where="post",
+                     label="active gait's group", lw=2.5, alpha=0.6)
         if "reached_group" in tl:
             h = tl["reached_group"][1]
             axes[0].step(t, np.where(h[:, 0] > 0, 10 * h[:, 0] + h[:, 1], np.nan), where="post",
-                         label="remembered where the robot is", alpha=0.7)
-        axes[0].step(t, np.where(g[:, 0] > 0, 10 * g[:, 0] + g[:, 1], np.nan), where="post",
-                     label="active gait's group")
+                         label="remembered where the robot is", ls="--", lw=1.2)
         axes[1].step(t, tl["parameters"][1][:, 0], where="post")
         axes[1].set_ylabel("CPG frequency [Hz]")
     axes[0].set_ylabel("group U;V")
@@ -355,6 +355,10 @@ def plot_timeline(result: RunResult, path: Path) -> Path:
     axes[-1].plot(result.com_t, np.linalg.norm(result.com_v[:, :2], axis=1), lw=0.6)
     axes[-1].set_ylabel("CoM speed [m/s]")
     axes[-1].set_xlabel("t [s]")
+    if result.completion_time is not None:
+        for ax in axes:
+            ax.axvline(result.completion_time, color="k", lw=0.8, ls=":")
+        axes[0].text(result.completion_time, 23, " route's end", fontsize=8, va="top")
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)

@@ -61,9 +61,8 @@ class GaitSupervisor(LeafSystem):
     (``hold_first=False``, the default): the scenario's own gait is nobody's
     choice for the surface ahead, and the hysteresis is for changes between
     chosen gaits. ``hold_first=True`` makes the first choice wait ``hold_time``
-    as well (the behaviour before; it kept the preset gait — which alone gets
-    stuck on the mixed course — for the first 26.7 s of
-    ``mixed_course_adaptive``).
+    as well (the behaviour before; on the ``mixed`` course it kept the preset
+    gait — which alone gets stuck there — for the first 26.7 s).
     """
 
     def __init__(self, policy: GaitPolicy, formation: str, default_parameters, *,

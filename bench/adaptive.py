@@ -32,7 +32,7 @@ sys.path.insert(0, str(ROOT))
 from modrob_drake import scenario as sc  # noqa: E402
 from modrob_drake._io import atomic_write_json  # noqa: E402
 from modrob_drake.builder import resolve_data_path  # noqa: E402
-from modrob_drake.policy import GaitPolicy  # noqa: E402
+from modrob_drake.policy import SWITCH_ON, GaitPolicy  # noqa: E402
 from modrob_drake.study.adaptive import compare_adaptive  # noqa: E402
 
 
@@ -42,7 +42,7 @@ def main() -> None:
     ap.add_argument("--terrain", help="terrain preset instead of the scenario's "
                     "(e.g. mixed: the small-feature course)")
     ap.add_argument("--policy", help="policy file instead of the scenario's")
-    ap.add_argument("--switch-on", choices=("seen", "reached"),
+    ap.add_argument("--switch-on", choices=SWITCH_ON,
                     help="the supervisor's switch_on instead of the scenario's")
     ap.add_argument("--hold-time", type=float, help="the supervisor's hold_time [s]")
     ap.add_argument("--seeds", default="",

@@ -290,15 +290,14 @@ def _add_perception(builder: DiagramBuilder, plant: MultibodyPlant, scene_graph,
             lead=scenario.supervisor.lead, margin=scenario.supervisor.margin))
         sup.set_name("gait_supervisor")
         builder.Connect(handles["vector_port"], sup.get_estimate_input_port())
-        if sup.switch_on == "reached":
-            builder.Connect(handles["classifier"].get_extent_output_port(),
-                            sup.get_extent_input_port())
-            builder.Connect(com.get_com_state_output_port(), sup.get_com_state_input_port())
         builder.Connect(sup.get_parameters_output_port(), controller.get_parameters_input_port())
         out["supervisor"] = sup
         out["timeline_loggers"]["active_group"] = LogVectorOutput(
             sup.GetOutputPort("active_group"), builder, period)
         if sup.switch_on == "reached":
+            builder.Connect(handles["classifier"].get_extent_output_port(),
+                            sup.get_extent_input_port())
+            builder.Connect(com.get_com_state_output_port(), sup.get_com_state_input_port())
             out["timeline_loggers"]["reached_group"] = LogVectorOutput(
                 sup.GetOutputPort("observed_group"), builder, period)
         out["timeline_loggers"]["parameters"] = LogVectorOutput(

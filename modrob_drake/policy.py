@@ -32,6 +32,7 @@ are the same layout (version 1); :meth:`GaitPolicy.best` reads either.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
@@ -42,6 +43,9 @@ from ._io import atomic_write_text
 
 #: Surface groups of the report's classification (Table 4 columns).
 GROUPS: tuple[tuple[int, int], ...] = tuple((u, v) for u in (1, 2) for v in (1, 2, 3))
+#: When the supervisor acts on a class: as soon as it is "seen" ahead, or once the
+#: robot has "reached" the surface where it was seen (:class:`SurfaceMemory`).
+SWITCH_ON = ("seen", "reached")
 CONTROLLERS = ("IjspeertCpg", "MatsuokaCpg")
 
 
@@ -261,11 +265,6 @@ class SurfaceMemory:
         self.rows = np.zeros((self.capacity, self.COLUMNS))
         self.count = 0
 
-    @classmethod
-    def vector_size(cls, capacity: int) -> int:
-        """Length of :meth:`to_vector` for ``capacity`` rows."""
-        return cls.COLUMNS * int(capacity) + 1
-
     def to_vector(self) -> np.ndarray:
         """The rows and the count as one flat vector."""
         return np.concatenate([self.rows.reshape(-1), [float(self.count)]])
@@ -326,8 +325,6 @@ class SurfaceMemory:
         if not len(near):
             return None
         groups = [(int(u), int(v)) for u, v in near[:, 4:6]]
-        counts: dict[tuple[int, int], int] = {}
-        for g in groups:
-            counts[g] = counts.get(g, 0) + 1
+        counts = Counter(groups)
         top = max(counts.values())
         return next(g for g in reversed(groups) if counts[g] == top)

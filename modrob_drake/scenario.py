@@ -22,6 +22,8 @@ from typing import Any, Union
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
+from .policy import SWITCH_ON
+
 
 # ----------------------------------------------------------------- formation
 @dataclass
@@ -506,8 +508,9 @@ def _validate(s: Scenario) -> None:
             _fail("supervisor.policy", sup.policy, "needs an !IjspeertCpg or !MatsuokaCpg controller")
         _non_negative("supervisor.hold_time", sup.hold_time)
         _positive("supervisor.period", sup.period)
-        if sup.switch_on not in ("seen", "reached"):
-            _fail("supervisor.switch_on", sup.switch_on, "must be 'seen' or 'reached'")
+        if sup.switch_on not in SWITCH_ON:
+            _fail("supervisor.switch_on", sup.switch_on,
+                  f"must be one of {', '.join(repr(v) for v in SWITCH_ON)}")
         if not (isinstance(sup.lead, (int, float)) and math.isfinite(sup.lead)):
             _fail("supervisor.lead", sup.lead, "must be a finite distance [m]")
         _non_negative("supervisor.margin", sup.margin)

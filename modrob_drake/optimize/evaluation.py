@@ -62,7 +62,7 @@ from .. import scenario as sc
 
 __all__ = ["OBJECTIVES", "EvalConfig", "RolloutWorker", "penalty_value", "check_objective",
            "STATUSES", "classify", "summarize",
-           "route_progress", "ROUTE_EXTENSION"]
+           "route_progress", "ROUTE_EXTENSION", "simulate_gait"]
 
 #: Objective names.
 OBJECTIVES = ("speed", "val")
@@ -175,6 +175,28 @@ def _finite_or_none(x: Any) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def simulate_gait(built, vector, simulator=None, **kwargs):
+    """Simulate ``built`` with its CPG's numeric parameter set to ``vector`` (SPEC §1).
+
+    The vector (the controller's ``parameters`` layout, already validated by
+    ``controller.params.with_vector``) is written into the simulator's context
+    after the reset and before ``Initialize``, so the run is the scenario with
+    that gait whatever the controller. ``simulator``: reuse one (its context is
+    reset); other keywords go to :func:`~modrob_drake.simulate.simulate`.
+    """
+    from pydrake.systems.analysis import Simulator
+
+    from ..simulate import simulate
+
+    vec = np.asarray(vector, dtype=float)
+    sim = Simulator(built.diagram) if simulator is None else simulator
+
+    def set_gait(plant, plant_context):
+        built.controller.set_parameters(sim.get_mutable_context(), vec)
+
+    return simulate(built, progress=False, simulator=sim, initial_state=set_gait, **kwargs)
+
+
 @dataclass
 class _Instance:
     built: Any
@@ -217,7 +239,7 @@ class RolloutWorker:
 
     def rollout(self, vector, seed: int) -> dict:
         """One rollout of controller vector ``vector`` on instance ``seed``: figures + ``f``."""
-        from ..simulate import SimulationDiverged, simulate
+        from ..simulate import SimulationDiverged
 
         cfg = self.config
         inst = self._instance(seed)
@@ -230,13 +252,9 @@ class RolloutWorker:
             out.update(status="invalid", reason=str(e), f=cfg.penalty_f)
             return out
 
-        def set_gait(plant, plant_context):
-            controller.set_parameters(inst.simulator.get_mutable_context(), vec)
-
         try:
-            r = simulate(inst.built, cfg.duration, progress=False, simulator=inst.simulator,
-                         stop_at_route_end=True,
-                         initial_state=set_gait)
+            r = simulate_gait(inst.built, vec, inst.simulator, duration=cfg.duration,
+                              stop_at_route_end=True)
         except SimulationDiverged as e:
             out.update(status="diverged", reason=str(e), f=cfg.penalty_f)
             return out

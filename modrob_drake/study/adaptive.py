@@ -50,22 +50,15 @@ def run_fixed(scenario: sc.Scenario, parameters: Any | None = None):
     controller's numeric parameter before the run starts, as an optimisation
     rollout does, so any controller a policy can name is covered exactly.
     """
-    from pydrake.systems.analysis import Simulator
-
     from ..builder import build
+    from ..optimize.evaluation import simulate_gait
     from ..simulate import simulate
 
     built = build(_without_supervisor(scenario))
     if parameters is None:
         return simulate(built, progress=False)
-    vec = np.asarray(parameters, dtype=float)
-    built.controller.params.with_vector(vec)  # validates (ValueError names the field)
-    sim = Simulator(built.diagram)
-
-    def set_gait(plant, plant_context):
-        built.controller.set_parameters(sim.get_mutable_context(), vec)
-
-    return simulate(built, progress=False, simulator=sim, initial_state=set_gait)
+    built.controller.params.with_vector(parameters)  # validates (ValueError names the field)
+    return simulate_gait(built, parameters)
 
 
 def compare_adaptive(scenario: sc.Scenario, policy: GaitPolicy | None = None) -> dict:

@@ -7,13 +7,11 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..policy import GROUPS, GaitPolicy, SurfaceMemory, group_from_vector, hysteresis_step
+from ..policy import (GROUPS, SWITCH_ON, GaitPolicy, SurfaceMemory, group_from_vector,
+                      hysteresis_step)
 
 #: ``active_group`` while the scenario's default gait runs (no group chosen yet).
 _DEFAULT_GROUP = (0, 0)
-#: When the supervisor acts on a class: as soon as it is seen ahead, or once the
-#: robot reaches the surface where it was seen.
-SWITCH_ON = ("seen", "reached")
 
 
 class GaitSupervisor(LeafSystem):
@@ -132,15 +130,15 @@ class GaitSupervisor(LeafSystem):
         book = context.get_discrete_state(self._book_group).get_value()
         active = (int(book[0]), int(book[1]))
         candidate = (int(book[2]), int(book[3]))
-        observed = group_from_vector(self._estimate_port.Eval(context)) \
+        seen = group_from_vector(self._estimate_port.Eval(context)) \
             if self._estimate_port.HasValue(context) else None
-        shown = observed
+        observed = shown = seen
         if self.switch_on == "reached":
-            shown = recalled = self._recall(context, discrete_state, observed)
+            shown = self._recall(context, discrete_state, seen)
             # Before the robot reaches any surface it has seen, the first choice
             # comes from what it sees (nothing better is known yet).
-            if recalled is not None or active != _DEFAULT_GROUP:
-                observed = recalled
+            if shown is not None or active != _DEFAULT_GROUP:
+                observed = shown
         shown = shown if shown is not None else _DEFAULT_GROUP
         if observed is not None and observed not in self._table:
             observed = None  # no gait for it: keep what runs

@@ -334,6 +334,15 @@ def _cross_scenario(cell: dict, terrain: str, cell_dir: Path, duration: float, s
     return s.validate()
 
 
+def _init_cross_worker() -> None:
+    """Pool initializer: load Drake, then cap OpenMP at one thread (as the optimiser's pool does)."""
+    import pydrake.multibody.plant  # noqa: F401  (maps Drake's libgomp into the process)
+
+    from ..optimize.executors import limit_openmp_threads
+
+    limit_openmp_threads(1)
+
+
 def _cross_job(job: tuple[dict, str, Path, float, int, list[int]]) -> list[dict]:
     cell, terrain, cell_dir, duration, seed, seeds = job
     return rescore(_cross_scenario(cell, terrain, cell_dir, duration, seed), seeds)
@@ -387,9 +396,15 @@ def cross_evaluate(cells: list[dict], st: StudySettings, out: str | Path, *,
         results[key] = rec
 
     if workers and workers > 1 and len(todo) > 1:
+        import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        with ProcessPoolExecutor(max_workers=min(workers, len(todo))) as pool:
+        # Like the optimiser's process executor: spawned workers (no forked Drake
+        # state), one OpenMP thread each (two workers on two cores otherwise
+        # oversubscribe them).
+        with ProcessPoolExecutor(max_workers=min(workers, len(todo)),
+                                 mp_context=multiprocessing.get_context("spawn"),
+                                 initializer=_init_cross_worker) as pool:
             for item, rows in zip(todo, pool.map(_cross_job, [j[3] for j in todo])):
                 store(item, rows)
     else:

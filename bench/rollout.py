@@ -1,121 +1,165 @@
-"""Rollout benchmark: realtime factor of snake-8 (Ijspeert CPG, flat ground), and a time-step study.
+"""Rollout benchmark: realtime factors of plain rollouts against the plant alone, and a time-step study.
 
-    python bench/rollout.py [--duration 30] [--scenario systems/snake_flat.yaml] [--repeats 3]
-                            [--steps 0.0005,0.001,0.002,0.004]
+    python bench/rollout.py [--duration 30] [--repeats 3] [--cases snake_flat,caterpillar_flat,caterpillar_rough]
+                            [--steps 0.0005,0.001,0.002,0.004] [--no-study] [--no-memory]
 
-Prints one JSON object: ``realtime_factor`` (best of ``--repeats`` runs at the
-scenario's default time step, no recording, single process), ``time_step``,
-``cpu_realtime_factor`` (simulated time over this process's CPU time — the
-figure to trust when other jobs share the cores), ``distance`` (CoM path length), ``progress`` (along the route), and ``study``:
-distance / progress / Val / realtime factor at dt = 0.5, 1, 2, 4 ms (or
-``--steps``, seconds, comma-separated) and the default, with each distance's relative difference to the smallest step's run (0.5 ms by default),
-``distance_rel_diff_to_smallest_step``;
-``plant_only_realtime_factor``: the same plant, ground and formation driven by
-the CPG's set-points replayed from a C++ ``TrajectorySource`` (no Python
-system in the diagram), i.e. the Drake/SAP floor of this rollout, and
-``python_share`` = 1 − full / plant-only CPU time ratio.
-Issue target: >= 21x realtime at the default step, with that step's distance
-within 10 % of the 0.5 ms run.
+A plain rollout (no camera, no supervisor) replays its gait's set-points from
+C++ systems (``modrob_drake.systems.playback``) and computes the centre of
+mass after the run from a C++ state log: no Python per plant step or control
+period. Per case (snake-8 Ijspeert sidewinding on flat ground; caterpillar-6
+Ijspeert on flat ground and on ``rough_small``, hydroelastic patches), the
+runs of each repeat are interleaved so that the machine's drift hits them
+alike, and the best of ``--repeats`` is kept:
+
+* ``realtime_factor`` / ``cpu_realtime_factor``: the full rollout,
+  ``simulate(build(scenario))``, simulated time over wall / this process's
+  CPU time of the whole ``simulate`` call (set-point generation, chunked
+  checks, centre of mass from the log and the score included);
+* ``plant_only_realtime_factor``: the same diagram with every set-point
+  prepared beforehand, timed over one ``AdvanceTo`` (CPU): plant, scene graph,
+  the C++ set-point source and hold, the C++ logger — the Drake/SAP floor;
+* ``fraction_of_plant_only`` = cpu_realtime_factor / plant_only, and
+  ``python_share`` = 1 − that fraction;
+* ``closed_loop_cpu_realtime_factor``: the same rollout with the controller's
+  Python update, probe and sink in the loop (``build(..., open_loop=False)``,
+  what every rollout ran before), and ``bit_identical_to_closed_loop``;
+* with the study (snake case): distance / progress / Val / realtime factor at
+  dt = 0.5, 1, 2, 4 ms and the default, each distance's relative difference
+  to the smallest step's run;
+* with memory: peak resident set size [MiB] of one rollout in a fresh process,
+  open and closed loop.
+
+Prints one JSON object. Issue targets: full ≥ 0.95 × plant-only
+(python_share ≤ 0.05) in every case.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import subprocess
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import time  # noqa: E402
-
-from pydrake.multibody.plant import AddMultibodyPlant  # noqa: E402
+import numpy as np  # noqa: E402
 from pydrake.systems.analysis import Simulator  # noqa: E402
-from pydrake.systems.framework import DiagramBuilder  # noqa: E402
-from pydrake.systems.primitives import LogVectorOutput, TrajectorySource  # noqa: E402
-from pydrake.trajectories import PiecewisePolynomial  # noqa: E402
 
-from modrob_drake.builder import (_add_flat_ground, add_formation, build,  # noqa: E402
-                                  formation_start_pose, make_controller, make_formation)
+from modrob_drake.builder import build  # noqa: E402
 from modrob_drake.scenario import load_scenario  # noqa: E402
 from modrob_drake.simulate import simulate  # noqa: E402
 
+CASES = {
+    "snake_flat": ROOT / "systems" / "snake_flat.yaml",
+    "caterpillar_flat": ROOT / "systems" / "caterpillar_flat.yaml",
+    "caterpillar_rough": ROOT / "systems" / "caterpillar_rough_small.yaml",
+}
 
-def rollout(path: Path, duration: float, time_step: float | None = None) -> dict:
+
+def full_rollout(path: Path, duration: float, *, open_loop: bool = True,
+                 time_step: float | None = None) -> dict:
+    """One ``simulate(build(...))``; CPU and wall time of the whole simulate call."""
     scenario = load_scenario(path)
     if time_step is not None:
         scenario.plant_config.time_step = time_step
-    result = simulate(build(scenario), duration, progress=False)
+    built = build(scenario, open_loop=open_loop)
+    cpu0, wall0 = time.process_time(), time.perf_counter()
+    result = simulate(built, duration, progress=False)
+    cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
     return {"time_step": scenario.plant_config.time_step,
             "distance": result.score.distance, "progress": result.progress(),
-            "displacement": result.displacement(), "val": result.score.val,
-            "realtime_factor": result.realtime_factor, "wall_time": result.wall_time,
-            "cpu_realtime_factor": duration / result.cpu_time}
+            "val": result.score.val, "realtime_factor": duration / wall,
+            "cpu_realtime_factor": duration / cpu, "state": result.state}
 
 
-def plant_only(path: Path, duration: float) -> dict:
-    """CPU realtime factor of the plant alone, its set-points replayed by a C++ source.
-
-    The scenario's controller is simulated on its own first and its
-    ``desired_state`` output logged at its update period; a diagram of plant +
-    flat ground + formation + ``TrajectorySource`` (zero-order hold) then runs
-    with no Python in the loop. The motion is the same gait, not bit-identical
-    (the replay's sample alignment differs), so only the timing is reported.
-    """
-    scenario = load_scenario(path)
-    if scenario.terrain.preset or scenario.terrain.spec_file:
-        raise ValueError("plant_only compares flat-ground scenarios only")
-    formation = make_formation(scenario.formation)
-    b = DiagramBuilder()
-    ctrl = b.AddSystem(make_controller(scenario.controller, formation.num_joints))
-    logger = LogVectorOutput(ctrl.get_output_port(0), b, ctrl.update_period)
-    sim = Simulator(b.Build())
-    sim.AdvanceTo(duration + 2 * ctrl.update_period)
-    log = logger.FindLog(sim.get_context())
-    source = PiecewisePolynomial.ZeroOrderHold(log.sample_times(), log.data())
-    b = DiagramBuilder()
-    plant, _ = AddMultibodyPlant(scenario.plant_config, b)
-    _add_flat_ground(plant, scenario.ground.mu)
-    instance = add_formation(plant, formation, formation_start_pose(formation, scenario.formation))
-    plant.Finalize()
-    src = b.AddSystem(TrajectorySource(source))
-    b.Connect(src.get_output_port(), plant.get_desired_state_input_port(instance))
-    sim = Simulator(b.Build())
+def plant_only(path: Path, duration: float) -> float:
+    """CPU realtime factor of the same diagram with its set-points prepared beforehand."""
+    built = build(load_scenario(path), open_loop=True)
+    sim = Simulator(built.diagram)
+    context = sim.get_mutable_context()
+    built.playback.start(context)
+    built.playback.ensure(duration)
     sim.Initialize()
-    start = time.process_time()
+    cpu0 = time.process_time()
     sim.AdvanceTo(duration)
-    return {"cpu_realtime_factor": duration / (time.process_time() - start)}
+    return duration / (time.process_time() - cpu0)
+
+
+def peak_rss_mib(path: Path, duration: float, open_loop: bool) -> float:
+    """Peak resident memory [MiB] of one rollout in a fresh Python process."""
+    code = ("import resource,sys; sys.path.insert(0, %r)\n"
+            "from modrob_drake.builder import build\n"
+            "from modrob_drake.scenario import load_scenario\n"
+            "from modrob_drake.simulate import simulate\n"
+            "simulate(build(load_scenario(%r), open_loop=%r), %r, progress=False)\n"
+            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)"
+            % (str(ROOT), str(path), open_loop, duration))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def bench_case(path: Path, duration: float, repeats: int) -> dict:
+    """Interleaved repeats of the open-loop rollout, the closed-loop one and the floor."""
+    runs, closed, floors = [], [], []
+    for _ in range(max(1, repeats)):
+        runs.append(full_rollout(path, duration))
+        closed.append(full_rollout(path, duration, open_loop=False))
+        floors.append(plant_only(path, duration))
+    best = max(runs, key=lambda r: r["cpu_realtime_factor"])
+    floor = max(floors)
+    cpu_rtf = best["cpu_realtime_factor"]
+    return {
+        "scenario": path.stem, "duration": duration, "time_step": best["time_step"],
+        "realtime_factor": max(r["realtime_factor"] for r in runs),
+        "realtime_factor_runs": [r["realtime_factor"] for r in runs],
+        "cpu_realtime_factor": cpu_rtf,
+        "cpu_realtime_factor_runs": [r["cpu_realtime_factor"] for r in runs],
+        "plant_only_realtime_factor": floor,
+        "plant_only_runs": floors,
+        "fraction_of_plant_only": cpu_rtf / floor,
+        "python_share": 1.0 - cpu_rtf / floor,
+        "closed_loop_cpu_realtime_factor": max(r["cpu_realtime_factor"] for r in closed),
+        "closed_loop_python_share": 1.0 - max(r["cpu_realtime_factor"] for r in closed) / floor,
+        "bit_identical_to_closed_loop": bool(np.array_equal(best["state"], closed[0]["state"])),
+        "distance": best["distance"], "progress": best["progress"], "val": best["val"],
+    }
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scenario", default=str(ROOT / "systems" / "snake_flat.yaml"))
     ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--cases", default=",".join(CASES),
+                    help=f"comma-separated, of {', '.join(CASES)}")
     ap.add_argument("--no-study", action="store_true")
+    ap.add_argument("--no-memory", action="store_true")
     ap.add_argument("--steps", default="0.0005,0.001,0.002,0.004",
-                    help="time steps [s] of the study, comma-separated (the smallest is the "
-                    "reference; the scenario's default is always added)")
+                    help="time steps [s] of the snake's study, comma-separated (the smallest "
+                    "is the reference; the scenario's default is always added)")
     args = ap.parse_args()
-    path = Path(args.scenario)
-    runs = [rollout(path, args.duration) for _ in range(max(1, args.repeats))]
-    best = max(runs, key=lambda r: r["realtime_factor"])
-    out = {"scenario": path.stem, "duration": args.duration,
-           "realtime_factor": best["realtime_factor"],
-           "realtime_factor_runs": [r["realtime_factor"] for r in runs],
-           "cpu_realtime_factor": max(r["cpu_realtime_factor"] for r in runs),
-           "time_step": best["time_step"], "distance": best["distance"],
-           "progress": best["progress"], "val": best["val"]}
-    floor = max(plant_only(path, args.duration)["cpu_realtime_factor"]
-                for _ in range(max(1, args.repeats)))
-    out["plant_only_realtime_factor"] = floor
-    out["python_share"] = 1.0 - out["cpu_realtime_factor"] / floor
+    names = [c for c in args.cases.split(",") if c]
+    unknown = sorted(set(names) - set(CASES))
+    if unknown:
+        ap.error(f"unknown case(s) {unknown}; choose from {sorted(CASES)}")
+    out = {"cases": {name: bench_case(CASES[name], args.duration, args.repeats)
+                     for name in names}}
+    if not args.no_memory:
+        path = CASES[names[0]]
+        out["peak_rss_mib"] = {"scenario": path.stem,
+                               "open_loop": peak_rss_mib(path, args.duration, True),
+                               "closed_loop": peak_rss_mib(path, args.duration, False)}
     if not args.no_study:
-        steps = sorted({float(v) for v in args.steps.split(",") if v} | {best["time_step"]})
-        study = [rollout(path, args.duration, dt) for dt in steps]
+        path = CASES["snake_flat"]
+        default = load_scenario(path).plant_config.time_step
+        steps = sorted({float(v) for v in args.steps.split(",") if v} | {default})
+        study = [full_rollout(path, args.duration, time_step=dt) for dt in steps]
         ref = study[0]["distance"]
         for row in study:
+            row.pop("state")
             row["distance_rel_diff_to_smallest_step"] = abs(row["distance"] - ref) / ref
         out["study"] = study
     print(json.dumps(out, indent=2))

@@ -6,8 +6,11 @@ The order is fixed, as in Drake's ``examples/hardware_sim``:
 2. ground / terrain;
 3. the formation's SDFormat model (welded if fixed-base, else posed on the ground);
 4. ``Finalize``;
-5. the gait controller → the plant's ``<formation>_desired_state`` input;
-6. centre-of-mass probe → the report's metric sink (SPEC §5);
+5. the gait controller → the plant's ``<formation>_desired_state`` input (in a
+   plain rollout its set-points replayed by C++ systems,
+   :mod:`modrob_drake.systems.playback`);
+6. centre-of-mass probe → the report's metric sink (SPEC §5) (in a plain
+   rollout the centre of mass is computed after the run from the state log);
 7. state logger (trajectory.csv);
 8. Meshcat visualiser (recording);
 9. ``Build``.
@@ -54,7 +57,7 @@ class BuiltDiagram:
     formation: Formation
     model_instance: ModelInstanceIndex
     controller: LeafSystem
-    com_probe: CenterOfMassProbe
+    com_probe: CenterOfMassProbe | None
     sink: MotionMetricSink
     state_logger: VectorLogSink
     route_W: np.ndarray
@@ -64,6 +67,16 @@ class BuiltDiagram:
     course_sdf: Path | None = None
     course_sidecar: dict | None = None
     extras: dict = field(default_factory=dict)
+    #: Open-loop set-point replay (plain rollouts), None when the controller is in the loop.
+    playback: Any = None
+    #: The C++ state logger at the score's sample period that the open-loop
+    #: run's centre of mass is computed from after the run (None in closed loop).
+    metric_logger: VectorLogSink | None = None
+
+    @property
+    def open_loop(self) -> bool:
+        """Whether no Python runs on the simulation path (see :func:`build`)."""
+        return self.playback is not None
 
 
 def module_spec(params: sc.ModuleParams) -> ModuleSpec:
@@ -84,8 +97,13 @@ def _per_joint(values: list[float], n: int) -> np.ndarray:
     return np.full(n, float(v[0])) if v.size == 1 else v
 
 
-def make_controller(spec: sc.ControllerSpec, num_joints: int) -> LeafSystem:
-    """The controller system of a scenario's controller spec (SPEC §1)."""
+def make_controller(spec: sc.ControllerSpec, num_joints: int, *,
+                    periodic_update: bool = True) -> LeafSystem:
+    """The controller system of a scenario's controller spec (SPEC §1).
+
+    ``periodic_update=False``: the system without its periodic update, for
+    open-loop playback (:class:`~modrob_drake.systems.playback.SetpointPlayback`).
+    """
     from .control.gait_table import GaitTable as GaitTableCore
     from .control.ijspeert import IjspeertParams
     from .control.matsuoka import MatsuokaParams
@@ -107,17 +125,20 @@ def make_controller(spec: sc.ControllerSpec, num_joints: int) -> LeafSystem:
             params = IjspeertParams(frequency=spec.frequency, amplitude=amplitude,
                                     offset=offset, phase_lag=spec.phase_lag,
                                     coupling=spec.coupling, a_r=spec.a_r, a_x=spec.a_x)
-        return IjspeertCpgSystem(params, update_period=spec.update_period)
+        return IjspeertCpgSystem(params, update_period=spec.update_period,
+                                 periodic_update=periodic_update)
     if isinstance(spec, sc.MatsuokaCpg):
         params = MatsuokaParams(gain=_per_joint(spec.gain, n), offset=_per_joint(spec.offset, n),
                                 tau=spec.tau, tau_adapt=spec.tau_adapt, beta=spec.beta,
                                 inhibition=spec.inhibition, tonic=spec.tonic,
                                 coupling=spec.coupling)
-        return MatsuokaCpgSystem(params, update_period=spec.update_period)
+        return MatsuokaCpgSystem(params, update_period=spec.update_period,
+                                 periodic_update=periodic_update)
     if isinstance(spec, sc.GaitTable):
         table = GaitTableCore(np.asarray(spec.keyframes, dtype=float), spec.period,
                               interpolation=spec.interpolation)
-        return GaitTableSystem(table, update_period=spec.update_period)
+        return GaitTableSystem(table, update_period=spec.update_period,
+                               periodic_update=periodic_update)
     raise ValueError(f"unknown controller spec {type(spec).__name__}")
 
 
@@ -373,8 +394,18 @@ def route_in_world(route: sc.RouteSpec, p_WScm0: np.ndarray, yaw: float) -> np.n
     return out
 
 
+def open_loop_possible(scenario: sc.Scenario) -> bool:
+    """Whether the scenario's set-points are independent of the plant's state.
+
+    True for a CPG or gait-table controller without a camera (so without a
+    supervisor): every optimisation and study rollout. The learned IK and
+    anything perception drives stay closed loop.
+    """
+    return not scenario.camera.enabled and not isinstance(scenario.controller, sc.LearnedIk)
+
+
 def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
-          log_period: float | None = None) -> BuiltDiagram:
+          log_period: float | None = None, open_loop: bool | None = None) -> BuiltDiagram:
     """Build the diagram of ``scenario`` (see the module docstring for the order).
 
     Args:
@@ -382,8 +413,19 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
         meshcat: a Meshcat instance to visualise (and record) in; None = no
             visualiser (fastest).
         log_period: period of the state logger; default = the score's sample period.
+        open_loop: replay the gait's set-points with no Python on the
+            simulation path (:class:`~modrob_drake.systems.playback.SetpointPlayback`:
+            the same set-points, computed by the same core in chunks; the
+            centre of mass is computed after the run from a C++ state log
+            instead of by a probe and sink in the loop). None (default) =
+            whenever :func:`open_loop_possible`; False = the controller's
+            own periodic update in the loop (as a supervisor needs).
     """
     scenario.validate()
+    if open_loop is None:
+        open_loop = open_loop_possible(scenario)
+    elif open_loop and not open_loop_possible(scenario):
+        raise ValueError("open_loop=True needs a CPG or gait-table controller and no camera")
     builder = DiagramBuilder()
     # 1. Plant and scene graph.
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
@@ -414,20 +456,26 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
         assign_render_labels(plant, scene_graph, course[1], course_instance)
         if contact == "both":
             _pair_contact_geometry(plant, scene_graph, instance, course_instance, course[1])
-    # 5. Controller.
+    # 5. Controller (open loop: its set-points replayed by C++ systems).
     extras: dict = {}
+    playback = None
     if isinstance(scenario.controller, sc.LearnedIk):
         controller, extras["ik_target"] = _make_learned_ik(
             builder, scenario.controller, formation, scenario.duration)
     else:
-        controller = builder.AddSystem(make_controller(scenario.controller,
-                                                       formation.num_joints))
+        controller = builder.AddSystem(make_controller(
+            scenario.controller, formation.num_joints, periodic_update=not open_loop))
     controller.set_name("controller")
-    builder.Connect(controller.get_output_port(0), plant.get_desired_state_input_port(instance))
-    # 6. Centre of mass → metric sink.
-    com = builder.AddSystem(CenterOfMassProbe(plant, [instance]))
-    com.set_name("com_probe")
-    builder.Connect(plant.get_state_output_port(), com.get_plant_state_input_port())
+    if open_loop:
+        from .systems.playback import SetpointPlayback
+
+        playback = SetpointPlayback(builder, controller)
+        builder.Connect(playback.get_desired_state_output_port(),
+                        plant.get_desired_state_input_port(instance))
+    else:
+        builder.Connect(controller.get_output_port(0),
+                        plant.get_desired_state_input_port(instance))
+    # 6. Centre of mass → metric sink (open loop: computed after the run).
     p_WScm0 = plant.CalcCenterOfMassPositionInWorld(plant.CreateDefaultContext(), [instance])
     if course is not None and scenario.terrain.route == "course":
         route_W = np.asarray(course[1]["route"], dtype=float)
@@ -435,15 +483,28 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
         route_W = route_in_world(scenario.route, p_WScm0,
                                  math.radians(scenario.formation.base_yaw_deg))
     s = scenario.score
-    sink = builder.AddSystem(MotionMetricSink(
+    sink = MotionMetricSink(
         route_W, scenario.route.target_speed, d_max=s.d_max, piece_duration=s.piece_duration,
-        v_max=s.v_max, num_windows=s.num_windows, a_max=s.a_max, period=s.sample_period))
+        v_max=s.v_max, num_windows=s.num_windows, a_max=s.a_max, period=s.sample_period)
     sink.set_name("motion_metrics")
-    builder.Connect(com.get_com_state_output_port(), sink.get_com_state_input_port())
+    com = None
+    if not open_loop:
+        com = builder.AddSystem(CenterOfMassProbe(plant, [instance]))
+        com.set_name("com_probe")
+        builder.Connect(plant.get_state_output_port(), com.get_plant_state_input_port())
+        builder.AddSystem(sink)
+        builder.Connect(com.get_com_state_output_port(), sink.get_com_state_input_port())
     # 7. Joint-state logger (C++, no Python per sample).
     logger = LogVectorOutput(plant.get_state_output_port(instance), builder,
                              log_period or s.sample_period)
     logger.set_name("state_logger")
+    metric_logger = None
+    if open_loop:
+        metric_logger = logger
+        if log_period is not None and log_period != s.sample_period:
+            metric_logger = LogVectorOutput(plant.get_state_output_port(instance), builder,
+                                            s.sample_period)
+            metric_logger.set_name("metric_state_logger")
     # 7b. Camera, surface classifier and gait supervisor (SPEC §2, §6).
     if scenario.camera.enabled:
         extras.update(_add_perception(builder, plant, scene_graph, scenario, formation,
@@ -467,4 +528,4 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
                         scenario=scenario, meshcat=meshcat, visualizer=visualizer,
                         course_sdf=None if course is None else course[0],
                         course_sidecar=None if course is None else course[1],
-                        extras=extras)
+                        extras=extras, playback=playback, metric_logger=metric_logger)

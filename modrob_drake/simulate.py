@@ -158,7 +158,10 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     if simulator is not None:
         built.diagram.SetDefaultContext(context)
         # Logs live in the context's cache: a reused simulator keeps them growing.
-        for logger in [built.state_logger] + list(built.extras.get("timeline_loggers", {}).values()):
+        loggers = [built.state_logger] + list(built.extras.get("timeline_loggers", {}).values())
+        if built.metric_logger is not None and built.metric_logger is not built.state_logger:
+            loggers.append(built.metric_logger)
+        for logger in loggers:
             logger.FindMutableLog(context).Clear()
     context.SetTime(0.0)
     plant_context = built.plant.GetMyContextFromRoot(context)
@@ -167,18 +170,29 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     if record:
         built.visualizer.DeleteRecording()
         built.visualizer.StartRecording(set_transforms_while_recording=False)
+    playback = built.playback
+    cpu_start = time.process_time()
+    wall_start = time.perf_counter()
+    if playback is not None:
+        playback.start(context)
+    prepare_cpu = time.process_time() - cpu_start
+    prepare_wall = time.perf_counter() - wall_start
     sim.Initialize()
     bar = tqdm(total=round(duration, 6), unit="s", desc=built.formation.name,
                disable=not progress or None, leave=False,
                bar_format="{desc}: {n:.2f}/{total:.2f} s sim |{bar}| {elapsed} [{rate_fmt}]")
-    wall = 0.0
-    cpu = 0.0
+    wall = prepare_wall
+    cpu = prepare_cpu
     t = 0.0
     try:
         while t < duration - 1e-12:
             t_next = min(duration, t + chunk)
             start = time.perf_counter()
             start_cpu = time.process_time()
+            if playback is not None:
+                # Set-points for the next second at a time (one window per
+                # PLAYBACK_WINDOW simulated seconds, not per chunk).
+                playback.ensure(min(duration, max(t_next, t + PLAYBACK_WINDOW)), now=t)
             try:
                 sim.AdvanceTo(t_next)
             except RuntimeError as e:
@@ -198,11 +212,24 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
             bar.update(t_next - t)
             t = t_next
             if stop_at_route_end:
-                _, p_log, _ = built.sink.log()
-                if len(p_log) > 1 and at_route_end(np.asarray(p_log[-1]), built.sink.route):
-                    break
+                if playback is not None:
+                    # The last sample of the state log: the one the closed
+                    # loop's sink would hold (same stop, same figures).
+                    p_last = last_logged_com(built, built.metric_logger.FindLog(context))
+                    if p_last is not None and at_route_end(p_last, built.sink.route):
+                        break
+                else:
+                    _, p_log, _ = built.sink.log()
+                    if len(p_log) > 1 and at_route_end(np.asarray(p_log[-1]), built.sink.route):
+                        break
     finally:
         bar.close()
+    if playback is not None:
+        start = time.perf_counter()
+        start_cpu = time.process_time()
+        built.sink.set_log(*com_from_state_log(built, built.metric_logger.FindLog(context)))
+        wall += time.perf_counter() - start
+        cpu += time.process_time() - start_cpu
     html = None
     if record:
         built.visualizer.StopRecording()
@@ -231,6 +258,43 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
                      state_t=state_t, state=state,
                      state_names=_state_names(built), recording_html=html,
                      route_W=built.route_W)
+
+
+#: Simulated seconds of set-points an open-loop run prepares at a time [s].
+PLAYBACK_WINDOW = 1.0
+
+
+def last_logged_com(built: BuiltDiagram, log) -> np.ndarray | None:
+    """The formation's centre of mass at the last sample of a state log (None before the 2nd)."""
+    if log.num_samples() < 2:
+        return None
+    plant, mi = built.plant, built.model_instance
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositionsAndVelocities(ctx, mi, log.data()[:, -1])
+    return np.asarray(plant.CalcCenterOfMassPositionInWorld(ctx, [mi]))
+
+
+def com_from_state_log(built: BuiltDiagram, log) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(t, p_WScm, v_WScm)`` of the formation at the samples of a state log (SPEC §5).
+
+    The robot's position is its centre of mass (SPEC §5), computed by the
+    plant's ``CalcCenterOfMassPositionInWorld`` / ``…TranslationalVelocityInWorld``
+    on each logged state of the formation's model instance: the same
+    functions and the same states the closed-loop probe and sink use, so the
+    same numbers. A sample with a non-finite state gives NaN.
+    """
+    plant, mi = built.plant, built.model_instance
+    ctx = plant.CreateDefaultContext()
+    t = log.sample_times().copy()
+    x = log.data().T
+    p = np.full((len(t), 3), np.nan)
+    v = np.full((len(t), 3), np.nan)
+    for k in range(len(t)):
+        if np.all(np.isfinite(x[k])):
+            plant.SetPositionsAndVelocities(ctx, mi, x[k])
+            p[k] = plant.CalcCenterOfMassPositionInWorld(ctx, [mi])
+            v[k] = plant.CalcCenterOfMassTranslationalVelocityInWorld(ctx, [mi])
+    return t, p, v
 
 
 #: The route counts as completed when the CoM is this close (along it) to its end [m].

@@ -450,3 +450,41 @@ class IjspeertCpg:
         """The state after ``dt`` seconds: fixed-step RK4, substeps <= MAX_SUBSTEP (20 ms)."""
         s = self._check(state, params)
         return rk4_integrate(self._rhs_fn(params), s, dt)
+
+    def output_sequence(self, state, params: IjspeertParams, dt: float,
+                        count: int) -> tuple[np.ndarray, np.ndarray]:
+        """``count`` control periods open loop: the set-points and the state after them.
+
+        Row k of the (count, 2n) result is ``[θ; θ̇]`` of :meth:`output` at
+        ``x_k``, with ``x_0 = state`` and ``x_{k+1} =`` :meth:`step` ``(x_k, dt)``
+        (SPEC §1); the second result is ``x_count``. The same arithmetic as
+        ``output`` and ``step`` called in turn, so the same values bit for bit
+        (``tests/test_cpg.py``), validated once instead of at every period
+        (θ̇'s phase rate is RK4's first stage, the same function of the same
+        state).
+        """
+        y = np.array(self._check(state, params), dtype=float)
+        dt = _positive("dt", dt)
+        count = int(count)
+        if count < 0:
+            raise ValueError(f"count must be >= 0, got {count}")
+        rhs = self._rhs_fn(params)
+        n = params.num_joints
+        m = max(1, int(math.ceil(dt / MAX_SUBSTEP - 1e-9)))
+        h = dt / m
+        out = np.empty((count, 2 * n))
+        cos, sin = np.cos, np.sin
+        for k in range(count):
+            k1 = rhs(y)
+            phi, r, dr, x, dx = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n], y[4 * n:]
+            c, si = cos(phi), sin(phi)
+            out[k, :n] = x + r * c
+            out[k, n:] = dx + dr * c - r * si * k1[:n]
+            for sub in range(m):
+                if sub:
+                    k1 = rhs(y)
+                k2 = rhs(y + 0.5 * h * k1)
+                k3 = rhs(y + 0.5 * h * k2)
+                k4 = rhs(y + h * k3)
+                y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return out, y

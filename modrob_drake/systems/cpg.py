@@ -57,7 +57,8 @@ class _CpgSystemBase(LeafSystem):
     _params_type: type = object
     _core_type: type = object
 
-    def __init__(self, params, *, update_period: float = 0.02, initial_state=None) -> None:
+    def __init__(self, params, *, update_period: float = 0.02, initial_state=None,
+                 periodic_update: bool = True) -> None:
         super().__init__()
         self._cached_key: bytes | None = None
         self._cached_params = None
@@ -88,8 +89,10 @@ class _CpgSystemBase(LeafSystem):
         self._params_port = self.DeclareVectorInputPort(
             name="parameters", size=params.vector_size)
         self._desired_port = self.DeclareStateOutputPort("desired_state", self._desired_group)
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._h, offset_sec=0.0, update=self._DoUpdate)
+        self._periodic_update = bool(periodic_update)
+        if self._periodic_update:
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                period_sec=self._h, offset_sec=0.0, update=self._DoUpdate)
         self._cache_key: bytes | None = None
         self._cache_params = params
 
@@ -187,6 +190,47 @@ class _CpgSystemBase(LeafSystem):
         theta, dtheta = self._core.output(x, p)
         ctx.SetDiscreteState(int(self._desired_group), np.concatenate([theta, dtheta]))
 
+    # ------------------------------------------------------------ open loop
+    def held_desired_state(self, context: Context) -> np.ndarray:
+        """The held ``[θ; θ̇]`` in ``context`` (what the output port shows before the first update)."""
+        ctx = self._own_context(context)
+        return np.array(ctx.get_discrete_state(self._desired_group).get_value())
+
+    def setpoint_generator(self, context: Context):
+        """The open-loop set-point sequence from the state and parameters in ``context``.
+
+        Returns ``next(count) -> (count, 2n)``: the values ``[θ; θ̇]`` this
+        system's periodic update writes at ``t_k, t_{k+1}, …`` (first call:
+        ``t_0 = 0``), i.e. ``output(x_k, p)`` with ``x_{k+1} = step(x_k, p,
+        h)`` (SPEC §1, the same core calls as the update, so the same values
+        bit for bit), for a fixed parameter vector (the numeric Parameter;
+        the ``parameters`` input port is not read: open loop).
+        Used by :class:`~modrob_drake.systems.playback.SetpointPlayback`.
+        """
+        ctx = self._own_context(context)
+        p = self.get_parameters(ctx)
+        x = np.array(ctx.get_discrete_state(self._osc_group).get_value())
+        core, h = self._core, self._h
+
+        if hasattr(core, "output_sequence"):
+            def next_samples(count: int) -> np.ndarray:
+                nonlocal x
+                out, x = core.output_sequence(x, p, h, count)
+                return out
+
+            return next_samples
+
+        def next_samples(count: int) -> np.ndarray:  # noqa: F811 (the generic loop)
+            nonlocal x
+            out = np.empty((count, 2 * p.num_joints))
+            for k in range(count):
+                theta, dtheta = core.output(x, p)
+                out[k] = np.concatenate([theta, dtheta])
+                x = core.step(x, p, h)
+            return out
+
+        return next_samples
+
     # ------------------------------------------------------------ update
     def _DoUpdate(self, context: Context, discrete_state) -> None:
         if self._params_port.HasValue(context):
@@ -219,6 +263,11 @@ class IjspeertCpgSystem(_CpgSystemBase):
         initial_state: oscillator state (5n, layout ``[φ, r, ṙ, x, ẋ]``);
             default all zeros, so the set-point starts at 0 and converges
             smoothly to the gait.
+        periodic_update: False builds the system without its periodic
+            update (no Python per control period): it then only holds the
+            parameters and initial state for
+            :class:`~modrob_drake.systems.playback.SetpointPlayback`, which
+            replays :meth:`setpoint_generator` in C++ (plain rollouts).
 
     Ports: input ``parameters`` (2n+2: ``[ν, R_1..R_n, X_1..X_n, ϕ]``,
     optional), output ``desired_state`` (2n). See the module docstring.
@@ -237,6 +286,7 @@ class MatsuokaCpgSystem(_CpgSystemBase):
             <= min(20 ms, min(τ, τ')/10).
         initial_state: neuron state (4n, layout ``[u_1, u_2, v_1, v_2]``);
             default ``u = 0, v_1 = 0.1 s, v_2 = 0`` (θ starts at the offset).
+        periodic_update: as for :class:`IjspeertCpgSystem`.
 
     Ports: input ``parameters`` (2n+3: ``[τ, τ', g_1..g_n, X_1..X_n, c]``,
     optional), output ``desired_state`` (2n). See the module docstring.

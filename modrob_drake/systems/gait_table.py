@@ -13,6 +13,7 @@ from its first step.
 
 from __future__ import annotations
 
+import numpy as np
 from pydrake.systems.framework import Context, LeafSystem, OutputPort
 
 from modrob_drake.control.gait_table import GaitTable
@@ -27,12 +28,16 @@ class GaitTableSystem(LeafSystem):
     Args:
         table: the gait table (n joints).
         update_period: control period h [s] > 0 (default 0.02).
+        periodic_update: False builds it without the update event, for
+            :class:`~modrob_drake.systems.playback.SetpointPlayback` (plain
+            rollouts replay :meth:`setpoint_generator` in C++).
 
     Output ``desired_state`` (2n): ``[table.position(t_k); table.velocity(t_k)]``
     held over ``[t_k, t_k + h)``.
     """
 
-    def __init__(self, table: GaitTable, *, update_period: float = 0.02) -> None:
+    def __init__(self, table: GaitTable, *, update_period: float = 0.02,
+                 periodic_update: bool = True) -> None:
         super().__init__()
         if not isinstance(table, GaitTable):
             raise ValueError(f"table must be a GaitTable, got {type(table).__name__}")
@@ -40,8 +45,9 @@ class GaitTableSystem(LeafSystem):
         self._h = _check_update_period(update_period)
         self._desired_group = self.DeclareDiscreteState(table.desired_state(0.0))
         self._desired_port = self.DeclareStateOutputPort("desired_state", self._desired_group)
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            period_sec=self._h, offset_sec=0.0, update=self._DoUpdate)
+        if periodic_update:
+            self.DeclarePeriodicDiscreteUpdateEvent(
+                period_sec=self._h, offset_sec=0.0, update=self._DoUpdate)
 
     @property
     def num_joints(self) -> int:
@@ -61,6 +67,27 @@ class GaitTableSystem(LeafSystem):
     def get_desired_state_output_port(self) -> OutputPort:
         """Output ``desired_state`` (2n) = ``[θ; θ̇]``, held between updates."""
         return self._desired_port
+
+    def held_desired_state(self, context: Context) -> np.ndarray:
+        """The held ``[θ; θ̇]`` in ``context`` (the table at t = 0 by default)."""
+        return np.array(context.get_discrete_state(self._desired_group).get_value())
+
+    def setpoint_generator(self, context: Context):
+        """``next(count) -> (count, 2n)``: the table sampled at ``t_k = k h``, k = 0, 1, …
+
+        The values the periodic update writes (SPEC §1 gait table), for
+        :class:`~modrob_drake.systems.playback.SetpointPlayback`.
+        """
+        k = 0
+        table, h = self._table, self._h
+
+        def next_samples(count: int) -> np.ndarray:
+            nonlocal k
+            out = np.array([table.desired_state((k + i) * h) for i in range(count)])
+            k += count
+            return out.reshape(count, 2 * table.num_joints)
+
+        return next_samples
 
     def _DoUpdate(self, context: Context, discrete_state) -> None:
         discrete_state.get_mutable_vector(self._desired_group).SetFromVector(

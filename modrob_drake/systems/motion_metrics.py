@@ -105,6 +105,24 @@ class MotionMetricSink(LeafSystem):
         self._v.append(x[3:])
         return EventStatus.Succeeded()
 
+    def set_log(self, t, p, v) -> None:
+        """Replace the log with samples computed elsewhere (SPEC §5 positions and velocities).
+
+        For a sink that is not in the diagram: an open-loop rollout
+        (:func:`modrob_drake.builder.build`) computes ``[p_WScm; v_WScm]``
+        after the run from the C++ state log at this sink's period and hands
+        them here, so :meth:`log` and :meth:`score` work as for a sampled run.
+        ``t`` (N,) strictly increasing, ``p`` and ``v`` (N, 3).
+        """
+        t = np.asarray(t, dtype=float).reshape(-1)
+        p = np.asarray(p, dtype=float).reshape(len(t), 3)
+        v = np.asarray(v, dtype=float).reshape(len(t), 3)
+        if len(t) > 1 and not np.all(np.diff(t) > 0):
+            raise ValueError("MotionMetricSink.set_log: sample times must increase strictly")
+        self._t = [float(x) for x in t]
+        self._p = list(p.copy())
+        self._v = list(v.copy())
+
     # ------------------------------------------------------------------ results
 
     def log(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -40,6 +40,7 @@ from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from . import scenario as sc
 from .formation import Formation, ModuleSpec, from_name
+from .route import highest_point_near, route_in_world
 from .systems.motion_metrics import MotionMetricSink
 from .systems.probes import CenterOfMassProbe
 
@@ -66,7 +67,14 @@ class BuiltDiagram:
     visualizer: MeshcatVisualizer | None = None
     course_sdf: Path | None = None
     course_sidecar: dict | None = None
-    extras: dict = field(default_factory=dict)
+    #: The learned IK's target trajectory p_target(t) (``!LearnedIk`` only).
+    ik_target: Any = None
+    #: Camera and classifier handles of ``add_camera_and_classifier`` (camera scenarios).
+    camera: dict | None = None
+    #: The gait supervisor (a camera scenario with ``supervisor.policy``).
+    supervisor: Any = None
+    #: C++ loggers of the perception timeline by name (``surface``, ``active_group``, …).
+    timeline_loggers: dict[str, VectorLogSink] = field(default_factory=dict)
     #: Open-loop set-point replay (plain rollouts), None when the controller is in the loop.
     playback: Any = None
     #: The C++ state logger at the score's sample period that the open-loop
@@ -151,32 +159,12 @@ def resolve_data_path(path: str) -> Path:
     return candidate if candidate.is_file() else p
 
 
-def circle_target(spec: sc.LearnedIk, duration: float):
-    """The target trajectory p_target(t) of a ``!LearnedIk`` controller (m0 frame).
-
-    A circle of ``radius`` about ``center`` in the plane normal to ``normal``,
-    one turn per ``period``, as a cubic spline sampled at 50 points per turn.
-    """
-    from pydrake.trajectories import PiecewisePolynomial
-
-    n = np.asarray(spec.normal, dtype=float)
-    n /= np.linalg.norm(n)
-    a = np.cross(n, [0.0, 0.0, 1.0] if abs(n[2]) < 0.9 else [1.0, 0.0, 0.0])
-    a /= np.linalg.norm(a)
-    b = np.cross(n, a)
-    turns = duration / spec.period
-    t = np.linspace(0.0, duration + spec.period, int(50 * (turns + 1)) + 2)
-    w = 2 * np.pi * t / spec.period
-    pts = (np.asarray(spec.center)[:, None] + spec.radius * (np.outer(a, np.cos(w))
-                                                             + np.outer(b, np.sin(w))))
-    return PiecewisePolynomial.CubicShapePreserving(t, pts, zero_end_point_derivatives=False)
-
-
 def _make_learned_ik(builder: DiagramBuilder, spec: sc.LearnedIk, formation: Formation,
                      duration: float):
     from pydrake.systems.primitives import TrajectorySource
 
     from .kinematics import LearnedIk as LearnedIkCore
+    from .kinematics.targets import circle_trajectory
     from .systems.learned_ik import LearnedIkSystem
 
     path = resolve_data_path(spec.model)
@@ -193,7 +181,7 @@ def _make_learned_ik(builder: DiagramBuilder, spec: sc.LearnedIk, formation: For
     controller = builder.AddSystem(LearnedIkSystem(
         ik, update_period=spec.update_period, refine=spec.refine,
         gravity_compensation=spec.gravity_compensation, velocity=spec.velocity))
-    target = circle_target(spec, duration)
+    target = circle_trajectory(spec.center, spec.radius, spec.normal, spec.period, duration)
     source = builder.AddSystem(TrajectorySource(target))
     source.set_name("ik_target")
     builder.Connect(source.get_output_port(), controller.get_p_target_input_port())
@@ -373,27 +361,6 @@ def _pair_contact_geometry(plant: MultibodyPlant, scene_graph, robot, course_ins
                   .ExcludeBetween(GeometrySet(spheres), GeometrySet(meshes)))
 
 
-def _start_height(sidecar: dict, formation: Formation, spec: sc.FormationSpec) -> float:
-    """Highest terrain point under the formation's start footprint (from the course route)."""
-    route = np.asarray(sidecar["route"], dtype=float)
-    x0 = spec.base_xyz[0]
-    length = formation.module.size * formation.num_modules
-    near = (route[:, 0] >= x0 - length) & (route[:, 0] <= x0 + length)
-    return float(route[near, 2].max()) if np.any(near) else 0.0
-
-
-def route_in_world(route: sc.RouteSpec, p_WScm0: np.ndarray, yaw: float) -> np.ndarray:
-    """Route vertices (M, 3) in the world; ``frame: start`` is relative to the start CoM and heading."""
-    pts = np.array([list(p) + [0.0] * (3 - len(p)) for p in route.points], dtype=float)
-    if route.frame == "world":
-        return pts
-    c, s = math.cos(yaw), math.sin(yaw)
-    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    out = pts @ R.T
-    out[:, :2] += p_WScm0[:2]
-    return out
-
-
 def open_loop_possible(scenario: sc.Scenario) -> bool:
     """Whether the scenario's set-points are independent of the plant's state.
 
@@ -444,7 +411,8 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
         # With non-convex patches the formation carries both (corner spheres and
         # compliant boxes) and collision filters pair each with its terrain.
         contact = "both" if any(map(_nonconvex_patch, sidecar["patches"])) else "points"
-        ground_z = _start_height(sidecar, formation, scenario.formation)
+        ground_z = highest_point_near(sidecar["route"], scenario.formation.base_xyz[0],
+                                      formation.module.size * formation.num_modules)
     # 3. Formation.
     X_WM0 = formation_start_pose(formation, scenario.formation, ground_z)
     instance = add_formation(plant, formation, X_WM0, contact=contact)
@@ -457,10 +425,11 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
         if contact == "both":
             _pair_contact_geometry(plant, scene_graph, instance, course_instance, course[1])
     # 5. Controller (open loop: its set-points replayed by C++ systems).
-    extras: dict = {}
+    perception: dict = {}
     playback = None
+    ik_target = None
     if isinstance(scenario.controller, sc.LearnedIk):
-        controller, extras["ik_target"] = _make_learned_ik(
+        controller, ik_target = _make_learned_ik(
             builder, scenario.controller, formation, scenario.duration)
     else:
         controller = builder.AddSystem(make_controller(
@@ -507,8 +476,8 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
             metric_logger.set_name("metric_state_logger")
     # 7b. Camera, surface classifier and gait supervisor (SPEC §2, §6).
     if scenario.camera.enabled:
-        extras.update(_add_perception(builder, plant, scene_graph, scenario, formation,
-                                      instance, controller, meshcat, com))
+        perception = _add_perception(builder, plant, scene_graph, scenario, formation,
+                                     instance, controller, meshcat, com)
     # 8. Visualisation.
     visualizer = None
     if meshcat is not None:
@@ -528,4 +497,7 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
                         scenario=scenario, meshcat=meshcat, visualizer=visualizer,
                         course_sdf=None if course is None else course[0],
                         course_sidecar=None if course is None else course[1],
-                        extras=extras, playback=playback, metric_logger=metric_logger)
+                        ik_target=ik_target, camera=perception.get("camera"),
+                        supervisor=perception.get("supervisor"),
+                        timeline_loggers=perception.get("timeline_loggers", {}),
+                        playback=playback, metric_logger=metric_logger)

@@ -158,7 +158,7 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     if simulator is not None:
         built.diagram.SetDefaultContext(context)
         # Logs live in the context's cache: a reused simulator keeps them growing.
-        loggers = [built.state_logger] + list(built.extras.get("timeline_loggers", {}).values())
+        loggers = [built.state_logger] + list(built.timeline_loggers.values())
         if built.metric_logger is not None and built.metric_logger is not built.state_logger:
             loggers.append(built.metric_logger)
         for logger in loggers:
@@ -184,15 +184,16 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     wall = prepare_wall
     cpu = prepare_cpu
     t = 0.0
+    covered = -1.0
     try:
         while t < duration - 1e-12:
             t_next = min(duration, t + chunk)
             start = time.perf_counter()
             start_cpu = time.process_time()
-            if playback is not None:
-                # Set-points for the next second at a time (one window per
-                # PLAYBACK_WINDOW simulated seconds, not per chunk).
-                playback.ensure(min(duration, max(t_next, t + PLAYBACK_WINDOW)), now=t)
+            if playback is not None and t_next > covered - 1e-12:
+                # Set-points for PLAYBACK_WINDOW simulated seconds at a time.
+                covered = min(duration, max(t_next, t + PLAYBACK_WINDOW))
+                playback.ensure(covered, now=t)
             try:
                 sim.AdvanceTo(t_next)
             except RuntimeError as e:
@@ -241,12 +242,12 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     score = built.sink.score(until_index=completed_at)
     state_t, state = log.sample_times().copy(), log.data().T.copy()
     tracking = None
-    if "ik_target" in built.extras:
+    if built.ik_target is not None:
         tracking = _tracking_error(built, state_t, state)
     timeline = None
-    if "timeline_loggers" in built.extras:
+    if built.timeline_loggers:
         timeline = {}
-        for name, logger in built.extras["timeline_loggers"].items():
+        for name, logger in built.timeline_loggers.items():
             lg = logger.FindLog(context)
             timeline[name] = (lg.sample_times().copy(), lg.data().T.copy())
     return RunResult(score=score, sim_time=t, wall_time=wall, cpu_time=cpu,
@@ -289,11 +290,14 @@ def com_from_state_log(built: BuiltDiagram, log) -> tuple[np.ndarray, np.ndarray
     x = log.data().T
     p = np.full((len(t), 3), np.nan)
     v = np.full((len(t), 3), np.nan)
-    for k in range(len(t)):
-        if np.all(np.isfinite(x[k])):
-            plant.SetPositionsAndVelocities(ctx, mi, x[k])
-            p[k] = plant.CalcCenterOfMassPositionInWorld(ctx, [mi])
-            v[k] = plant.CalcCenterOfMassTranslationalVelocityInWorld(ctx, [mi])
+    instances = [mi]
+    set_state = plant.SetPositionsAndVelocities
+    com_p = plant.CalcCenterOfMassPositionInWorld
+    com_v = plant.CalcCenterOfMassTranslationalVelocityInWorld
+    for k in np.flatnonzero(np.all(np.isfinite(x), axis=1)):
+        set_state(ctx, mi, x[k])
+        p[k] = com_p(ctx, instances)
+        v[k] = com_v(ctx, instances)
     return t, p, v
 
 
@@ -333,7 +337,7 @@ def _tracking_error(built: BuiltDiagram, t: np.ndarray, state: np.ndarray) -> np
 
     n = built.formation.num_joints
     p_tip = chain_fk(built.formation, "drake").end_point(state[:, :n])
-    target = built.extras["ik_target"]
+    target = built.ik_target
     p_ref = np.array([target.value(ti).ravel() for ti in t])
     return np.linalg.norm(p_tip - p_ref, axis=1)
 

@@ -452,9 +452,7 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
         route_W = route_in_world(scenario.route, p_WScm0,
                                  math.radians(scenario.formation.base_yaw_deg))
     s = scenario.score
-    sink = MotionMetricSink(
-        route_W, scenario.route.target_speed, d_max=s.d_max, piece_duration=s.piece_duration,
-        v_max=s.v_max, num_windows=s.num_windows, a_max=s.a_max, period=s.sample_period)
+    sink = MotionMetricSink.from_score_spec(route_W, scenario.route.target_speed, s)
     sink.set_name("motion_metrics")
     com = None
     if not open_loop:

@@ -44,9 +44,11 @@ import numpy as np
 __all__ = [
     "Excursion",
     "MotionScore",
+    "SCORE_PARAMETERS",
     "check_score_parameters",
     "distance_to_route",
     "motion_score",
+    "score_parameters_of",
     "weighted_val",
 ]
 
@@ -193,6 +195,16 @@ def _route_xy(route: Any) -> np.ndarray:
     if not np.sum(np.hypot(*np.diff(xy, axis=0).T)) > 0.0:
         raise ValueError("route must have a positive horizontal length (L_base > 0), got 0")
     return xy
+
+
+#: The score's parameters besides the route and target speed (SPEC §5, eqs. 16–20):
+#: the keywords of :func:`motion_score` and the fields of a scenario's ``ScoreSpec``.
+SCORE_PARAMETERS = ("d_max", "piece_duration", "v_max", "num_windows", "a_max")
+
+
+def score_parameters_of(spec: Any) -> dict[str, Any]:
+    """``{name: spec.name}`` for the :data:`SCORE_PARAMETERS` (e.g. of a ``ScoreSpec``)."""
+    return {name: getattr(spec, name) for name in SCORE_PARAMETERS}
 
 
 def check_score_parameters(

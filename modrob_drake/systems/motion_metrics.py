@@ -14,7 +14,8 @@ from typing import Any
 import numpy as np
 from pydrake.systems.framework import Context, EventStatus, InputPort, LeafSystem
 
-from modrob_drake.metrics import MotionScore, check_score_parameters, motion_score
+from modrob_drake.metrics import (SCORE_PARAMETERS, MotionScore, check_score_parameters,
+                                  motion_score, score_parameters_of)
 
 __all__ = ["MotionMetricSink"]
 
@@ -42,26 +43,17 @@ class MotionMetricSink(LeafSystem):
     ``np.gradient`` over the sample times (central differences inside, one-sided
     at the ends) — not from differentiating positions twice.
 
-    Parameters are those of ``modrob_drake.metrics.motion_score`` (validated
-    here, at construction) plus ``period`` [s] > 0, the sampling period.
+    Parameters: ``route`` and ``target_speed`` and, as keywords, the score
+    parameters of ``modrob_drake.metrics.motion_score``
+    (:data:`~modrob_drake.metrics.SCORE_PARAMETERS`, validated here, at
+    construction), plus ``period`` [s] > 0, the sampling period.
+    :meth:`from_score_spec` takes them from a scenario's ``ScoreSpec``.
     """
 
-    def __init__(
-        self,
-        route: Any,
-        target_speed: float,
-        *,
-        d_max: float,
-        piece_duration: float,
-        v_max: float,
-        num_windows: int,
-        a_max: float,
-        period: float = 0.02,
-    ) -> None:
+    def __init__(self, route: Any, target_speed: float, *, period: float = 0.02,
+                 **score: Any) -> None:
         super().__init__()
-        self._route, self._params = check_score_parameters(
-            route, target_speed, d_max=d_max, piece_duration=piece_duration,
-            v_max=v_max, num_windows=num_windows, a_max=a_max)
+        self._route, self._params = check_score_parameters(route, target_speed, **score)
         self._route.setflags(write=False)
         if isinstance(period, bool) or not isinstance(period, numbers.Real) \
                 or not math.isfinite(period) or not period > 0.0:
@@ -76,6 +68,16 @@ class MotionMetricSink(LeafSystem):
         self._t: list[float] = []
         self._p: list[np.ndarray] = []
         self._v: list[np.ndarray] = []
+
+    @classmethod
+    def from_score_spec(cls, route: Any, target_speed: float, spec: Any) -> "MotionMetricSink":
+        """A sink with the score parameters and sampling period of ``spec``.
+
+        ``spec`` is a :class:`modrob_drake.scenario.ScoreSpec` (or anything
+        with its attributes: the :data:`~modrob_drake.metrics.SCORE_PARAMETERS`
+        and ``sample_period``).
+        """
+        return cls(route, target_speed, period=spec.sample_period, **score_parameters_of(spec))
 
     # ------------------------------------------------------------------ ports
 
@@ -152,10 +154,8 @@ class MotionMetricSink(LeafSystem):
                 f"simulate for longer than one period ({self._period} s) first")
         accel = np.linalg.norm(np.gradient(v, t, axis=0), axis=1)
         prm = self._params
-        return motion_score(
-            t, p, self._route, prm["target_speed"], d_max=prm["d_max"],
-            piece_duration=prm["piece_duration"], v_max=prm["v_max"],
-            num_windows=prm["num_windows"], a_max=prm["a_max"], accel=accel)
+        return motion_score(t, p, self._route, prm["target_speed"], accel=accel,
+                            **{k: prm[k] for k in SCORE_PARAMETERS})
 
     @property
     def route(self) -> np.ndarray:

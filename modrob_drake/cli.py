@@ -141,16 +141,22 @@ def _cmd_models(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------- terrain
 def _cmd_terrain(args: argparse.Namespace) -> int:
     from .terrain import PRESETS, preset, preview_png
+    from .terrain.ladders import LADDERS, is_ladder_name, ladder_levels
     from .terrain.spec import load_course_spec
 
     if args.list:
         for name in PRESETS:
             print(name)
+        print("\nladders (a level is LADDER@LEVEL, e.g. stairs_up@0.08):")
+        for name, ladder in LADDERS.items():
+            levels = ", ".join(f"{ladder.format_level(lv.level)} ({lv.group[0]};{lv.group[1]})"
+                               for lv in ladder_levels(name))
+            print(f"{name} [{ladder.unit}]: {levels} — {ladder.description}")
         return 0
     if not args.source or not args.out:
-        raise CliError("modrob terrain needs PRESET|FILE and --out DIR (or --list)")
+        raise CliError("modrob terrain needs PRESET|LADDER@LEVEL|FILE and --out DIR (or --list)")
     try:
-        if args.source in PRESETS:
+        if args.source in PRESETS or is_ladder_name(args.source):
             course = preset(args.source, seed=args.seed)
         else:
             course = load_course_spec(args.source)
@@ -189,11 +195,14 @@ def make_parser() -> argparse.ArgumentParser:
     models.set_defaults(func=_cmd_models)
 
     terrain = sub.add_parser("terrain", help="generate a terrain course (SDFormat + meshes)")
-    terrain.add_argument("source", nargs="?", help="a preset name or a course spec YAML file")
+    terrain.add_argument("source", nargs="?",
+                         help="a preset name, a ladder level (stairs_up@0.08) or a course "
+                              "spec YAML file")
     terrain.add_argument("--out", help="output folder")
     terrain.add_argument("--seed", type=int, default=0, help="seed of the height variation")
     terrain.add_argument("--preview", action="store_true", help="also write preview.png")
-    terrain.add_argument("--list", action="store_true", help="list the presets")
+    terrain.add_argument("--list", action="store_true",
+                         help="list the presets and the difficulty ladders")
     terrain.set_defaults(func=_cmd_terrain)
 
     for module in _EXTENSIONS:

@@ -176,7 +176,8 @@ class TerrainSpec:
     to the course's own (along +x through the patches, at surface height).
     """
 
-    # Course preset (`modrob terrain --list`); "" = flat ground (see `ground`).
+    # Course preset or ladder level such as stairs_up@0.08 (`modrob terrain
+    # --list`); "" = flat ground (see `ground`).
     preset: str = ""
     # Or a course spec file (YAML: a list of patches with the generators'
     # parameters, see modrob_drake/terrain/spec.py); replaces `preset`.
@@ -448,10 +449,12 @@ def _validate(s: Scenario) -> None:
     if t.preset and t.spec_file:
         _fail("terrain.spec_file", t.spec_file, "give either terrain.preset or terrain.spec_file")
     if t.preset:
-        from .terrain import PRESETS
+        from .terrain.presets import check_name
 
-        if t.preset not in PRESETS:
-            _fail("terrain.preset", t.preset, f"must be one of {list(PRESETS)}")
+        try:
+            check_name(t.preset)
+        except ValueError as e:
+            _fail("terrain.preset", t.preset, str(e))
     if isinstance(t.seed, bool) or not isinstance(t.seed, int) or t.seed < -1:
         _fail("terrain.seed", t.seed, "must be an integer >= -1")
     if t.route not in ("course", "scenario"):

@@ -486,7 +486,8 @@ def generate_cached(spec_or_preset_name: str | Callable[..., Course],
                     cache_dir: str | os.PathLike) -> Path:
     """Write a course once per parameter set; return its model.sdf path.
 
-    ``spec_or_preset_name``: a preset name (see :data:`~.presets.PRESETS`;
+    ``spec_or_preset_name``: a preset name (see :data:`~.presets.PRESETS`, or a
+    ladder level such as ``stairs_up@0.08``, :mod:`.ladders`;
     ``params_dict`` goes to :func:`~.presets.preset` as keywords, e.g.
     ``{"seed": 3}``) or a callable returning a :class:`Course` from
     ``**params_dict`` (its ``__module__.__qualname__`` is part of the key). The
@@ -497,10 +498,11 @@ def generate_cached(spec_or_preset_name: str | Callable[..., Course],
     """
     params = dict(params_dict or {})
     if isinstance(spec_or_preset_name, str):
-        from .presets import PRESETS, preset
-        if spec_or_preset_name not in PRESETS:
-            raise ValueError(f"spec_or_preset_name = {spec_or_preset_name!r}: must be one "
-                             f"of {PRESETS} or a callable")
+        from .presets import check_name, preset
+        try:
+            check_name(spec_or_preset_name)
+        except ValueError as e:
+            raise ValueError(f"spec_or_preset_name = {spec_or_preset_name!r}: {e}") from None
         unknown = set(params) - {"seed"}
         if unknown:
             raise ValueError(f"params_dict: unknown keys {sorted(unknown)} for a preset "

@@ -86,12 +86,27 @@ def _ramp_plateau(tilt_deg: float, run: float, plateau: float) -> Course:
     return _ending_on_top([_plane(run, tilt_deg=tilt_deg), _plane(plateau, z=rise)])
 
 
+def check_name(name: str) -> None:
+    """Raise ``ValueError`` unless ``name`` is a preset or a ladder level (``stairs_up@0.08``)."""
+    from .ladders import is_ladder_name, parse_level_name
+
+    if is_ladder_name(name):
+        parse_level_name(name)
+    elif name not in PRESETS:
+        raise ValueError(f"name = {name!r}: must be one of {PRESETS} or a ladder level "
+                         "LADDER@LEVEL (`modrob terrain --list`)")
+
+
 def preset(name: str, seed: int = 0) -> Course:
-    """The course ``name`` (one of :data:`PRESETS`); ``seed`` drives height variation."""
-    if name not in PRESETS:
-        raise ValueError(f"name = {name!r}: must be one of {PRESETS}")
+    """The course ``name``: one of :data:`PRESETS` or a ladder level ``LADDER@LEVEL``
+    (:mod:`.ladders`); ``seed`` drives height variation."""
+    check_name(name)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed = {seed!r}: must be an int >= 0")
+    if "@" in name:
+        from .ladders import ladder_course
+
+        return ladder_course(name, seed)
     if name == "flat":
         return Course.along_x([_plane(2.0)], start=START)
     if name == "incline_10":

@@ -1,6 +1,6 @@
 """Courses from a declarative spec (YAML/JSON): a preset, or patches placed along x.
 
-    preset: mixed          # a named preset (see PRESETS) ...
+    preset: mixed          # a named preset (see PRESETS) or ladder level (stairs_up@0.08) ...
     seed: 3
     # ... or a list of patches, each the keyword arguments of its generator:
     patches:
@@ -20,7 +20,7 @@ from typing import Any
 
 from .course import Course
 from .generators import arc_patch, planar_patch, stairs
-from .presets import PRESETS, preset
+from .presets import check_name, preset
 
 GENERATORS = {"planar": planar_patch, "arc": arc_patch, "stairs": stairs}
 
@@ -35,8 +35,10 @@ def course_from_spec(spec: dict[str, Any]) -> Course:
     if "preset" in spec:
         if "patches" in spec:
             raise ValueError("course spec: give either 'preset' or 'patches', not both")
-        if spec["preset"] not in PRESETS:
-            raise ValueError(f"course spec 'preset': {spec['preset']!r} is not one of {PRESETS}")
+        try:
+            check_name(spec["preset"])
+        except ValueError as e:
+            raise ValueError(f"course spec 'preset': {e}") from None
         return preset(spec["preset"], seed=int(spec.get("seed", 0)))
     patches = spec.get("patches")
     if not isinstance(patches, list) or not patches:

@@ -1,0 +1,116 @@
+"""Difficulty ladders (issue 14 §1): levels, their Table 4 groups, margins, `@` lookup."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from modrob_drake import scenario as sc
+from modrob_drake.cli import main
+from modrob_drake.terrain import preset
+from modrob_drake.terrain.classes import TABLE4
+from modrob_drake.terrain.ladders import LADDERS, ladder_course, ladder_levels, level_name
+
+
+def _feature_group(course):
+    """The course's group as the generators labelled its patches: the largest V wins."""
+    groups = [tuple(p["group"]) for p in course.sidecar()["patches"]]
+    assert all(g is not None for g in groups)
+    return max(groups, key=lambda g: (g[1], g[0]))
+
+
+@pytest.mark.parametrize("name", list(LADDERS))
+def test_every_level_is_labelled_as_its_generated_course(name):
+    levels = ladder_levels(name)
+    assert [lv.level for lv in levels] == sorted(lv.level for lv in levels)
+    assert len(levels) >= 3
+    for lv in levels:
+        course = preset(lv.preset, seed=2)
+        patches = course.sidecar()["patches"]
+        # The group the generator derived from the built course's parameters ...
+        assert _feature_group(course) == lv.group, lv
+        # ... is one report Table 4 allows for the patch's surface type.
+        for p in patches:
+            assert tuple(p["group"]) in TABLE4[p["surface_type"]]
+
+
+def test_levels_have_the_geometry_their_size_names():
+    for lv in ladder_levels("stairs_up"):
+        top = preset(lv.preset).patches[-1].bounds[1, 2]
+        assert top == pytest.approx(4 * lv.level, abs=1e-9)  # 4 steps onto the landing
+    for lv in ladder_levels("arc_hump"):
+        assert preset(lv.preset).patches[0].bounds[1, 2] == pytest.approx(lv.level, rel=1e-3)
+    for lv in ladder_levels("incline"):
+        ramp = preset(lv.preset).patches[0].bounds
+        rise = ramp[1, 2] - ramp[0, 2]
+        run = ramp[1, 0] - ramp[0, 0]
+        assert math.degrees(math.atan2(rise, run)) == pytest.approx(lv.level, abs=0.05)
+    for lv in ladder_levels("rough"):
+        z = preset(lv.preset, seed=1).patches[0].bounds[1, 2]
+        assert 0.5 * lv.level < z <= lv.level + 1e-9  # peaks reach about H, never above
+
+
+def test_small_and_large_presets_are_ladder_levels():
+    for level, name in (("stairs_up@0.06", "stairs_up_large"), ("stairs_up@0.02",
+                        "stairs_up_small"), ("stairs_down@0.06", "stairs_down"),
+                        ("arc_hump@0.06", "arc_hump_large"), ("incline@10", "incline_10"),
+                        ("rough@0.02", "rough_small")):
+        assert preset(level, seed=3).sidecar() == preset(name, seed=3).sidecar(), level
+
+
+@pytest.mark.parametrize("name, why", [
+    ("stairs_up@0.04", "margin"), ("stairs_up@0.005", "margin"), ("rough@0.035", "margin"),
+    ("arc_hump@0.045", "margin"), ("incline@3", "margin"), ("incline@35", "margin"),
+    ("stairs_up@-0.02", "positive"), ("stairs_up@high", "positive"), ("stairs@0.02", "ladder"),
+])
+def test_levels_in_the_margins_or_malformed_are_rejected(name, why):
+    with pytest.raises(ValueError, match=why):
+        preset(name)
+    with pytest.raises(ValueError, match=why):
+        ladder_course(name)
+    with pytest.raises(ValueError, match="terrain.preset"):
+        sc.load_scenario(data=f"s:\n  terrain: {{preset: '{name}'}}\n")
+
+
+def test_no_listed_level_lies_in_a_margin():
+    for name, ladder in LADDERS.items():
+        for v in ladder.levels:
+            assert level_name(name, v).startswith(name + "@")
+            ladder.group(v)  # raises in a margin
+
+
+def test_terrain_list_shows_the_ladders(capsys):
+    assert main(["terrain", "--list"]) == 0
+    out = capsys.readouterr().out
+    for name in LADDERS:
+        line = next(x for x in out.splitlines() if x.startswith(name + " ["))
+        for lv in ladder_levels(name):
+            assert f"{LADDERS[name].format_level(lv.level)} ({lv.group[0]};{lv.group[1]})" in line
+
+
+def test_terrain_command_rejects_a_margin_level(tmp_path, capsys):
+    assert main(["terrain", "stairs_up@0.04", "--out", str(tmp_path / "t")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("modrob: error: ") and "margin" in err and len(err.splitlines()) == 1
+    assert main(["terrain", "stairs_up@0.08", "--out", str(tmp_path / "t")]) == 0
+    data = json.loads((tmp_path / "t" / "course.json").read_text())
+    assert [p["group"] for p in data["patches"]] == [[1, 3]]
+
+
+def test_a_ladder_level_runs_in_a_scenario(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text(f"s:\n  formation: {{preset: caterpillar-6}}\n"
+                    f"  terrain: {{preset: 'stairs_up@0.08', cache_dir: '{tmp_path / 'c'}'}}\n"
+                    f"  duration: 5.0\n")
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--duration", "0.3", "--no-recording", "--quiet",
+                 "--out", str(out)]) == 0
+    score = json.loads((out / "score.json").read_text())
+    assert score["sim_time"] == pytest.approx(0.3)
+    (cached,) = [p for p in (tmp_path / "c").iterdir() if (p / "course.json").is_file()]
+    sidecar = json.loads((cached / "course.json").read_text())
+    assert sidecar["patches"][0]["params"]["step_height"] == 0.08
+    # The route is the course's: it ends on the landing, 4 steps of 8 cm up.
+    route = np.array(sidecar["route"])
+    assert route[-1, 2] == pytest.approx(0.32)

@@ -52,6 +52,9 @@ class RunResult:
     timeline: dict | None = None
     completion_time: float | None = None
     target_speed: float = 0.0
+    #: Tilt, flight and torque-saturation figures and the rule ``valid``
+    #: (:func:`modrob_drake.validity.measure`); None for a fixed base.
+    validity: dict | None = None
 
     @property
     def route_completed(self) -> bool:
@@ -104,6 +107,7 @@ class RunResult:
             "sim_time": self.sim_time, "wall_time": self.wall_time,
             "realtime_factor": self.realtime_factor,
             "cpu_time": self.cpu_time,
+            **(self.validity or {}),
             **({} if self.tracking_error is None else {
                 "tracking_error_mean_m": float(np.mean(self.tracking_error)),
                 "tracking_error_max_m": float(np.max(self.tracking_error)),
@@ -158,7 +162,9 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     if simulator is not None:
         built.diagram.SetDefaultContext(context)
         # Logs live in the context's cache: a reused simulator keeps them growing.
-        for logger in [built.state_logger] + list(built.extras.get("timeline_loggers", {}).values()):
+        for logger in ([built.state_logger] + list(built.extras.get("timeline_loggers", {}).values())
+                       + ([built.extras["actuation_logger"]] if "actuation_logger" in built.extras
+                          else [])):
             logger.FindMutableLog(context).Clear()
     context.SetTime(0.0)
     plant_context = built.plant.GetMyContextFromRoot(context)
@@ -222,8 +228,14 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
         for name, logger in built.extras["timeline_loggers"].items():
             lg = logger.FindLog(context)
             timeline[name] = (lg.sample_times().copy(), lg.data().T.copy())
+    actuation = None
+    if "actuation_logger" in built.extras:
+        actuation = built.extras["actuation_logger"].FindLog(context).data().T.copy()
+    from .validity import measure
+
+    validity = measure(built, state_t, state, np.asarray(com_t), np.asarray(com_v), actuation)
     return RunResult(score=score, sim_time=t, wall_time=wall, cpu_time=cpu,
-                     tracking_error=tracking, timeline=timeline,
+                     tracking_error=tracking, timeline=timeline, validity=validity,
                      completion_time=None if completed_at is None else float(com_t[completed_at]),
                      target_speed=built.sink.target_speed,
                      realtime_factor=t / wall if wall > 0 else float("inf"),

@@ -38,10 +38,17 @@ Failed rollouts get a penalty instead of their value, never an exception:
   more than ``fall_drop`` lower *above the terrain* than it started
   (default half a module edge; the terrain height comes from the course
   route's z, so going down stairs is not a fall);
+* ``flipped`` / ``airborne`` — a gait no robot could use
+  (:mod:`modrob_drake.validity`, issue 14 §5): the base or the camera module
+  past 90° tilt, or the formation without ground support, for longer than
+  that module's rule allows (``EvalConfig.validity=False`` turns the check
+  off; the figures ``max_tilt_deg``, ``flipped_time``, ``airborne_time``,
+  ``torque_limit_share`` are reported either way);
 * ``stuck`` — the horizontal displacement of the centre of mass is below
   ``stuck_speed · duration`` (default 1 mm/s).
 
-Penalty ``f``: ``speed`` → +1.0 (as if it went backwards at 1 m/s, worse than
+Penalty ``f`` (the same for every failed status, invalid gaits included, so
+no failure ranks above another and none above a gait that works): ``speed`` → +1.0 (as if it went backwards at 1 m/s, worse than
 any gait of these modules); ``val`` → ``1000 + 10 · duration`` (Val of a real
 run is about ``duration`` plus a few terms). Both are overridable
 (``penalty``). The figures of a penalised instance are still reported where
@@ -68,7 +75,9 @@ __all__ = ["OBJECTIVES", "EvalConfig", "RolloutWorker", "penalty_value", "check_
 OBJECTIVES = ("speed", "val")
 
 #: Instance statuses, worst first (an evaluation reports its worst instance's).
-STATUSES = ("invalid", "diverged", "fallen", "stuck", "ok")
+STATUSES = ("invalid", "diverged", "fallen", "flipped", "airborne", "stuck", "ok")
+#: Validity figures copied into each instance's row (modrob_drake.validity).
+VALIDITY_KEYS = ("max_tilt_deg", "flipped_time", "airborne_time", "torque_limit_share")
 
 
 def penalty_value(objective: str, duration: float) -> float:
@@ -127,6 +136,7 @@ class EvalConfig:
         fall_drop: fallen if the CoM ends this far below its start [m];
             None = half the module edge.
         penalty: penalty ``f`` of a failed instance; None = :func:`penalty_value`.
+        validity: penalise flipped / airborne rollouts (:mod:`modrob_drake.validity`).
     """
 
     objective: str
@@ -135,6 +145,7 @@ class EvalConfig:
     stuck_speed: float = 0.001
     fall_drop: float | None = None
     penalty: float | None = None
+    validity: bool = True
 
     def __post_init__(self):
         if self.objective not in OBJECTIVES:
@@ -167,7 +178,8 @@ class EvalConfig:
         """JSON-ready form (part of the journal header)."""
         return {"objective": self.objective, "duration": float(self.duration),
                 "seeds": [int(s) for s in self.seeds], "stuck_speed": float(self.stuck_speed),
-                "fall_drop": self.fall_drop, "penalty": self.penalty_f}
+                "fall_drop": self.fall_drop, "penalty": self.penalty_f,
+                "validity": bool(self.validity)}
 
 
 def _finite_or_none(x: Any) -> float | None:
@@ -325,7 +337,8 @@ def classify(r, cfg: EvalConfig, module_size: float) -> dict:
     """Figures, status and ``f`` of one finished rollout ``r`` (a ``RunResult``).
 
     The rules of the module docstring: non-finite → diverged; CoM drop >
-    ``fall_drop`` → fallen; displacement < ``stuck_speed · duration`` → stuck;
+    ``fall_drop`` → fallen; an invalid gait (``r.validity["valid"]`` false,
+    with ``cfg.validity``) → flipped or airborne; displacement < ``stuck_speed · duration`` → stuck;
     else ok with ``f = −speed`` or ``f = Val``.
     """
     out: dict[str, Any] = {}
@@ -346,11 +359,16 @@ def classify(r, cfg: EvalConfig, module_size: float) -> dict:
                distance=_finite_or_none(r.score.distance),
                mean_speed=_finite_or_none(r.score.mean_speed),
                displacement=_finite_or_none(displacement), com_drop=_finite_or_none(drop))
+    validity = getattr(r, "validity", None) or {}
+    out.update({k: validity[k] for k in VALIDITY_KEYS if k in validity})
     if not all(math.isfinite(v) for v in (speed, r.score.val, val_end, drop, displacement)):
         out.update(status="diverged", reason="non-finite score", f=cfg.penalty_f)
     elif drop > fall_drop:
         out.update(status="fallen", reason=f"CoM ended {drop:.3f} m below its start "
                    f"(> {fall_drop:.3f} m)", f=cfg.penalty_f)
+    elif cfg.validity and validity and not validity["valid"]:
+        out.update(status=validity["invalid_reason"].split(":", 1)[0],
+                   reason=validity["invalid_reason"], f=cfg.penalty_f)
     elif displacement < cfg.stuck_speed * cfg.duration:
         out.update(status="stuck", reason=f"CoM moved {displacement:.4f} m (< "
                    f"{cfg.stuck_speed * cfg.duration:.4f} m)", f=cfg.penalty_f)

@@ -1,0 +1,214 @@
+"""Only gaits a robot could use (issue 14 §5): tilt, flight and torque saturation of a run.
+
+An optimiser that may exploit the simulator finds gaits that hop and tumble:
+fast, and useless on a real modular robot (its camera looks at the sky, its
+modules land on their connectors). This module measures, after a run and
+from what the run logged (no system in the diagram), how far a rollout
+strays from walking, and the rule :func:`check` that calls it invalid.
+
+Measures (pure functions over logged arrays, and :func:`measure` that
+evaluates them for a built diagram):
+
+* **tilt** of a body: the angle between its z axis and the world's z axis,
+  ``acos(R_WB[2, 2])`` (0 upright, 90° on its side, 180° upside down), of the
+  formation's base (body ``m0_a``, the root module's connector half) and of
+  the camera module (``scenario.camera.module``'s far half ``m<i>_b``, the
+  body the camera is fixed to — also when the scenario has no camera, then
+  it is the module that would carry one). From the logged positions by
+  forward kinematics on a separate plant context.
+* **flipped**: tilt of the base or of the camera module above
+  :data:`FLIP_TILT_DEG` = 90°: the module's top faces below the horizon, it
+  lies on its side or its back. Why 90° and not less: the steepest surface
+  of the ladders is a 30° incline (SPEC §2: steeper is not a class), but a
+  chain's end modules pitch much further in a working gait — measured, the
+  preset caterpillar's last module reaches 84° and its first 72° (the start
+  transient, and again when climbing), so a 60° bound would call the
+  preset gait flipped; past 90° no gait we ship goes, while the tumbling
+  gaits of the optimiser go to 180°. A camera on a module past 90° sees no
+  ground ahead (SPEC §2 assumes its optical axis horizontal).
+* **airborne**: no ground support, measured by Newton's second law on the
+  centre of mass. The total external force on the formation besides gravity
+  is the contact force, ``F = m (a_CoM − g)``. Over one sample interval of
+  the CoM log (default 20 ms) the mean acceleration is the difference of
+  the logged CoM velocities (which are exact samples, not estimates) divided
+  by the interval, so the mean support force is
+  ``|Δv/Δt − g| · m``. An interval is airborne when that is below
+  :data:`AIRBORNE_SUPPORT` = 10 % of the weight. Why this and not contact
+  results or the height above the terrain: it needs no terrain model (works
+  on meshes, stairs and flat ground alike, where a lowest-point height would
+  need the terrain's height under every corner), no extra logging port, and
+  it is exact in the limit — a ballistic formation has ``a = g`` whatever
+  its posture, while any contact that carries weight shows; 10 % allows
+  for the solver's slop at impacts.
+* **torque limit share**: the share of (sample, joint) pairs at which the
+  joint's actuation (the plant's net actuation: the PD torque, clamped by
+  the effort limit) is within 0.1 % of the effort limit.
+
+Rule (:func:`check`): a run is invalid when
+
+* it is flipped for longer than :data:`MAX_FLIP_STRETCH` = 0.5 s in one
+  stretch (a robot on its back stays there), or for more than
+  :data:`MAX_FLIP_SHARE` = 1 % of the run in all (at least
+  :data:`MIN_FLIP_TIME` = 0.25 s, so that one 20 ms sample of a short run
+  does not count): a gait that tumbles over and over (the optimiser's fastest
+  gaits were upside down 7 % of the time) flips in short stretches;
+* it is airborne for longer than :data:`MAX_FLIGHT_STRETCH` = 0.2 s in one
+  stretch, or for more than :data:`MAX_AIRBORNE_SHARE` = 2 % of the run in
+  all (at least :data:`MIN_AIRBORNE_TIME` = 0.1 s). A walking gait keeps
+  some module on the ground all the time (measured: every shipped preset gait
+  on flat ground and on the small courses reads 0 s); a 0.2 s ballistic
+  flight is a hop that raises the CoM by g·t²/8 ≈ 5 cm, half a module.
+
+The optimiser penalises an invalid rollout like a fallen one
+(:mod:`modrob_drake.optimize.evaluation`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+__all__ = ["FLIP_TILT_DEG", "MAX_FLIP_STRETCH", "MAX_FLIP_SHARE", "MIN_FLIP_TIME",
+           "AIRBORNE_SUPPORT", "MAX_FLIGHT_STRETCH", "MAX_AIRBORNE_SHARE", "MIN_AIRBORNE_TIME",
+           "TORQUE_LIMIT_TOLERANCE", "tilt_deg", "longest_run", "airborne_intervals",
+           "torque_limit_share", "measure", "figures", "check"]
+
+#: Tilt beyond which a body counts as flipped [deg] (module docstring).
+FLIP_TILT_DEG = 90.0
+#: Longest admissible stretch of flipped time [s], and share of the run in all.
+MAX_FLIP_STRETCH = 0.5
+MAX_FLIP_SHARE = 0.01
+MIN_FLIP_TIME = 0.25
+#: Support force below this share of the weight counts as airborne.
+AIRBORNE_SUPPORT = 0.1
+#: Longest admissible stretch of airborne time [s], and share of the run in all.
+MAX_FLIGHT_STRETCH = 0.2
+MAX_AIRBORNE_SHARE = 0.02
+MIN_AIRBORNE_TIME = 0.1
+#: |u| >= (1 - this) · effort limit counts as at the limit.
+TORQUE_LIMIT_TOLERANCE = 1e-3
+
+
+def tilt_deg(R_WB: np.ndarray) -> np.ndarray:
+    """Tilt [deg] of bodies with rotation matrices ``R_WB`` (…, 3, 3): angle of body z to world z."""
+    zz = np.asarray(R_WB, dtype=float)[..., 2, 2]
+    return np.degrees(np.arccos(np.clip(zz, -1.0, 1.0)))
+
+
+def longest_run(mask: np.ndarray, dt: np.ndarray) -> float:
+    """Longest contiguous stretch of True in ``mask`` [s]; ``dt`` each entry's duration."""
+    best = cur = 0.0
+    for m, d in zip(np.asarray(mask, dtype=bool), np.asarray(dt, dtype=float)):
+        cur = cur + d if m else 0.0
+        best = max(best, cur)
+    return float(best)
+
+
+def airborne_intervals(t: np.ndarray, v: np.ndarray, gravity: float = 9.81,
+                       support: float = AIRBORNE_SUPPORT) -> tuple[np.ndarray, np.ndarray]:
+    """Which CoM sample intervals are airborne, and their durations (module docstring).
+
+    ``t`` (N,) sample times, ``v`` (N, 3) CoM velocities in world. Interval k
+    (from sample k to k+1) is airborne when the mean support force over it,
+    ``|Δv/Δt − g|``, is below ``support · |g|`` (force per unit mass).
+    """
+    t = np.asarray(t, dtype=float)
+    v = np.asarray(v, dtype=float)
+    dt = np.diff(t)
+    if len(dt) == 0:
+        return np.zeros(0, dtype=bool), dt
+    a = np.diff(v, axis=0) / dt[:, None]
+    f = np.linalg.norm(a - np.array([0.0, 0.0, -gravity]), axis=1)
+    return f < support * gravity, dt
+
+
+def torque_limit_share(u: np.ndarray, effort_limit: np.ndarray | float,
+                       tol: float = TORQUE_LIMIT_TOLERANCE) -> float:
+    """Share of entries of ``u`` (samples × joints) with |u| >= (1 − tol) · effort limit."""
+    u = np.abs(np.asarray(u, dtype=float))
+    if u.size == 0:
+        return 0.0
+    lim = np.broadcast_to(np.asarray(effort_limit, dtype=float), u.shape[-1:])
+    return float(np.mean(u >= (1.0 - tol) * lim))
+
+
+def figures(*, tilt_t: np.ndarray, tilts: dict[str, np.ndarray], com_t: np.ndarray,
+            com_v: np.ndarray, actuation: np.ndarray | None, effort_limit: Any,
+            gravity: float = 9.81) -> dict[str, Any]:
+    """The validity figures of logged arrays (what :func:`measure` returns).
+
+    ``tilts``: ``{"base": deg (N,), "camera": deg (N,)}`` at ``tilt_t``.
+    Returns ``run_time`` [s], ``max_tilt_deg`` (base or camera), ``max_tilt_base_deg``,
+    ``max_tilt_camera_deg``, ``flipped_time`` (total [s] with a tilt above
+    :data:`FLIP_TILT_DEG`), ``longest_flip``, ``airborne_time`` (total [s]),
+    ``longest_flight``, ``torque_limit_share`` (None without ``actuation``).
+    """
+    tilt_t = np.asarray(tilt_t, dtype=float)
+    stacked = np.vstack([np.asarray(x, dtype=float) for x in tilts.values()])
+    flipped = np.any(stacked > FLIP_TILT_DEG, axis=0)
+    # Sample k stands for the interval to the next sample (the last for one period).
+    dts = np.diff(tilt_t)
+    dts = np.append(dts, dts[-1] if len(dts) else 0.0)
+    air, dta = airborne_intervals(com_t, com_v, gravity)
+    out = {"run_time": float(np.sum(dts)),
+           "max_tilt_deg": float(np.max(stacked)) if stacked.size else 0.0}
+    out.update({f"max_tilt_{k}_deg": float(np.max(x)) if len(x) else 0.0
+                for k, x in tilts.items()})
+    out.update(flipped_time=float(np.sum(dts[flipped])), longest_flip=longest_run(flipped, dts),
+               airborne_time=float(np.sum(dta[air])), longest_flight=longest_run(air, dta),
+               torque_limit_share=None if actuation is None
+               else torque_limit_share(actuation, effort_limit))
+    return out
+
+
+def check(fig: dict[str, Any]) -> tuple[bool, str]:
+    """The rule of the module docstring: ``(valid, reason)`` ("" when valid).
+
+    ``fig`` as :func:`figures` returns it (``run_time`` is the run's length).
+    """
+    run = float(fig.get("run_time", 0.0))
+    flip_budget = max(MIN_FLIP_TIME, MAX_FLIP_SHARE * run)
+    air_budget = max(MIN_AIRBORNE_TIME, MAX_AIRBORNE_SHARE * run)
+    if fig["longest_flip"] > MAX_FLIP_STRETCH or fig["flipped_time"] > flip_budget:
+        return False, (f"flipped: tilt above {FLIP_TILT_DEG:g} deg for {fig['flipped_time']:.2f} s"
+                       f" of {run:.1f} s (longest {fig['longest_flip']:.2f} s; allowed "
+                       f"{flip_budget:.2f} s, {MAX_FLIP_STRETCH:g} s at once; max tilt "
+                       f"{fig['max_tilt_deg']:.0f} deg)")
+    if fig["longest_flight"] > MAX_FLIGHT_STRETCH or fig["airborne_time"] > air_budget:
+        return False, (f"airborne: no ground support for {fig['airborne_time']:.2f} s of "
+                       f"{run:.1f} s (longest {fig['longest_flight']:.2f} s; allowed "
+                       f"{air_budget:.2f} s, {MAX_FLIGHT_STRETCH:g} s at once)")
+    return True, ""
+
+
+def measure(built, state_t: np.ndarray, state: np.ndarray, com_t: np.ndarray,
+            com_v: np.ndarray, actuation: np.ndarray | None = None) -> dict[str, Any] | None:
+    """Validity figures of a run of ``built`` from its logs, plus ``valid`` and ``invalid_reason``.
+
+    ``state`` (N, nq + nv) the formation's logged state at ``state_t``;
+    ``com_t``, ``com_v`` the metric sink's CoM log; ``actuation`` (M, joints)
+    the net actuation log or None. ``None`` for a fixed-base formation
+    (welded to the world: it cannot flip or fly).
+    """
+    if built.formation.fixed_base or len(state_t) == 0:
+        return None
+    plant, mi = built.plant, built.model_instance
+    ctx = plant.CreateDefaultContext()
+    nq = plant.num_positions(mi)
+    module = built.scenario.camera.module % built.formation.num_modules
+    bodies = {"base": plant.GetBodyByName("m0_a", mi),
+              "camera": plant.GetBodyByName(f"m{module}_b", mi)}
+    rot = {k: np.empty((len(state_t), 3, 3)) for k in bodies}
+    for i, x in enumerate(np.asarray(state)):
+        plant.SetPositions(ctx, mi, x[:nq])
+        for k, body in bodies.items():
+            rot[k][i] = plant.EvalBodyPoseInWorld(ctx, body).rotation().matrix()
+    limit = built.formation.module.effort_limit
+    gravity = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
+    fig = figures(tilt_t=state_t, tilts={k: tilt_deg(r) for k, r in rot.items()},
+                  com_t=com_t, com_v=com_v, actuation=actuation, effort_limit=limit,
+                  gravity=gravity)
+    valid, reason = check(fig)
+    return fig | {"valid": valid, "invalid_reason": reason}

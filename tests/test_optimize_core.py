@@ -166,8 +166,9 @@ def test_space_rejects_bad_names_and_bounds():
         ParameterSpace(s, names=["frequency"], bounds={"offset": (0.0, 0.1)})
     with pytest.raises(ValueError, match="named twice"):
         ParameterSpace(s, names=["frequency", "frequency"])
-    s.controller = sc.GaitTable(keyframes=[[0.0] * 6, [0.1] * 6])
-    with pytest.raises(ValueError, match="GaitTable has no optimisable"):
+    # The gait table's keyframes are a space (issue 14 §3); the learned IK has none.
+    s.controller = sc.LearnedIk()
+    with pytest.raises(ValueError, match="LearnedIk has no optimisable"):
         available_parameters(s)
 
 

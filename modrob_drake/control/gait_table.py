@@ -102,6 +102,30 @@ class GaitTable:
         """n."""
         return int(self._keyframes.shape[1])
 
+    # -- parameter vector (optimisation, SPEC §1) ----------------------------
+    @property
+    def vector_size(self) -> int:
+        """Size of :meth:`to_vector`: 1 + K·n."""
+        return 1 + self._keyframes.size
+
+    def to_vector(self) -> np.ndarray:
+        """``[T, q_00 .. q_0(n-1), q_10 .. q_(K-1)(n-1)]``: period and keyframes, row by row."""
+        return np.concatenate([[self._period], self._keyframes.ravel()])
+
+    def with_vector(self, vector) -> "GaitTable":
+        """A table of the same shape from a :meth:`to_vector` layout (validated).
+
+        The keyframe times keep their share of the period (they scale with T).
+        """
+        v = np.asarray(vector, dtype=float)
+        if v.shape != (self.vector_size,):
+            raise ValueError(f"gait table vector must have size {self.vector_size}, "
+                             f"got shape {v.shape}")
+        T = _positive("period", v[0])
+        return GaitTable(v[1:].reshape(self._keyframes.shape), T,
+                         times=self._times * (T / self._period),
+                         interpolation=self._interpolation)
+
     # -- evaluation ----------------------------------------------------------
     def _wrap(self, t):
         t = np.asarray(t, dtype=float)

@@ -26,6 +26,7 @@ def _cli():
 def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``optimize`` subcommand to ``subparsers`` (from ``add_subparsers``)."""
     from .executors import default_workers
+    from .space import SPACES
 
     p = subparsers.add_parser(
         "optimize", help="optimise a scenario's CPG gait parameters (Powell, CMA-ES, GA)",
@@ -55,6 +56,10 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="held-out seeds to re-score the best gait on (default K)")
     p.add_argument("--params", help="comma-separated parameter names (default: the "
                    "controller's default set; see --list-params)")
+    p.add_argument("--space", choices=SPACES, default=None,
+                   help="a named gait space (default: 'default', 4 numbers); 'per_joint' "
+                   "(every R_i, X_i), 'shape' (amplitude/offset profiles along a chain), "
+                   "'gait_table' (a !GaitTable's period and keyframes)")
     p.add_argument("--bound", action="append", default=[], metavar="NAME=LO:HI",
                    help="bounds of one parameter (repeatable)")
     p.add_argument("--popsize", type=int, help="CMA-ES population / GA population multiplier")
@@ -84,19 +89,19 @@ def _load(args):
 def cmd_optimize(args: argparse.Namespace) -> int:
     """Handler of ``modrob optimize``."""
     cli = _cli()
-    from .space import available_parameters, default_parameter_names, parse_bound
+    from .space import available_parameters, parse_bound, space_parameter_names
 
     scenario, label = _load(args)
     if args.list_params:
         try:
             info = available_parameters(scenario)
-            defaults = default_parameter_names(scenario)
+            defaults = space_parameter_names(scenario, args.space or "default")
         except ValueError as e:
             raise cli.CliError(str(e)) from None
         for k, p in info.items():
             mark = "*" if k in defaults else " "
             print(f"{mark} {k:18s} [{p.lower:g}, {p.upper:g}] {p.unit:4s} {p.description}")
-        print("(* = default set)")
+        print(f"(* = the {args.space or 'default'} space)")
         return 0
     if args.budget is None:
         raise cli.CliError("--budget is required (evaluations, >= 1)")
@@ -111,6 +116,8 @@ def cmd_optimize(args: argparse.Namespace) -> int:
             if name in bounds:
                 raise ValueError(f"--bound {name} given twice")
             bounds[name] = (lo, hi)
+        if args.params and args.space:
+            raise ValueError("give either --space or --params, not both")
         params = None
         if args.params:
             params = [k.strip() for k in args.params.split(",") if k.strip()]
@@ -125,7 +132,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
             workers=args.workers, executor=args.executor, seed=args.seed, out=args.out,
             resume=args.resume, duration=args.duration, instances=args.instances,
             progress=not args.quiet, params=params, bounds=bounds, address=args.address,
-            popsize=args.popsize, holdout_instances=args.holdout,
+            popsize=args.popsize, gait_space=args.space, holdout_instances=args.holdout,
             record=not args.no_recording, label=f"{label}_optimized")
     except ValueError as e:
         raise cli.CliError(str(e)) from None

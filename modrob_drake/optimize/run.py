@@ -64,7 +64,7 @@ class OptimizeResult:
         history: every journal entry, in index order.
         evaluations: number of evaluations (<= budget).
         simulated / replayed: of them, run now / read from the journal.
-        objective, optimizer, seed, names, lower, upper: the run's settings.
+        objective, optimizer, seed, names, lower, upper, space: the run's settings.
         stopped: "budget" or "stalled" (see :mod:`.optimizers`).
         restarts: optimiser restarts.
         eval_wall_s: wall time spent waiting for simulated evaluations.
@@ -100,6 +100,8 @@ class OptimizeResult:
     eval_wall_s: float
     startup_s: float
     files: dict[str, Path] = field(default_factory=dict)
+    #: The named gait space searched (:data:`~.space.SPACES`, or "custom").
+    space: str = "default"
     reproduced_objective: float | None = None
     warnings: list[str] = field(default_factory=list)
 
@@ -127,6 +129,7 @@ class OptimizeResult:
             "optimizer": self.optimizer, "objective": self.objective, "seed": self.seed,
             "evaluations": self.evaluations, "simulated": self.simulated,
             "replayed": self.replayed, "stopped": self.stopped, "restarts": self.restarts,
+            "space": self.space,
             "names": list(self.names), "lower": [float(x) for x in self.lower],
             "upper": [float(x) for x in self.upper],
             "best_index": self.best_index, "best_objective": self.best_objective,
@@ -234,7 +237,7 @@ def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str 
              budget: int = 100, workers: int | None = None, executor: str = "process",
              seed: int = 0, out: str | Path | None = None, resume: bool = False,
              duration: float | None = None, instances: int = 1, progress: bool = True,
-             params: Sequence[str] | None = None,
+             params: Sequence[str] | None = None, gait_space: str | None = None,
              bounds: Mapping[str, tuple[float, float]] | None = None,
              address: str | None = None, popsize: int | None = None,
              holdout_instances: int | None = None, record: bool = True,
@@ -260,6 +263,9 @@ def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str 
         progress: show a tqdm bar (evaluations, best so far, evaluations/s).
         params: parameter names (default the controller's default set plus
             the names in ``bounds``); see :mod:`.space`.
+        gait_space: a named space (:data:`~.space.SPACES`) instead of
+            ``params`` (default "default"); recorded in the journal header
+            and ``best.yaml``.
         bounds: ``{name: (lo, hi)}`` overriding default bounds.
         address: Ray cluster address (``executor="ray"``); None = local Ray.
         popsize: CMA-ES λ or the GA's population multiplier.
@@ -301,7 +307,8 @@ def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str 
         base.duration = float(duration)
     base.validate()
     check_objective(base, objective)
-    space = ParameterSpace(base, names=params, bounds=bounds)
+    space = ParameterSpace(base, names=params, bounds=bounds,
+                           space=None if params is not None else gait_space)
     warnings = []
     if space.clipped:
         warnings.append("preset value outside the bounds, start clipped into them: "
@@ -364,7 +371,7 @@ def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str 
         holdout=holdout_result, history=list(entries), evaluations=len(entries),
         simulated=engine.simulated, replayed=engine.replayed, objective=objective,
         optimizer=optimizer, seed=seed, names=space.names, lower=space.lower.copy(),
-        upper=space.upper.copy(), stopped=trace.stopped, restarts=trace.restarts,
+        upper=space.upper.copy(), space=space.space, stopped=trace.stopped, restarts=trace.restarts,
         eval_wall_s=engine.wall, startup_s=startup, warnings=warnings)
     if out_dir is not None:
         _write_outputs(result, out_dir, label, record, config)
@@ -374,8 +381,9 @@ def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str 
 def _write_outputs(result: OptimizeResult, out: Path, label: str, record: bool,
                    config: EvalConfig) -> None:
     files = {"journal.jsonl": out / "journal.jsonl"}
-    files["best.yaml"] = atomic_write_text(out / "best.yaml",
-                                           sc.dump_scenario(result.best_scenario, name=label))
+    files["best.yaml"] = atomic_write_text(
+        out / "best.yaml", f"# gait space: {result.space} ({', '.join(result.names)})\n"
+        + sc.dump_scenario(result.best_scenario, name=label))
     files["history.csv"] = atomic_write_text(
         out / "history.csv", history_csv(result.history, result.names, result.objective))
     plot_convergence({result.optimizer: result.history}, result.objective,

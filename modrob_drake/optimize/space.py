@@ -1,9 +1,11 @@
-"""Named, bounded gait parameters of a scenario's CPG, in normalised coordinates.
+"""Named, bounded gait parameters of a scenario's controller, in normalised coordinates.
 
 SPEC §1, "Optimisation of gait parameters": the optimisers search the CPG's
 online-changeable parameter vector — for the Ijspeert CPG ``[ν, R_1..R_n,
 X_1..X_n, ϕ]`` (``IjspeertParams.to_vector``), for the Matsuoka CPG ``[τ, τ',
 g_1..g_n, X_1..X_n, c]`` (``MatsuokaParams.to_vector``) — through a small set
+— and for the gait-table baseline its period and keyframes ``[T, q_00 ..
+q_(K-1)(n-1)]`` (``GaitTable.to_vector``) — through a small set
 of *named* parameters, each with bounds ``[lo, hi]``, mapped to a unit
 coordinate ``u ∈ [0, 1]``: ``value = lo + u · (hi − lo)``. Every optimiser
 works in the unit cube, so one step size fits all parameters.
@@ -33,6 +35,10 @@ name                meaning                                             default 
 Default set: ``frequency, amplitude_scale, offset`` and ``phase_lag`` (or
 ``phase_scale``) — four numbers whatever the number of joints.
 
+Gait-table names: ``period`` T [s] [0.4, 4], ``keyframe_<k>_<i>`` [rad]
+[−joint limit, joint limit]; default set: all of them (the ``gait_table``
+space below).
+
 Matsuoka names: ``tau`` τ [s] [0.03, 0.18], ``tau_adapt`` τ' [s] [0.1, 0.6],
 ``gain_scale`` (``g_i = s · g_i(preset)``) [0.2, 2.0], ``gain_<i>`` [rad]
 [0, joint limit], ``offset`` / ``offset_<i>`` as above, ``coupling`` c
@@ -44,6 +50,43 @@ see :mod:`modrob_drake.optimize.evaluation`), not an error.
 
 A preset value outside the (user's) bounds is clipped into them for the start
 point; :attr:`ParameterSpace.clipped` names those parameters.
+
+Named spaces (issue 14 §3; ``modrob optimize --space NAME``, recorded in the
+journal header and ``best.yaml``), :data:`SPACES`:
+
+==============  ====================================================================
+space           parameters
+==============  ====================================================================
+``default``     the default set above: 4 numbers whatever n
+``per_joint``   the whole CPG vector, one value per joint: Ijspeert ``[ν, R_1..R_n,
+                X_1..X_n, ϕ]`` (``frequency, amplitude_<i>, offset_<i>, phase_lag``
+                or ``phase_scale``), Matsuoka ``[τ, τ', g_1..g_n, X_1..X_n, c]``
+                (``tau, tau_adapt, gain_<i>, offset_<i>, coupling``): 2n + 2 / 2n + 3
+``shape``       amplitude and offset as smooth profiles along a chain (below), 4
+                coefficients each, plus frequency (τ) and phase lag (coupling): 10
+``gait_table``  the gait-table baseline's ``period`` and every keyframe angle
+                ``keyframe_<k>_<i>`` (joint i of keyframe k): K·n + 1
+==============  ====================================================================
+
+Shape space (chains only: joint i sits at s_i = i / (n − 1) along the body,
+s = 0 at module 0, s = 1 at the last module — the camera's module by default,
+``camera.module: -1``, here called the head). Basis, with the raised-cosine
+bump ``b(d) = ½ (1 + cos(π d / W))`` for d < W (0 beyond), W = 0.4 (the
+bump covers the 40 % of the body nearest one end: on 6 joints weights 1, ½
+on the last two):
+
+    scale_i  = amplitude_scale + amp_slope·(2 s_i − 1) + amp_head·b(1 − s_i) + amp_tail·b(s_i)
+    R_i      = R_i(preset) · max(0, scale_i)
+    X_i      = X_i(preset) + offset + offset_slope·(2 s_i − 1)
+               + offset_head·b(1 − s_i) + offset_tail·b(s_i)
+
+So ``offset`` (a constant bend of every pitch joint) arches the body,
+``offset_head`` lifts (or lowers) the head, ``offset_tail`` pushes with the
+tail, ``offset_slope`` curls the body progressively; the amplitude terms
+make the wave grow or fade along the body and strengthen it at an end. The
+constant terms are the default space's ``amplitude_scale`` and ``offset``,
+so the preset gait is the point (1, 0, 0, 0; 0, 0, 0, 0). Matsuoka: the same
+with ``gain_scale`` in place of ``amplitude_scale`` (R = the output gains g).
 """
 
 from __future__ import annotations
@@ -59,8 +102,15 @@ import numpy as np
 
 from .. import scenario as sc
 
-__all__ = ["ParamInfo", "ParameterSpace", "available_parameters", "default_parameter_names",
-           "parse_bound"]
+__all__ = ["ParamInfo", "ParameterSpace", "SPACES", "available_parameters",
+           "default_parameter_names", "parse_bound", "shape_basis", "space_parameter_names"]
+
+#: Named gait spaces (module docstring).
+SPACES = ("default", "per_joint", "shape", "gait_table")
+#: Width W of the shape space's end bumps, as a share of the body.
+SHAPE_BUMP_WIDTH = 0.4
+#: Shape-space profile coefficients besides the constant terms.
+_SHAPE_TERMS = ("slope", "head", "tail")
 
 
 @dataclass(frozen=True)
@@ -95,9 +145,11 @@ def _controller_kind(scenario: sc.Scenario) -> str:
         return "ijspeert"
     if isinstance(c, sc.MatsuokaCpg):
         return "matsuoka"
+    if isinstance(c, sc.GaitTable):
+        return "gait_table"
     raise ValueError(
         f"scenario key 'controller': {type(c).__name__} has no optimisable parameter vector "
-        "(gait optimisation needs !IjspeertCpg or !MatsuokaCpg)")
+        "(gait optimisation needs !IjspeertCpg, !MatsuokaCpg or !GaitTable)")
 
 
 def available_parameters(scenario: sc.Scenario) -> dict[str, ParamInfo]:
@@ -116,7 +168,13 @@ def available_parameters(scenario: sc.Scenario) -> dict[str, ParamInfo]:
         p = ParamInfo(*args, **kwargs)
         out[p.name] = p
 
-    if kind == "ijspeert":
+    if kind == "gait_table":
+        add("period", 0.4, 4.0, "s", "period T of one gait cycle", floor=0.0, strict_floor=True)
+        for j in range(len(c.keyframes)):
+            for i in range(n):
+                add(f"keyframe_{j}_{i}", -limit, limit, "rad",
+                    f"angle of joint {i} in keyframe {j}")
+    elif kind == "ijspeert":
         add("frequency", 0.25, 2.5, "Hz", "oscillation frequency ν of every oscillator",
             floor=0.0, strict_floor=True)
         add("amplitude_scale", 0.2, 2.0, "1", "factor s on the preset amplitudes: R_i = s·R_i",
@@ -126,6 +184,7 @@ def available_parameters(scenario: sc.Scenario) -> dict[str, ParamInfo]:
         add("offset", -0.5, 0.5, "rad", "shift δ of every offset: X_i = X_i(preset) + δ")
         for i in range(n):
             add(f"offset_{i}", -limit / 2, limit / 2, "rad", f"offset X_{i} of joint {i}")
+        _add_shape_terms(add, limit)
         if c.phase_offsets:
             add("phase_scale", 0.0, 2.0, "1",
                 "factor ϕ on the explicit phase_offsets (1 = preset)")
@@ -143,13 +202,77 @@ def available_parameters(scenario: sc.Scenario) -> dict[str, ParamInfo]:
         add("offset", -0.5, 0.5, "rad", "shift δ of every offset: X_i = X_i(preset) + δ")
         for i in range(n):
             add(f"offset_{i}", -limit / 2, limit / 2, "rad", f"offset X_{i} of joint {i}")
+        _add_shape_terms(add, limit)
         add("coupling", -2.0, 2.0, "1", "inter-joint cross-inhibition weight c")
     return out
+
+
+def _add_shape_terms(add, limit: float) -> None:
+    """The shape space's profile coefficients (module docstring)."""
+    what = {"slope": "linear along the body", "head": "bump at the head (last module)",
+            "tail": "bump at the tail (module 0)"}
+    for t in _SHAPE_TERMS:
+        add(f"amp_{t}", -1.0, 1.0, "1", f"amplitude scale profile: {what[t]}")
+    for t in _SHAPE_TERMS:
+        add(f"offset_{t}", -limit / 2, limit / 2, "rad", f"offset profile: {what[t]}")
+
+
+def shape_basis(n: int, width: float = SHAPE_BUMP_WIDTH) -> dict[str, np.ndarray]:
+    """The shape space's basis over n joints: ``{"slope", "head", "tail"}`` → (n,) weights.
+
+    s_i = i / (n − 1); slope 2 s − 1; head b(1 − s), tail b(s) with the
+    raised cosine b(d) = ½ (1 + cos(π d / W)) for d < W, else 0 (module docstring).
+    """
+    s = np.linspace(0.0, 1.0, n) if n > 1 else np.ones(1)
+
+    def bump(d):
+        return np.where(d < width, 0.5 * (1.0 + np.cos(np.pi * np.minimum(d, width) / width)),
+                        0.0)
+    return {"slope": 2.0 * s - 1.0, "head": bump(1.0 - s), "tail": bump(s)}
+
+
+def space_parameter_names(scenario: sc.Scenario, space: str) -> list[str]:
+    """The parameter names of the named space ``space`` (:data:`SPACES`) for ``scenario``.
+
+    Raises ``ValueError`` naming the space for one the controller or the
+    formation cannot have (``gait_table`` needs ``!GaitTable``, the others a
+    CPG; ``shape`` needs a chain formation).
+    """
+    if space not in SPACES:
+        raise ValueError(f"space {space!r}: must be one of {', '.join(SPACES)}")
+    kind = _controller_kind(scenario)
+    n = _num_joints(scenario)
+    if (space == "gait_table") != (kind == "gait_table"):
+        raise ValueError(f"space {space!r} does not fit controller "
+                         f"{type(scenario.controller).__name__}: 'gait_table' is the space of "
+                         "!GaitTable, the others are CPG spaces")
+    if space == "default":
+        return default_parameter_names(scenario)
+    if space == "gait_table":
+        k = len(scenario.controller.keyframes)
+        return ["period"] + [f"keyframe_{j}_{i}" for j in range(k) for i in range(n)]
+    lag = "phase_scale" if kind == "ijspeert" and scenario.controller.phase_offsets \
+        else "phase_lag"
+    amp = "amplitude" if kind == "ijspeert" else "gain"
+    head = ["frequency"] if kind == "ijspeert" else ["tau", "tau_adapt"]
+    tail = [lag] if kind == "ijspeert" else ["coupling"]
+    if space == "per_joint":
+        return (head + [f"{amp}_{i}" for i in range(n)] + [f"offset_{i}" for i in range(n)]
+                + tail)
+    from ..builder import make_formation
+
+    if not make_formation(scenario.formation).is_chain() or n < 2:
+        raise ValueError(f"space 'shape' needs a chain formation (profiles along the body); "
+                         f"{scenario.formation.preset!r} is not one")
+    return (head[:1] + [f"{amp}_scale"] + [f"amp_{t}" for t in _SHAPE_TERMS] + ["offset"]
+            + [f"offset_{t}" for t in _SHAPE_TERMS] + tail)
 
 
 def default_parameter_names(scenario: sc.Scenario) -> list[str]:
     """The documented default set (module docstring) for the scenario's controller."""
     kind = _controller_kind(scenario)
+    if kind == "gait_table":
+        return space_parameter_names(scenario, "gait_table")
     if kind == "ijspeert":
         lag = "phase_scale" if scenario.controller.phase_offsets else "phase_lag"
         return ["frequency", "amplitude_scale", "offset", lag]
@@ -186,6 +309,8 @@ class ParameterSpace:
             the documented default set plus every name in ``bounds``.
         bounds: ``{name: (lo, hi)}`` overriding default bounds; every name
             must be in ``names`` (when given) and offered by the controller.
+        space: a named space (:data:`SPACES`; default "default") instead of
+            ``names``; its names are :func:`space_parameter_names`.
 
     Raises:
         ValueError: unknown name (the message lists the available ones),
@@ -195,15 +320,20 @@ class ParameterSpace:
     """
 
     def __init__(self, scenario: sc.Scenario, names: Sequence[str] | None = None,
-                 bounds: Mapping[str, tuple[float, float]] | None = None) -> None:
+                 bounds: Mapping[str, tuple[float, float]] | None = None,
+                 space: str | None = None) -> None:
         self._scenario = copy.deepcopy(scenario)
         self.kind = _controller_kind(scenario)
         info = available_parameters(scenario)
         self.num_joints = _num_joints(scenario)
         bounds = dict(bounds or {})
         pretty = _pretty_names(info)
+        if space is not None and names is not None:
+            raise ValueError("give either a named space or parameter names, not both")
+        #: The named space (:data:`SPACES`), or "custom" for explicit names.
+        self.space = "custom" if names is not None else (space or "default")
         if names is None:
-            names = default_parameter_names(scenario)
+            names = space_parameter_names(scenario, self.space)
             names += [k for k in bounds if k not in names]
         else:
             names = list(names)
@@ -264,6 +394,8 @@ class ParameterSpace:
 
     def _preset_vector(self) -> np.ndarray:
         c, n = self._scenario.controller, self.num_joints
+        if self.kind == "gait_table":
+            return np.concatenate([[c.period], np.asarray(c.keyframes, dtype=float).ravel()])
         if self.kind == "ijspeert":
             lag = 1.0 if c.phase_offsets else c.phase_lag
             return np.concatenate([[c.frequency], _per_joint(c.amplitude, n),
@@ -276,9 +408,12 @@ class ParameterSpace:
         n, v = self.num_joints, self.base_vector
         out = []
         for k in self.names:
-            if k in ("amplitude_scale", "gain_scale"):
+            if self.kind == "gait_table":
+                out.append(v[_keyframe_index(k, n)])
+            elif k in ("amplitude_scale", "gain_scale"):
                 out.append(1.0)
-            elif k == "offset":
+            elif k == "offset" or k.startswith("amp_") or k in (
+                    f"offset_{t}" for t in _SHAPE_TERMS):
                 out.append(0.0)
             elif k in ("frequency", "tau"):
                 out.append(v[0])
@@ -326,11 +461,19 @@ class ParameterSpace:
         """
         vals = dict(zip(self.names, self.values(u)))
         n, v = self.num_joints, self.base_vector.copy()
+        if self.kind == "gait_table":
+            for k, x in vals.items():
+                v[_keyframe_index(k, n)] = x
+            return v
         first = 1 if self.kind == "ijspeert" else 2
         amp = v[first:first + n].copy()
         off = v[first + n:first + 2 * n].copy()
-        amp *= vals.get("amplitude_scale", vals.get("gain_scale", 1.0))
-        off += vals.get("offset", 0.0)
+        basis = shape_basis(n)
+        scale = vals.get("amplitude_scale", vals.get("gain_scale", 1.0)) + sum(
+            vals.get(f"amp_{t}", 0.0) * basis[t] for t in _SHAPE_TERMS)
+        amp *= np.maximum(0.0, scale)
+        off += vals.get("offset", 0.0) + sum(
+            vals.get(f"offset_{t}", 0.0) * basis[t] for t in _SHAPE_TERMS)
         for k, x in vals.items():
             if re.fullmatch(r"(amplitude|gain)_\d+", k):
                 amp[int(k.rsplit("_", 1)[1])] = x
@@ -363,7 +506,10 @@ class ParameterSpace:
         n = self.num_joints
         s = self.scenario
         c = s.controller
-        if self.kind == "ijspeert":
+        if self.kind == "gait_table":
+            changes = dict(period=float(v[0]),
+                           keyframes=[[float(x) for x in row] for row in v[1:].reshape(-1, n)])
+        elif self.kind == "ijspeert":
             changes = dict(frequency=float(v[0]), amplitude=[float(x) for x in v[1:1 + n]],
                            offset=[float(x) for x in v[1 + n:1 + 2 * n]])
             if c.phase_offsets:
@@ -380,17 +526,30 @@ class ParameterSpace:
 
     def describe(self) -> dict:
         """JSON-ready description: names, bounds, units, preset values."""
-        return {"controller": self.kind, "names": list(self.names),
+        return {"controller": self.kind, "space": self.space, "names": list(self.names),
                 "lower": [float(x) for x in self.lower], "upper": [float(x) for x in self.upper],
                 "units": [self.info[k].unit for k in self.names],
                 "preset": [float(x) for x in self.preset_values()],
                 "clipped": list(self.clipped)}
 
 
+def _keyframe_index(name: str, n: int) -> int:
+    """Index in the gait-table vector ``[T, q_00 ..]`` of ``period`` or ``keyframe_<j>_<i>``."""
+    if name == "period":
+        return 0
+    _, j, i = name.split("_")
+    return 1 + int(j) * n + int(i)
+
+
 def _pretty_names(info: Mapping[str, ParamInfo]) -> str:
     """Available names, with per-joint runs shortened to ``amplitude_0..amplitude_5``."""
     out, seen = [], set()
+    keyframes = [k for k in info if k.startswith("keyframe_")]
+    if keyframes:
+        out.append(f"{keyframes[0]}..{keyframes[-1]}")
     for k in info:
+        if k.startswith("keyframe_"):
+            continue
         m = re.fullmatch(r"([a-z]+)_(\d+)", k)
         if m and m.group(1) in ("amplitude", "offset", "gain"):
             base = m.group(1)

@@ -51,6 +51,15 @@ def _check_update_period(update_period) -> float:
     return float(update_period)
 
 
+def own_context(system: LeafSystem, context: Context) -> Context:
+    """``context`` if it is ``system``'s own, else its subcontext of the root ``context``."""
+    try:
+        system.ValidateContext(context)
+        return context
+    except RuntimeError:
+        return system.GetMyMutableContextFromRoot(context)
+
+
 class _CpgSystemBase(LeafSystem):
     """Shared LeafSystem wrapper of a stateless CPG core (see the module docstring)."""
 
@@ -129,11 +138,7 @@ class _CpgSystemBase(LeafSystem):
 
     # ------------------------------------------------------------ parameters
     def _own_context(self, context: Context) -> Context:
-        try:
-            self.ValidateContext(context)
-            return context
-        except RuntimeError:
-            return self.GetMyMutableContextFromRoot(context)
+        return own_context(self, context)
 
     def _params_from_vector(self, vector):
         v = np.asarray(vector, dtype=float)

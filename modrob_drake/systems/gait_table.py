@@ -9,14 +9,20 @@ the update time ``t_k`` and holds it (seen on ``(t_k, t_{k+1}]`` in Drake's
 event semantics, see :mod:`modrob_drake.systems.cpg`). The default state is
 the table sampled at t = 0, so a simulation started at t = 0 is consistent
 from its first step.
+
+The table's period and keyframes are also a numeric parameter of the
+context (:meth:`GaitTable.to_vector` layout), so one built diagram plays
+any table of the same shape (:meth:`GaitTableSystem.set_parameters`, as the
+CPG systems): the gait optimiser's ``gait_table`` space uses it.
 """
 
 from __future__ import annotations
 
-from pydrake.systems.framework import Context, LeafSystem, OutputPort
+import numpy as np
+from pydrake.systems.framework import BasicVector, Context, LeafSystem, OutputPort
 
 from modrob_drake.control.gait_table import GaitTable
-from modrob_drake.systems.cpg import _check_update_period
+from modrob_drake.systems.cpg import _check_update_period, own_context
 
 __all__ = ["GaitTableSystem"]
 
@@ -38,6 +44,8 @@ class GaitTableSystem(LeafSystem):
             raise ValueError(f"table must be a GaitTable, got {type(table).__name__}")
         self._table = table
         self._h = _check_update_period(update_period)
+        self._cache_key, self._cache_table = table.to_vector().tobytes(), table
+        self._param_index = self.DeclareNumericParameter(BasicVector(table.to_vector()))
         self._desired_group = self.DeclareDiscreteState(table.desired_state(0.0))
         self._desired_port = self.DeclareStateOutputPort("desired_state", self._desired_group)
         self.DeclarePeriodicDiscreteUpdateEvent(
@@ -50,8 +58,38 @@ class GaitTableSystem(LeafSystem):
 
     @property
     def table(self) -> GaitTable:
-        """The gait table played."""
+        """The gait table played by default (the numeric parameter's default)."""
         return self._table
+
+    @property
+    def params(self) -> GaitTable:
+        """The default table: ``params.with_vector(v)`` validates a parameter vector."""
+        return self._table
+
+    def _table_from_vector(self, vector) -> GaitTable:
+        v = np.asarray(vector, dtype=float)
+        key = v.tobytes()
+        if key != self._cache_key:
+            self._cache_table = self._table.with_vector(v)  # validates
+            self._cache_key = key
+        return self._cache_table
+
+    def get_parameters(self, context: Context) -> GaitTable:
+        """The table held by the context's numeric parameter (root or own context)."""
+        ctx = own_context(self, context)
+        return self._table_from_vector(ctx.get_numeric_parameter(self._param_index).get_value())
+
+    def set_parameters(self, context: Context, table) -> None:
+        """Write a table (a :class:`GaitTable` of the same shape, or its vector) into ``context``.
+
+        The held ``desired_state`` becomes the new table at the context's
+        time (call it before ``Simulator.Initialize()``).
+        """
+        vec = table.to_vector() if isinstance(table, GaitTable) else np.asarray(table, float)
+        t = self._table_from_vector(vec)
+        ctx = own_context(self, context)
+        ctx.get_mutable_numeric_parameter(self._param_index).SetFromVector(t.to_vector())
+        ctx.SetDiscreteState(int(self._desired_group), t.desired_state(ctx.get_time()))
 
     @property
     def update_period(self) -> float:
@@ -63,5 +101,7 @@ class GaitTableSystem(LeafSystem):
         return self._desired_port
 
     def _DoUpdate(self, context: Context, discrete_state) -> None:
+        table = self._table_from_vector(
+            context.get_numeric_parameter(self._param_index).get_value())
         discrete_state.get_mutable_vector(self._desired_group).SetFromVector(
-            self._table.desired_state(context.get_time()))
+            table.desired_state(context.get_time()))

@@ -40,7 +40,7 @@ Failed rollouts get a penalty instead of their value, never an exception:
   route's z, so going down stairs is not a fall);
 * ``flipped`` / ``airborne`` — a gait no robot could use
   (:mod:`modrob_drake.validity`, issue 14 §5): the base or the camera module
-  past 90° tilt, or the formation without ground support, for longer than
+  past 120° tilt, or the formation without ground support, for longer than
   that module's rule allows (``EvalConfig.validity=False`` turns the check
   off; the figures ``max_tilt_deg``, ``flipped_time``, ``airborne_time``,
   ``torque_limit_share`` are reported either way);

@@ -1,0 +1,79 @@
+"""Could a robot use the shipped gaits? Tilt, flight and torque saturation of each (issue 14 §5).
+
+    python bench/validity.py [--duration 60] [--seed 2000] [--json OUT]
+
+Runs every shipped gait once and prints one row each (and ``--json``: the
+rows as a list): the scenarios of ``systems/`` that travel (a floating
+formation on its own ground or course, its own controller), and each gait of
+``systems/policies/*.yaml`` that the policy picks for a group
+(``GaitPolicy.best``), on the preset terrain it was optimised on
+(``study.run.cell_scenario``, instance ``--seed``, a held-out seed of the
+study by default). Columns: ``max_tilt_deg`` (base or camera module),
+``flipped_time`` (tilt > 90°), ``airborne_time`` (no ground support),
+``torque_limit_share`` (joints at the effort limit), ``valid`` and the
+reason (:mod:`modrob_drake.validity`), and the route progress.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from modrob_drake import scenario as sc  # noqa: E402
+from modrob_drake.builder import build  # noqa: E402
+from modrob_drake.optimize.evaluation import simulate_gait  # noqa: E402
+from modrob_drake.policy import GaitPolicy  # noqa: E402
+from modrob_drake.simulate import simulate  # noqa: E402
+from modrob_drake.study.run import cell_scenario  # noqa: E402
+
+#: The scenarios of systems/ whose gaits travel (the rest weld the base or need a camera).
+SCENARIOS = ("caterpillar_flat", "snake_flat", "quadruped_flat", "caterpillar_baselines",
+             "caterpillar_incline_10", "caterpillar_rough_small", "caterpillar_arc_hump_small",
+             "caterpillar_stairs_up_small")
+
+
+def _row(label: str, result) -> dict:
+    v = result.validity
+    return {"gait": label, "max_tilt_deg": round(v["max_tilt_deg"], 1),
+            "flipped_time": round(v["flipped_time"], 2),
+            "airborne_time": round(v["airborne_time"], 2),
+            "torque_limit_share": round(v["torque_limit_share"], 4),
+            "valid": v["valid"], "invalid_reason": v["invalid_reason"],
+            "progress": round(result.progress(), 3)}
+
+
+def main(argv=None) -> int:
+    """Print the validity figures of every shipped gait (module docstring)."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--seed", type=int, default=2000)
+    ap.add_argument("--json")
+    args = ap.parse_args(argv)
+    rows = []
+    for stem in SCENARIOS:
+        path = ROOT / "systems" / f"{stem}.yaml"
+        for name in sc.scenario_names(path):
+            rows.append(_row(f"systems/{stem}.yaml:{name}", simulate(
+                build(sc.load_scenario(path, name=name)), args.duration, progress=False)))
+            print(json.dumps(rows[-1]), flush=True)
+    for path in sorted((ROOT / "systems" / "policies").glob("*.yaml")):
+        policy = GaitPolicy.load(path)
+        for group in policy.groups():
+            e = policy.best(group)
+            built = build(cell_scenario(e.formation, e.terrain, duration=args.duration, seed=args.seed))
+            label = f"{path.relative_to(ROOT)}:({group[0]};{group[1]}) {e.formation} " \
+                    f"gait of {e.terrain} on {e.terrain}"
+            rows.append(_row(label, simulate_gait(built, e.parameters, duration=args.duration)))
+            print(json.dumps(rows[-1]), flush=True)
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -121,9 +121,10 @@ def airborne_intervals(t: np.ndarray, v: np.ndarray, gravity: float = 9.81,
     dt = np.diff(t)
     if len(dt) == 0:
         return np.zeros(0, dtype=bool), dt
-    a = np.diff(v, axis=0) / dt[:, None]
+    ok = dt > 0
+    a = np.diff(v, axis=0) / np.where(ok, dt, 1.0)[:, None]
     f = np.linalg.norm(a - np.array([0.0, 0.0, -gravity]), axis=1)
-    return f < support * gravity, dt
+    return ok & (f < support * gravity), dt
 
 
 def torque_limit_share(u: np.ndarray, effort_limit: np.ndarray | float,

@@ -70,7 +70,8 @@ space           parameters
 
 Shape space (chains only: joint i sits at s_i = i / (n − 1) along the body,
 s = 0 at module 0, s = 1 at the last module — the camera's module by default,
-``camera.module: -1``, here called the head). Basis, with the raised-cosine
+``camera.module: -1``, here called the head; the preset caterpillar travels
+towards it). Basis, with the raised-cosine
 bump ``b(d) = ½ (1 + cos(π d / W))`` for d < W (0 beyond), W = 0.4 (the
 bump covers the 40 % of the body nearest one end: on 6 joints weights 1, ½
 on the last two):

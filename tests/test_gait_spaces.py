@@ -101,6 +101,8 @@ def test_spaces_that_do_not_fit_are_errors():
         ParameterSpace(table, space="per_joint")
     with pytest.raises(ValueError, match="must be one of"):
         ParameterSpace(table, space="wobble")
+    # Without a space name a gait table gets its only space.
+    assert ParameterSpace(table).space == "gait_table" and ParameterSpace(table).dim == 49
 
 
 def test_a_gait_table_rollout_plays_the_table_written_into_the_context():
@@ -126,7 +128,8 @@ def test_optimize_records_the_space(tmp_path):
     assert header["config"]["space"]["space"] == "shape"
     assert len(header["config"]["space"]["names"]) == 10
     first = (out / "best.yaml").read_text().splitlines()[0]
-    assert first.startswith("# gait space: shape (frequency, amplitude_scale, amp_slope")
+    assert first.startswith("# gait space: shape (10 parameters: frequency, amplitude_scale, "
+                            "amp_slope")
     assert sc.load_scenario(out / "best.yaml").controller.frequency > 0
     assert json.loads((out / "result.json").read_text())["space"] == "shape"
     assert main(["optimize", str(CATERPILLAR), "--space", "shape", "--params", "frequency",

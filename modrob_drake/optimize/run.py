@@ -36,7 +36,7 @@ from .executors import EXECUTORS, default_workers, make_executor
 from .journal import FORMAT, Journal, JournalError, scenario_hash
 from .optimizers import OPTIMIZERS, minimize
 from .report import best_so_far, history_csv, natural, plot_convergence
-from .space import ParameterSpace
+from .space import ParameterSpace, short_names
 
 __all__ = ["optimize", "OptimizeResult", "OUTPUT_FILES"]
 
@@ -382,7 +382,8 @@ def _write_outputs(result: OptimizeResult, out: Path, label: str, record: bool,
                    config: EvalConfig) -> None:
     files = {"journal.jsonl": out / "journal.jsonl"}
     files["best.yaml"] = atomic_write_text(
-        out / "best.yaml", f"# gait space: {result.space} ({', '.join(result.names)})\n"
+        out / "best.yaml", f"# gait space: {result.space} ({len(result.names)} parameters: "
+        f"{short_names(result.names)})\n"
         + sc.dump_scenario(result.best_scenario, name=label))
     files["history.csv"] = atomic_write_text(
         out / "history.csv", history_csv(result.history, result.names, result.objective))

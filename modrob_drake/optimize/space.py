@@ -104,7 +104,8 @@ import numpy as np
 from .. import scenario as sc
 
 __all__ = ["ParamInfo", "ParameterSpace", "SPACES", "available_parameters",
-           "default_parameter_names", "parse_bound", "shape_basis", "space_parameter_names"]
+           "default_parameter_names", "parse_bound", "shape_basis", "short_names",
+           "space_parameter_names"]
 
 #: Named gait spaces (module docstring).
 SPACES = ("default", "per_joint", "shape", "gait_table")
@@ -243,12 +244,12 @@ def space_parameter_names(scenario: sc.Scenario, space: str) -> list[str]:
         raise ValueError(f"space {space!r}: must be one of {', '.join(SPACES)}")
     kind = _controller_kind(scenario)
     n = _num_joints(scenario)
+    if space == "default":  # the controller's own default set (a gait table: all of it)
+        return default_parameter_names(scenario)
     if (space == "gait_table") != (kind == "gait_table"):
         raise ValueError(f"space {space!r} does not fit controller "
                          f"{type(scenario.controller).__name__}: 'gait_table' is the space of "
                          "!GaitTable, the others are CPG spaces")
-    if space == "default":
-        return default_parameter_names(scenario)
     if space == "gait_table":
         k = len(scenario.controller.keyframes)
         return ["period"] + [f"keyframe_{j}_{i}" for j in range(k) for i in range(n)]
@@ -332,7 +333,8 @@ class ParameterSpace:
         if space is not None and names is not None:
             raise ValueError("give either a named space or parameter names, not both")
         #: The named space (:data:`SPACES`), or "custom" for explicit names.
-        self.space = "custom" if names is not None else (space or "default")
+        self.space = "custom" if names is not None else (
+            space or ("gait_table" if self.kind == "gait_table" else "default"))
         if names is None:
             names = space_parameter_names(scenario, self.space)
             names += [k for k in bounds if k not in names]
@@ -542,14 +544,19 @@ def _keyframe_index(name: str, n: int) -> int:
     return 1 + int(j) * n + int(i)
 
 
+def short_names(names: Sequence[str]) -> str:
+    """``names`` joined, per-joint and keyframe runs shortened (``offset_0..offset_5``)."""
+    return _pretty_names(dict.fromkeys(names))
+
+
 def _pretty_names(info: Mapping[str, ParamInfo]) -> str:
     """Available names, with per-joint runs shortened to ``amplitude_0..amplitude_5``."""
     out, seen = [], set()
     keyframes = [k for k in info if k.startswith("keyframe_")]
-    if keyframes:
-        out.append(f"{keyframes[0]}..{keyframes[-1]}")
     for k in info:
         if k.startswith("keyframe_"):
+            if k == keyframes[0]:
+                out.append(f"{keyframes[0]}..{keyframes[-1]}")
             continue
         m = re.fullmatch(r"([a-z]+)_(\d+)", k)
         if m and m.group(1) in ("amplitude", "offset", "gain"):

@@ -65,7 +65,8 @@ def main(argv=None) -> int:
         policy = GaitPolicy.load(path)
         for group in policy.groups():
             e = policy.best(group)
-            built = build(cell_scenario(e.formation, e.terrain, duration=args.duration, seed=args.seed))
+            built = build(cell_scenario(e.formation, e.terrain, duration=args.duration,
+                                        seed=args.seed))
             label = f"{path.relative_to(ROOT)}:({group[0]};{group[1]}) {e.formation} " \
                     f"gait of {e.terrain} on {e.terrain}"
             rows.append(_row(label, simulate_gait(built, e.parameters, duration=args.duration)))

@@ -162,9 +162,10 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     if simulator is not None:
         built.diagram.SetDefaultContext(context)
         # Logs live in the context's cache: a reused simulator keeps them growing.
-        for logger in ([built.state_logger] + list(built.extras.get("timeline_loggers", {}).values())
-                       + ([built.extras["actuation_logger"]] if "actuation_logger" in built.extras
-                          else [])):
+        loggers = [built.state_logger, *built.extras.get("timeline_loggers", {}).values()]
+        if "actuation_logger" in built.extras:
+            loggers.append(built.extras["actuation_logger"])
+        for logger in loggers:
             logger.FindMutableLog(context).Clear()
     context.SetTime(0.0)
     plant_context = built.plant.GetMyContextFromRoot(context)

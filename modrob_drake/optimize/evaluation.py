@@ -48,7 +48,8 @@ Failed rollouts get a penalty instead of their value, never an exception:
   ``stuck_speed · duration`` (default 1 mm/s).
 
 Penalty ``f`` (the same for every failed status, invalid gaits included, so
-no failure ranks above another and none above a gait that works): ``speed`` → +1.0 (as if it went backwards at 1 m/s, worse than
+no failure ranks above another and none above a gait that works):
+``speed`` → +1.0 (as if it went backwards at 1 m/s, worse than
 any gait of these modules); ``val`` → ``1000 + 10 · duration`` (Val of a real
 run is about ``duration`` plus a few terms). Both are overridable
 (``penalty``). The figures of a penalised instance are still reported where
@@ -338,7 +339,8 @@ def classify(r, cfg: EvalConfig, module_size: float) -> dict:
 
     The rules of the module docstring: non-finite → diverged; CoM drop >
     ``fall_drop`` → fallen; an invalid gait (``r.validity["valid"]`` false,
-    with ``cfg.validity``) → flipped or airborne; displacement < ``stuck_speed · duration`` → stuck;
+    with ``cfg.validity``) → flipped or airborne; displacement <
+    ``stuck_speed · duration`` → stuck;
     else ok with ``f = −speed`` or ``f = Val``.
     """
     out: dict[str, Any] = {}

@@ -73,6 +73,14 @@ def test_levels_in_the_margins_or_malformed_are_rejected(name, why):
         sc.load_scenario(data=f"s:\n  terrain: {{preset: '{name}'}}\n")
 
 
+def test_a_level_has_one_cache_entry_whatever_its_spelling(tmp_path):
+    from modrob_drake.terrain import generate_cached
+
+    a = generate_cached("stairs_up@0.08", {"seed": 0}, tmp_path)
+    assert generate_cached("stairs_up@0.080", {"seed": 0}, tmp_path) == a
+    assert generate_cached("stairs_up@0.1", {"seed": 0}, tmp_path) != a
+
+
 def test_no_listed_level_lies_in_a_margin():
     for name, ladder in LADDERS.items():
         for v in ladder.levels:

@@ -499,8 +499,8 @@ def generate_cached(spec_or_preset_name: str | Callable[..., Course],
     params = dict(params_dict or {})
     if isinstance(spec_or_preset_name, str):
         from .presets import check_name, preset
-        try:
-            check_name(spec_or_preset_name)
+        try:  # one cache entry per course: stairs_up@0.080 is stairs_up@0.08
+            spec_or_preset_name = check_name(spec_or_preset_name)
         except ValueError as e:
             raise ValueError(f"spec_or_preset_name = {spec_or_preset_name!r}: {e}") from None
         unknown = set(params) - {"seed"}

@@ -86,15 +86,18 @@ def _ramp_plateau(tilt_deg: float, run: float, plateau: float) -> Course:
     return _ending_on_top([_plane(run, tilt_deg=tilt_deg), _plane(plateau, z=rise)])
 
 
-def check_name(name: str) -> None:
-    """Raise ``ValueError`` unless ``name`` is a preset or a ladder level (``stairs_up@0.08``)."""
-    from .ladders import is_ladder_name, parse_level_name
+def check_name(name: str) -> str:
+    """``name`` in canonical form if it is a preset or a ladder level (``stairs_up@0.08``;
+    ``stairs_up@0.080`` reads ``stairs_up@0.08``), else ``ValueError``."""
+    from .ladders import is_ladder_name, level_name, parse_level_name
 
     if is_ladder_name(name):
-        parse_level_name(name)
-    elif name not in PRESETS:
+        ladder, level = parse_level_name(name)
+        return level_name(ladder.name, level)
+    if name not in PRESETS:
         raise ValueError(f"name = {name!r}: must be one of {PRESETS} or a ladder level "
                          "LADDER@LEVEL (`modrob terrain --list`)")
+    return name
 
 
 def preset(name: str, seed: int = 0) -> Course:

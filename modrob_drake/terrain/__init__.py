@@ -4,7 +4,8 @@
     arc_patch(...)      algorithm 2 — elliptic-cylinder humps (eq. 15)
     stairs(...)         algorithm 3 — stairs as solid boxes
     Course              ground + placed patches -> SDFormat model + meshes + sidecar
-    preset(name)        the courses of PRESETS, sized for a ~0.6 m modular robot
+    preset(name)        the courses of PRESETS, sized for a ~0.6 m modular robot, and the
+                        difficulty ladders' levels LADDER@LEVEL (.ladders: ladder_levels)
     generate_cached     write a course once per parameter set
     assign_render_labels  one render label per patch after parsing (Drake)
     preview_png         top view + route profile picture

@@ -444,11 +444,10 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
     logger = LogVectorOutput(plant.get_state_output_port(instance), builder,
                              log_period or s.sample_period)
     logger.set_name("state_logger")
-    # 7a. Net actuation logger (C++): torque saturation of the run (validity.py).
-    if plant.num_actuated_dofs(instance) > 0:
-        extras["actuation_logger"] = LogVectorOutput(
-            plant.get_net_actuation_output_port(instance), builder, log_period or s.sample_period)
-        extras["actuation_logger"].set_name("actuation_logger")
+    # 7a. Set-point logger (C++): the PD torques of the run, for validity.py.
+    extras["desired_logger"] = LogVectorOutput(controller.get_output_port(0), builder,
+                                               log_period or s.sample_period)
+    extras["desired_logger"].set_name("desired_logger")
     # 7b. Camera, surface classifier and gait supervisor (SPEC §2, §6).
     if scenario.camera.enabled:
         extras.update(_add_perception(builder, plant, scene_graph, scenario, formation,

@@ -163,8 +163,8 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
         built.diagram.SetDefaultContext(context)
         # Logs live in the context's cache: a reused simulator keeps them growing.
         loggers = [built.state_logger, *built.extras.get("timeline_loggers", {}).values()]
-        if "actuation_logger" in built.extras:
-            loggers.append(built.extras["actuation_logger"])
+        if "desired_logger" in built.extras:
+            loggers.append(built.extras["desired_logger"])
         for logger in loggers:
             logger.FindMutableLog(context).Clear()
     context.SetTime(0.0)
@@ -229,12 +229,12 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
         for name, logger in built.extras["timeline_loggers"].items():
             lg = logger.FindLog(context)
             timeline[name] = (lg.sample_times().copy(), lg.data().T.copy())
-    actuation = None
-    if "actuation_logger" in built.extras:
-        actuation = built.extras["actuation_logger"].FindLog(context).data().T.copy()
+    desired = None
+    if "desired_logger" in built.extras:
+        desired = built.extras["desired_logger"].FindLog(context).data().T.copy()
     from .validity import measure
 
-    validity = measure(built, state_t, state, np.asarray(com_t), np.asarray(com_v), actuation)
+    validity = measure(built, state_t, state, np.asarray(com_t), np.asarray(com_v), desired)
     return RunResult(score=score, sim_time=t, wall_time=wall, cpu_time=cpu,
                      tracking_error=tracking, timeline=timeline, validity=validity,
                      completion_time=None if completed_at is None else float(com_t[completed_at]),

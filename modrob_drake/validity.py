@@ -43,8 +43,11 @@ evaluates them for a built diagram):
   its posture, while any contact that carries weight shows; 10 % allows
   for the solver's slop at impacts.
 * **torque limit share**: the share of (sample, joint) pairs at which the
-  joint's actuation (the plant's net actuation: the PD torque, clamped by
-  the effort limit) is within 0.1 % of the effort limit.
+  joint's PD torque ``|K_p (q_d − q) + K_d (v_d − v)|`` (the plant's joint
+  PD controller on the controller's held set-points ``[q_d; v_d]``, logged
+  with the state) is within 0.1 % of the effort limit or above it (the plant
+  clamps it there). From logged set-points and state, not from the plant's
+  net-actuation port: evaluating that port runs the contact solver.
 
 Rule (:func:`check`): a run is invalid when
 
@@ -75,7 +78,7 @@ import numpy as np
 __all__ = ["FLIP_TILT_DEG", "MAX_FLIP_STRETCH", "MAX_FLIP_SHARE", "MIN_FLIP_TIME",
            "AIRBORNE_SUPPORT", "MAX_FLIGHT_STRETCH", "MAX_AIRBORNE_SHARE", "MIN_AIRBORNE_TIME",
            "TORQUE_LIMIT_TOLERANCE", "tilt_deg", "longest_run", "airborne_intervals",
-           "torque_limit_share", "measure", "figures", "check"]
+           "torque_limit_share", "pd_torques", "measure", "figures", "check"]
 
 #: Tilt beyond which a body counts as flipped [deg] (module docstring).
 FLIP_TILT_DEG = 120.0
@@ -186,14 +189,40 @@ def check(fig: dict[str, Any]) -> tuple[bool, str]:
     return True, ""
 
 
+def pd_torques(built, state: np.ndarray, desired: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """PD torques (samples × actuators) of logged ``state`` and set-points, and the effort limits.
+
+    ``state`` (N, nq + nv) the formation's state, ``desired`` (N, 2m) the
+    controller's ``[q_d; v_d]`` in actuator order (the plant's desired-state
+    input), at the same sample times; torque ``K_p (q_d − q) + K_d (v_d − v)``
+    with each actuator's gains, unclamped.
+    """
+    plant, mi = built.plant, built.model_instance
+    nq = plant.num_positions(mi)
+    q_index = list(plant.GetPositionsFromArray(mi, np.arange(plant.num_positions())))
+    v_index = list(plant.GetVelocitiesFromArray(mi, np.arange(plant.num_velocities())))
+    acts = [plant.get_joint_actuator(a) for a in plant.GetJointActuatorIndices(mi)]
+    iq = [q_index.index(a.joint().position_start()) for a in acts]
+    iv = [nq + v_index.index(a.joint().velocity_start()) for a in acts]
+    kp = np.array([a.get_controller_gains().p for a in acts])
+    kd = np.array([a.get_controller_gains().d for a in acts])
+    m = len(acts)
+    x = np.asarray(state, dtype=float)
+    d = np.asarray(desired, dtype=float)
+    k = min(len(x), len(d))
+    u = kp * (d[:k, :m] - x[:k, iq]) + kd * (d[:k, m:2 * m] - x[:k, iv])
+    return u, np.array([a.effort_limit() for a in acts])
+
+
 def measure(built, state_t: np.ndarray, state: np.ndarray, com_t: np.ndarray,
-            com_v: np.ndarray, actuation: np.ndarray | None = None) -> dict[str, Any] | None:
+            com_v: np.ndarray, desired: np.ndarray | None = None) -> dict[str, Any] | None:
     """Validity figures of a run of ``built`` from its logs, plus ``valid`` and ``invalid_reason``.
 
     ``state`` (N, nq + nv) the formation's logged state at ``state_t``;
-    ``com_t``, ``com_v`` the metric sink's CoM log; ``actuation`` (M, joints)
-    the net actuation log or None. ``None`` for a fixed-base formation
-    (welded to the world: it cannot flip or fly).
+    ``com_t``, ``com_v`` the metric sink's CoM log; ``desired`` the
+    controller's logged set-points (same sample times) or None (then no
+    ``torque_limit_share``). ``None`` for a fixed-base formation (welded to
+    the world: it cannot flip or fly).
     """
     if built.formation.fixed_base or len(state_t) == 0:
         return None
@@ -208,10 +237,10 @@ def measure(built, state_t: np.ndarray, state: np.ndarray, com_t: np.ndarray,
         plant.SetPositions(ctx, mi, x[:nq])
         for k, body in bodies.items():
             rot[k][i] = plant.EvalBodyPoseInWorld(ctx, body).rotation().matrix()
-    limit = built.formation.module.effort_limit
+    u, limit = (None, None) if desired is None else pd_torques(built, state, desired)
     gravity = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
     fig = figures(tilt_t=state_t, tilts={k: tilt_deg(r) for k, r in rot.items()},
-                  com_t=com_t, com_v=com_v, actuation=actuation, effort_limit=limit,
+                  com_t=com_t, com_v=com_v, actuation=u, effort_limit=limit,
                   gravity=gravity)
     valid, reason = check(fig)
     return fig | {"valid": valid, "invalid_reason": reason}

@@ -83,7 +83,8 @@ def test_unknown_terrain_preset_is_an_error():
 
 def test_cli_terrain_list_write_preview(tmp_path, capsys):
     assert main(["terrain", "--list"]) == 0
-    assert capsys.readouterr().out.split() == list(PRESETS)
+    # The presets, one a line, then the difficulty ladders (test_terrain_ladders.py).
+    assert capsys.readouterr().out.splitlines()[:len(PRESETS)] == list(PRESETS)
     out = tmp_path / "mixed"
     assert main(["terrain", "mixed", "--out", str(out), "--preview"]) == 0
     assert (out / "model.sdf").is_file() and (out / "preview.png").is_file()

@@ -80,6 +80,8 @@ class BuiltDiagram:
     #: The C++ state logger at the score's sample period that the open-loop
     #: run's centre of mass is computed from after the run (None in closed loop).
     metric_logger: VectorLogSink | None = None
+    #: C++ log of the set-points the plant received (validity: PD torques at the limit).
+    desired_logger: VectorLogSink | None = None
 
     @property
     def open_loop(self) -> bool:
@@ -472,6 +474,11 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
             metric_logger = LogVectorOutput(plant.get_state_output_port(instance), builder,
                                             s.sample_period)
             metric_logger.set_name("metric_state_logger")
+    # 7a. Set-point logger (C++): the PD torques of the run, for validity.py.
+    desired_logger = LogVectorOutput(
+        (playback if open_loop else controller).get_desired_state_output_port(), builder,
+        log_period or s.sample_period)
+    desired_logger.set_name("desired_logger")
     # 7b. Camera, surface classifier and gait supervisor (SPEC §2, §6).
     if scenario.camera.enabled:
         perception = _add_perception(builder, plant, scene_graph, scenario, formation,
@@ -498,4 +505,5 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
                         ik_target=ik_target, camera=perception.get("camera"),
                         supervisor=perception.get("supervisor"),
                         timeline_loggers=perception.get("timeline_loggers", {}),
-                        playback=playback, metric_logger=metric_logger)
+                        playback=playback, metric_logger=metric_logger,
+                        desired_logger=desired_logger)

@@ -162,13 +162,7 @@ def _make_learned_ik(builder: DiagramBuilder, spec: sc.LearnedIk, formation: For
     if not path.is_file():
         raise ValueError(f"scenario key 'controller.model': weights file not found: {spec.model} "
                          f"(make it with `modrob ik train --formation {formation.name} --out FILE`)")
-    import torch
-
-    # One small network call per control step: torch's thread pool only adds
-    # latency there (measured ~40x slower one-at-a-time calls with 2 threads
-    # on a busy 2-core machine).
-    torch.set_num_threads(1)
-    ik = LearnedIkCore.load(path, formation)
+    ik = LearnedIkCore.load(path, formation)  # numpy weights copy: no torch at run time
     controller = builder.AddSystem(LearnedIkSystem(
         ik, update_period=spec.update_period, refine=spec.refine,
         gravity_compensation=spec.gravity_compensation, velocity=spec.velocity))

@@ -168,13 +168,43 @@ def test_single_target_refinement_is_the_batched_iteration(name):
     assert not batch.converged[0] and batch.converged[1:].mean() > 0.9
 
 
-def test_single_target_network_matches_the_torch_batch(m3_model):
+def test_numpy_forward_pass_matches_torchs(m3_model):
+    """LearnedIk runs the network from the .npz copy; torch's own forward pass agrees."""
+    from modrob_drake.kinematics.model import load_model_file
+    from modrob_drake.kinematics.weights import numpy_weights_path
+
+    assert numpy_weights_path(m3_model.path).is_file()  # written by train_ik beside the .pt
     ik = LearnedIk.load(m3_model.path)
     p = ik.chain.end_point(evaluation_tuples(ik.formation, 40, seed=6))
-    q_batch = ik.predict(p)  # torch
-    q_single = np.vstack([ik.predict(pt) for pt in p])  # numpy forward pass
-    np.testing.assert_allclose(q_single, q_batch, rtol=0, atol=1e-5)
-    assert np.abs(q_batch).max() > 0.1
+    model, _ = load_model_file(m3_model.path)
+    with torch.no_grad():
+        y = model(torch.as_tensor(ik.normalization.p_in(p), dtype=torch.float32)).numpy()
+    q_torch = np.clip(ik.normalization.q_out(y.astype(float)), ik.lower, ik.upper)
+    q_batch = ik.predict(p)
+    q_single = np.vstack([ik.predict(pt) for pt in p])
+    np.testing.assert_allclose(q_batch, q_torch, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(q_single, q_batch, rtol=0, atol=1e-6)
+    assert np.abs(q_torch).max() > 0.1
+
+
+def test_stale_numpy_copy_is_not_used(m2_model, tmp_path):
+    """A .npz made from another .pt is ignored: the .pt itself is read (with torch)."""
+    import shutil
+
+    from modrob_drake.kinematics.weights import load_ik_weights, load_numpy_weights
+
+    pt = tmp_path / "m2.pt"
+    shutil.copy(m2_model.path, pt)
+    shutil.copy(m2_model.path.with_suffix(".npz"), pt.with_suffix(".npz"))
+    layers, _ = load_ik_weights(pt)
+    blob = torch.load(pt, weights_only=True)
+    blob["state_dict"]["net.0.bias"] += 1.0
+    torch.save(blob, pt)
+    layers2, _ = load_ik_weights(pt)  # the copy is stale now
+    np.testing.assert_allclose(layers2[0][1], layers[0][1] + 1.0, rtol=0, atol=1e-6)
+    _, _, source = load_numpy_weights(pt.with_suffix(".npz"))
+    import hashlib
+    assert source != hashlib.sha256(pt.read_bytes()).hexdigest()
 
 
 def _simulate_manipulator3(ik, p_goal, **kwargs):

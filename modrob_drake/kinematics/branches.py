@@ -12,7 +12,7 @@ solution of the same working point, chosen by a fixed rule, so that the
 targets are a function of ``p`` on each branch region:
 
 1. all solutions within the joint limits are found numerically — projected
-   Levenberg–Marquardt (:func:`~modrob_drake.kinematics.solve.refine_ik`)
+   Levenberg–Marquardt (:func:`~modrob_drake.kinematics.refine.refine_ik`)
    on the analytic DH model from the drawn tuple and from the ``2^n``
    corners of the half-range box ``{±limit/2}^n`` (a deterministic set of
    starts; for ``n > 8``, 256 seeded random starts), one batch; a start
@@ -37,6 +37,7 @@ import numpy as np
 from modrob_drake.formation import Formation
 
 from .fk import as_formation, chain_fk, check_joint_batch
+from .refine import refine_ik
 
 __all__ = ["SOLUTION_TOL", "TARGETS", "TIE_RAD", "canonical_solutions", "ik_solutions",
            "multistart_starts"]
@@ -73,8 +74,6 @@ def ik_solutions(formation: Formation | str, p, q_drawn, *, max_iters: int = 200
     tuple ``q_drawn`` (N, n) (so every target with ``FK(q_drawn) = p`` has a
     solution), the others from the fixed starts. Duplicates are not removed.
     """
-    from .solve import refine_ik  # solve imports torch; keep sample files light to import
-
     f = as_formation(formation)
     chain = chain_fk(f, "dh")
     q_drawn, _ = check_joint_batch(q_drawn, f.num_joints, "q_drawn")

@@ -1,4 +1,4 @@
-"""``modrob ik train|eval|samples``: the learned IK from the command line (SPEC §3)."""
+"""``modrob ik train|eval|export|samples``: the learned IK from the command line (SPEC §3)."""
 
 from __future__ import annotations
 
@@ -35,6 +35,11 @@ def register(subparsers) -> argparse.ArgumentParser:
     ev.add_argument("--json", help="also write the figures to this file")
     ev.set_defaults(func=_cmd_eval)
 
+    export = sub.add_parser("export", help="write the numpy copy (.npz) of a .pt weights file, "
+                            "read at run time without torch")
+    export.add_argument("--model", required=True, help="weights file (.pt) from `modrob ik train`")
+    export.set_defaults(func=_cmd_export)
+
     samples = sub.add_parser("samples", help="write FK samples of a parent and its children")
     samples.add_argument("--formation", required=True)
     samples.add_argument("--tuples", type=int, default=5000)
@@ -53,7 +58,17 @@ def _error(e: Exception):
     return CliError(str(e))
 
 
+def _needs_torch(what: str) -> None:
+    from .._learn import NeedsLearnExtra, import_torch
+
+    try:
+        import_torch(what)
+    except NeedsLearnExtra as e:
+        raise _error(e) from None
+
+
 def _cmd_train(args: argparse.Namespace) -> int:
+    _needs_torch("modrob ik train")
     from . import train_ik
 
     out = Path(args.out)
@@ -64,7 +79,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
                           num_threads=args.threads)
     except ValueError as e:
         raise _error(e) from None
-    print(json.dumps({"model": str(report.path), "formation": report.formation,
+    print(json.dumps({"model": str(report.path), "numpy_copy": str(report.path.with_suffix(".npz")),
+                      "formation": report.formation,
                       "targets": args.targets, "num_samples": report.num_samples,
                       "chosen_epochs": report.chosen_epochs,
                       "training_mae_deg": report.training_mae_deg,
@@ -87,6 +103,21 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     if args.json:
         atomic_write_json(args.json, json.loads(text))
     print(text)
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    _needs_torch("modrob ik export")
+    from .model import load_model_file, model_layers
+    from .weights import write_numpy_weights
+
+    if not Path(args.model).is_file():
+        raise _error(ValueError(f"weights file not found: {args.model}"))
+    try:
+        model, meta = load_model_file(args.model)
+    except ValueError as e:
+        raise _error(e) from None
+    print(f"wrote {write_numpy_weights(args.model, model_layers(model), meta)}")
     return 0
 
 

@@ -4,7 +4,7 @@ The report's test (Table 3): 1000 random joint tuples, their FK positions
 given to the network, the predicted angles compared with the drawn ones
 (angle MAE) and — the honest figure where IK has several solutions — the
 end-point error of FK(predicted angles). We add the refined answer
-(LM from the network's start, :func:`~modrob_drake.kinematics.solve.refine_ik`),
+(LM from the network's start, :func:`~modrob_drake.kinematics.refine.refine_ik`),
 and — since a network trained on canonical targets
 (:mod:`~modrob_drake.kinematics.branches`) answers the canonical branch,
 not necessarily the drawn tuple's — the angle MAE against the canonical
@@ -77,7 +77,7 @@ def evaluate_ik(formation_name: Formation | str, model_path: str | os.PathLike, 
     ik = LearnedIk.load(model_path, f)
     q_true = evaluation_tuples(f, tuples, seed)
     p = ik.chain.end_point(q_true)
-    ik.solve(p[:2], refine=True)  # warm-up (first torch call)
+    ik.solve(p[:2], refine=True)  # warm-up (first calls)
 
     t_raw = t_ref = t_single = math.inf
     singles = p[:200]

@@ -13,7 +13,8 @@ without removing any discontinuity. The input is standardised per axis
 (mean / standard deviation of the training positions; a constant axis —
 ``z`` of the 1-module manipulator — gets scale 1).
 
-Weights file (``torch.save``): a dict of a format tag, the ``state_dict``
+Weights file (``torch.save``), with a numpy copy beside it
+(:mod:`.weights`: running the IK needs no torch): a dict of a format tag, the ``state_dict``
 (tensors) and plain-python metadata only, so ``torch.load(path,
 weights_only=True)`` reads it: formation name, joint names and axes, module
 size, limits, normalisation, layer sizes, dropout, activation and the
@@ -32,14 +33,12 @@ import torch
 from torch import nn
 
 from modrob_drake._io import atomic_path
-from modrob_drake.formation import Formation
-
-from .fk import as_formation
+from .weights import (MODEL_FORMAT, Normalization, check_meta, check_model_matches,
+                      write_numpy_weights)
 
 __all__ = ["ACTIVATIONS", "IkMlp", "MODEL_FORMAT", "Normalization", "check_model_matches",
-           "default_architecture", "load_model_file", "save_model_file"]
+           "default_architecture", "load_model_file", "model_layers", "save_model_file"]
 
-MODEL_FORMAT = "modrob_drake.learned_ik/1"
 ACTIVATIONS = {"relu": nn.ReLU, "tanh": nn.Tanh, "silu": nn.SiLU}
 
 
@@ -88,52 +87,22 @@ class IkMlp(nn.Module):
         return self.net(x)
 
 
-class Normalization:
-    """Affine maps ``p ↦ (p − p_mean) / p_scale`` and ``q ↦ (q − q_mid) / q_half``."""
-
-    def __init__(self, p_mean, p_scale, q_mid, q_half) -> None:
-        self.p_mean = np.asarray(p_mean, dtype=float)
-        self.p_scale = np.asarray(p_scale, dtype=float)
-        self.q_mid = np.asarray(q_mid, dtype=float)
-        self.q_half = np.asarray(q_half, dtype=float)
-        if self.p_mean.shape != (3,) or self.p_scale.shape != (3,) or np.any(self.p_scale <= 0):
-            raise ValueError("Normalization: p_mean, p_scale must be 3 numbers, p_scale > 0")
-        if self.q_mid.shape != self.q_half.shape or np.any(self.q_half <= 0):
-            raise ValueError("Normalization: q_mid, q_half must have one shape, q_half > 0")
-
-    @classmethod
-    def fit(cls, p: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> "Normalization":
-        """Input statistics of the training positions; output map from the joint limits."""
-        mean = p.mean(axis=0)
-        std = p.std(axis=0)
-        std = np.where(std > 1e-9, std, 1.0)
-        return cls(mean, std, (lower + upper) / 2.0, (upper - lower) / 2.0)
-
-    def p_in(self, p: np.ndarray) -> np.ndarray:
-        return (p - self.p_mean) / self.p_scale
-
-    def q_out(self, y: np.ndarray) -> np.ndarray:
-        return y * self.q_half + self.q_mid
-
-    def q_in(self, q: np.ndarray) -> np.ndarray:
-        return (q - self.q_mid) / self.q_half
-
-    def to_dict(self) -> dict[str, list[float]]:
-        return {"p_mean": self.p_mean.tolist(), "p_scale": self.p_scale.tolist(),
-                "q_mid": self.q_mid.tolist(), "q_half": self.q_half.tolist()}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> "Normalization":
-        return cls(d["p_mean"], d["p_scale"], d["q_mid"], d["q_half"])
-
-
 def save_model_file(path: str | os.PathLike, model: IkMlp, meta: dict[str, Any]) -> Path:
-    """Write ``{format, state_dict, meta}`` with ``torch.save`` whole (temporary file + rename)."""
+    """Write ``{format, state_dict, meta}`` with ``torch.save`` whole (temporary file + rename),
+    and its numpy copy beside it (:func:`~.weights.write_numpy_weights`, read without torch)."""
     path = Path(path)
     state = {k: v.detach().cpu().clone() for k, v in model.state_dict().items()}
     with atomic_path(path) as tmp:
         torch.save({"format": MODEL_FORMAT, "state_dict": state, "meta": meta}, tmp)
+    write_numpy_weights(path, model_layers(model), meta)
     return path
+
+
+def model_layers(model: nn.Module) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``(W (out, in), b)`` of every ``Linear`` of ``model`` in order, as float32 numpy arrays."""
+    return [(m.weight.detach().cpu().numpy().astype(np.float32),
+             m.bias.detach().cpu().numpy().astype(np.float32))
+            for m in model.modules() if isinstance(m, nn.Linear)]
 
 
 def load_model_file(path: str | os.PathLike) -> tuple[IkMlp, dict[str, Any]]:
@@ -146,11 +115,7 @@ def load_model_file(path: str | os.PathLike) -> tuple[IkMlp, dict[str, Any]]:
         raise ValueError(f"{path}: not a learned-IK weights file (format tag "
                          f"{blob.get('format') if isinstance(blob, dict) else None!r}, "
                          f"expected {MODEL_FORMAT!r})")
-    meta = blob["meta"]
-    for key in ("formation", "joint_names", "joint_axes", "module_size", "lower", "upper",
-                "normalization", "hidden", "dropout", "activation"):
-        if key not in meta:
-            raise ValueError(f"{path}: weights file lacks metadata {key!r}")
+    meta = check_meta(blob["meta"], path)
     model = IkMlp(len(meta["joint_names"]), tuple(meta["hidden"]), float(meta["dropout"]),
                   meta["activation"])
     try:
@@ -159,30 +124,3 @@ def load_model_file(path: str | os.PathLike) -> tuple[IkMlp, dict[str, Any]]:
         raise ValueError(f"{path}: weights do not fit the stored layer sizes ({exc})") from exc
     model.eval()
     return model, meta
-
-
-def check_model_matches(meta: dict[str, Any], formation: Formation | str, where: str = "") -> None:
-    """``ValueError`` unless the weights' metadata describe ``formation``.
-
-    Compared: formation name, joint names, joint axes, module size and joint
-    limits — a network trained on another chain (or other modules) would
-    answer with wrong angles without any error.
-    """
-    f = as_formation(formation)
-    lim = f.module.joint_limit
-    checks = [
-        ("formation", meta["formation"], f.name),
-        ("joint_names", list(meta["joint_names"]), list(f.joint_names)),
-        ("joint_axes", list(meta["joint_axes"]), list(f.joint_axes)),
-    ]
-    for key, got, want in checks:
-        if got != want:
-            raise ValueError(f"{where}weights file is for {key}={got!r}, but the formation "
-                             f"has {key}={want!r}")
-    if not np.isclose(float(meta["module_size"]), f.module.size, rtol=0, atol=1e-12):
-        raise ValueError(f"{where}weights file is for module_size={meta['module_size']!r}, "
-                         f"but the formation has {f.module.size!r}")
-    if not (np.allclose(meta["lower"], -lim, atol=1e-12)
-            and np.allclose(meta["upper"], lim, atol=1e-12)):
-        raise ValueError(f"{where}weights file has joint limits {meta['lower']}..{meta['upper']}, "
-                         f"but the formation has ±{lim!r}")

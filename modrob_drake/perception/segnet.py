@@ -63,8 +63,9 @@ DEPTH_SCALE_M = 5.0
 
 
 def _torch():
-    import torch
-    return torch
+    from modrob_drake._learn import import_torch
+
+    return import_torch("the segmentation net (train-seg, --mask net)")
 
 
 @functools.lru_cache(maxsize=1)

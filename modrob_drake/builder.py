@@ -173,6 +173,24 @@ def _make_learned_ik(builder: DiagramBuilder, spec: sc.LearnedIk, formation: For
     return controller, target
 
 
+def camera_framing(route_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(camera, target)`` positions [m] of a view that frames the route and the robot on it.
+
+    The target is the middle of the route's bounding box; the camera looks at
+    it from behind-left and above (azimuth ≈ 230° from +x, elevation ≈ 30°),
+    from a distance that fits the box in Meshcat's 75° field of view (at
+    least 1 m, so a short route still shows the robot large).
+    """
+    pts = np.asarray(route_W, dtype=float)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    target = 0.5 * (lo + hi)
+    target[2] = max(target[2], 0.0) + 0.05
+    extent = float(np.linalg.norm(hi[:2] - lo[:2]))
+    direction = np.array([-0.55, -0.65, 0.52])
+    camera = target + max(1.0, 0.9 * extent) * direction / np.linalg.norm(direction)
+    return camera, target
+
+
 def _add_flat_ground(plant: MultibodyPlant, mu: float) -> None:
     """A 200 m × 200 m slab whose top face is the plane z = 0 (rigid hydroelastic)."""
     X_WG = RigidTransform([0.0, 0.0, -0.5])
@@ -452,6 +470,7 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
         pts = route_W.T.copy()
         pts[2, :] = np.maximum(pts[2, :], 0.0) + 0.002
         meshcat.SetLine("route", pts, 3.0, Rgba(0.1, 0.7, 0.2, 1.0))
+        meshcat.SetCameraPose(*camera_framing(route_W))
     # 9. Build.
     diagram = builder.Build()
     diagram.set_name(f"modrob:{formation.name}")

@@ -74,6 +74,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             if not args.duration > 0:
                 raise CliError(f"--duration must be positive; got {args.duration}")
             scenario.duration = args.duration
+        if not args.realtime_rate > 0:
+            raise CliError(f"--realtime-rate must be positive; got {args.realtime_rate}")
     except ValueError as e:
         raise CliError(str(e)) from None
     from .builder import build
@@ -81,13 +83,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     record = scenario.visualization.recording and not args.no_recording
     meshcat = None
-    if record:
+    if record or args.meshcat:
         from pydrake.geometry import Meshcat
 
-        meshcat = Meshcat()
+        meshcat = Meshcat()  # a server, as pydrake's StartMeshcat() starts
     try:
         built = build(scenario, meshcat=meshcat)
-        result = simulate(built, progress=not args.quiet, record=record)
+        simulator = _live_simulator(built, args.realtime_rate) if args.meshcat else None
+        if simulator is not None:
+            print(f"Meshcat: {meshcat.web_url()} (live at {args.realtime_rate:g}x realtime)",
+                  flush=True)
+        result = simulate(built, progress=not args.quiet, record=record, simulator=simulator)
     except SimulationDiverged as e:
         raise CliError(str(e), EXIT_FAILED) from None
     except ValueError as e:
@@ -114,6 +120,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     for p in written:
         print(f"  wrote {p}")
     return 0
+
+
+def _live_simulator(built, realtime_rate: float):
+    """A simulator paced at ``realtime_rate`` (``modrob run --meshcat``: watch it in the browser)."""
+    from pydrake.systems.analysis import Simulator
+
+    simulator = Simulator(built.diagram)
+    simulator.set_target_realtime_rate(realtime_rate)
+    return simulator
 
 
 # ---------------------------------------------------------------- models
@@ -177,6 +192,11 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default="out", help="output folder (default: ./out)")
     run.add_argument("--duration", type=float, help="simulated seconds (overrides the scenario)")
     run.add_argument("--no-recording", action="store_true", help="skip the Meshcat recording")
+    run.add_argument("--meshcat", action="store_true",
+                     help="watch the run live: start a Meshcat server, print its URL and run "
+                          "at --realtime-rate (the recording is still written)")
+    run.add_argument("--realtime-rate", type=float, default=1.0, metavar="R",
+                     help="with --meshcat: simulated seconds per wall-clock second (default 1)")
     run.add_argument("--list", action="store_true", help="list the scenarios in systems/")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)

@@ -24,6 +24,7 @@ from tqdm import tqdm
 from ._io import atomic_write_json, atomic_write_text
 from .builder import BuiltDiagram
 from .metrics import MotionScore
+from .summary_plot import plot_summary
 
 
 class SimulationDiverged(RuntimeError):
@@ -166,7 +167,9 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
         initial_state(built.plant, plant_context)
     if record:
         built.visualizer.DeleteRecording()
-        built.visualizer.StartRecording(set_transforms_while_recording=False)
+        # Watched live (a realtime rate set): show the frames while recording them too.
+        built.visualizer.StartRecording(
+            set_transforms_while_recording=sim.get_target_realtime_rate() > 0)
     sim.Initialize()
     bar = tqdm(total=round(duration, 6), unit="s", desc=built.formation.name,
                disable=not progress or None, leave=False,
@@ -370,8 +373,8 @@ def write_outputs(result: RunResult, out_dir: str | Path, *, extra: dict | None 
                   ) -> list[Path]:
     """Write ``score.json``, ``trajectory.csv`` and (if recorded) ``recording.html`` whole.
 
-    With a camera: also ``timeline.csv`` and ``timeline.png`` (class seen, gait
-    used, speed).
+    Also ``summary.png`` (:func:`~modrob_drake.summary_plot.plot_summary`); with
+    a camera ``timeline.csv`` and ``timeline.png`` (class seen, gait used, speed).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -383,6 +386,7 @@ def write_outputs(result: RunResult, out_dir: str | Path, *, extra: dict | None 
     if extra:
         summary.update(extra)
     written.append(atomic_write_text(out / "trajectory.csv", trajectory_csv(result)))
+    written.append(plot_summary(result, out / "summary.png"))
     if result.recording_html is not None:
         written.append(atomic_write_text(out / "recording.html", result.recording_html))
     written.append(atomic_write_json(out / "score.json", summary))

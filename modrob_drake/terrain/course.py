@@ -52,13 +52,19 @@ from .._io import atomic_path, atomic_write_json, atomic_write_text
 from .patch import TerrainPatch
 
 #: Version of the files written; part of the cache key.
-FORMAT = "modrob_drake.course/2"
-#: Visual colours (RGBA) per surface type; the ground is light grey.
-SURFACE_COLORS = {
-    "horizontal": (0.55, 0.75, 0.45, 1.0),
-    "inclined": (0.35, 0.55, 0.85, 1.0),
-    "arc": (0.95, 0.60, 0.25, 1.0),
-    "stairs": (0.70, 0.35, 0.30, 1.0),
+FORMAT = "modrob_drake.course/3"
+#: Visual colours (RGBA) per classification group (U;V) of report Table 4: U = 1
+#: (constant slope) greens and blues, U = 2 (variable slope) yellow to red; a
+#: deeper shade for a larger height class V (1 flat, 2 small, 3 significant).
+#: ``None`` (an ambiguous class) is mid grey; the ground is light grey.
+GROUP_COLORS: dict[tuple[int, int] | None, tuple[float, float, float, float]] = {
+    (1, 1): (0.55, 0.80, 0.45, 1.0),
+    (1, 2): (0.35, 0.60, 0.90, 1.0),
+    (1, 3): (0.35, 0.30, 0.75, 1.0),
+    (2, 1): (0.95, 0.85, 0.35, 1.0),
+    (2, 2): (0.95, 0.60, 0.25, 1.0),
+    (2, 3): (0.80, 0.25, 0.20, 1.0),
+    None: (0.60, 0.60, 0.60, 1.0),
 }
 GROUND_COLOR = (0.80, 0.80, 0.78, 1.0)
 #: Ground box thickness (m) and how far its visual top sits below z = 0 (m).
@@ -356,7 +362,7 @@ class Course:
                          "</link>")
         for i, p in enumerate(self.patches):
             link = f"patch_{i:02d}"
-            color = SURFACE_COLORS[p.surface_type]
+            color = GROUP_COLORS[None if p.group is None else tuple(p.group)]
             c = " ".join(f"{v:.3g}" for v in color)
             body = []
             entry = sidecar["patches"][i]

@@ -20,7 +20,8 @@ function of (vector, seed), the three executors give the same results.
   worker. Without ``address`` Ray starts locally with
   ``ray.init(num_cpus=workers, include_dashboard=False)`` and is shut down
   on ``close``; with an address it joins that cluster (whose nodes must have
-  this package installed) and leaves it running.
+  this package installed) and leaves it running. An evaluation lost with its
+  actor or node runs again on another actor (:class:`RayExecutor`).
 """
 
 from __future__ import annotations
@@ -158,12 +159,29 @@ class _RayWorker:
     def __init__(self, scenario_yaml: str, config: EvalConfig) -> None:
         self._worker = RolloutWorker(scenario_yaml, config, build_now=True)
 
+    def ready(self) -> bool:
+        """Answers once the actor is placed and its diagrams are built."""
+        return True
+
     def evaluate(self, vector, seeds) -> dict:
         return self._worker.evaluate(vector, seeds)
 
 
+#: How long :meth:`RayExecutor.run` waits for a replacement actor when no
+#: actor is left alive (e.g. the cluster lost every node with a free CPU) [s].
+RAY_REPLACEMENT_TIMEOUT_S = 300.0
+
+
 class RayExecutor:
-    """``workers`` Ray actors, each holding a built diagram (module docstring)."""
+    """``workers`` Ray actors, each holding a built diagram (module docstring).
+
+    Fault tolerance: an evaluation whose actor died (its node went down, its
+    process was killed) is handed to another actor; a replacement actor is
+    started for each lost one and joins the pool once it is placed and built
+    (on a node with a free CPU). A rollout is a deterministic function of
+    (vector, seeds), so the re-run evaluation gives the result the lost one
+    would have: every task's result is yielded exactly once.
+    """
 
     name = "ray"
 
@@ -184,31 +202,96 @@ class RayExecutor:
                 ray.init(num_cpus=self.workers, include_dashboard=False, log_to_driver=False,
                          object_store_memory=100 * 1024 * 1024)
                 self._owns = True
-        actor = ray.remote(num_cpus=1)(_RayWorker)
-        self._actors = [actor.remote(scenario_yaml, config) for _ in range(self.workers)]
+        self._actor_class = ray.remote(num_cpus=1)(_RayWorker)
+        self._args = (scenario_yaml, config)
+        self._actors = [self._new_actor() for _ in range(self.workers)]
+        #: Replacement actors not placed yet, by their ``ready()`` ref (kept across runs).
+        self._starting: dict = {}
+        #: Evaluations re-run after their actor was lost (for reports and tests).
+        self.resubmitted = 0
+
+    def _new_actor(self):
+        return self._actor_class.remote(*self._args)
+
+    def _replace(self, actor) -> None:
+        """Drop a lost actor; start a replacement that joins once placed (``_starting``)."""
+        self._actors = [a for a in self._actors if a is not actor]
+        b = self._new_actor()
+        self._actors.append(b)
+        self._starting[b.ready.remote()] = b
+
+    def _lost(self, exc: BaseException) -> bool:
+        """Whether ``exc`` means the actor (or its node) is gone, not that the rollout failed."""
+        e = self._ray.exceptions
+        return isinstance(exc, (e.RayActorError, e.WorkerCrashedError, e.NodeDiedError,
+                                e.ObjectLostError, e.OwnerDiedError))
 
     def run(self, tasks: Iterable[Task]) -> Iterator[tuple[int, dict]]:
-        """Hand tasks to idle actors; yield ``(index, result)`` as they finish."""
+        """Hand tasks to idle actors; yield ``(index, result)`` as they finish.
+
+        A task lost with its actor goes back to the front of the queue and a
+        replacement actor is started (class docstring).
+        """
+        import sys
+
         ray = self._ray
         queue = collections.deque(tasks)
-        idle = list(self._actors)
-        pending: dict = {}
+        starting = self._starting  # ready() ref -> replacement actor
+        idle = [a for a in self._actors if not any(a is b for b in starting.values())]
+        pending: dict = {}  # ref -> (task, actor)
         try:
             while queue or pending:
                 while idle and queue:
                     a = idle.pop(0)
-                    i, v, s = queue.popleft()
+                    task = queue.popleft()
+                    i, v, s = task
                     ref = a.evaluate.remote(np.asarray(v, dtype=float),
                                             None if s is None else tuple(s))
-                    pending[ref] = (i, a)
-                done, _ = ray.wait(list(pending), num_returns=1)
+                    pending[ref] = (task, a)
+                if not pending:  # every actor lost: wait for a replacement to come up
+                    if not starting:
+                        raise RuntimeError("every Ray actor was lost and none could be started")
+                    done, _ = ray.wait(list(starting), num_returns=1,
+                                       timeout=RAY_REPLACEMENT_TIMEOUT_S)
+                    if not done:
+                        raise RuntimeError(
+                            f"every Ray actor was lost and no replacement was placed within "
+                            f"{RAY_REPLACEMENT_TIMEOUT_S:.0f} s (no node with a free CPU?)")
+                else:
+                    done, _ = ray.wait(list(pending) + list(starting), num_returns=1)
                 for ref in done:
-                    i, a = pending.pop(ref)
+                    if ref in starting:
+                        a = starting.pop(ref)
+                        try:
+                            ray.get(ref)
+                        except Exception as exc:  # noqa: BLE001 - re-raised unless lost
+                            if not self._lost(exc):
+                                raise
+                            self._replace(a)
+                            continue
+                        idle.append(a)
+                        continue
+                    task, a = pending.pop(ref)
+                    try:
+                        result = ray.get(ref)
+                    except Exception as exc:  # noqa: BLE001 - re-raised unless lost
+                        if not self._lost(exc):
+                            raise
+                        queue.appendleft(task)
+                        self.resubmitted += 1
+                        print(f"modrob: Ray actor lost ({type(exc).__name__}); evaluation "
+                              f"{task[0]} runs again on another actor", file=sys.stderr,
+                              flush=True)
+                        self._replace(a)
+                        continue
                     idle.append(a)
-                    yield i, ray.get(ref)
+                    yield task[0], result
         finally:
             for ref in pending:
-                ray.cancel(ref, force=True)
+                try:
+                    ray.cancel(ref)
+                except Exception:  # pragma: no cover - best effort
+                    pass
 
     def close(self) -> None:
         """Kill the actors; shut Ray down if this executor started it."""
@@ -218,6 +301,7 @@ class RayExecutor:
             except Exception:  # pragma: no cover - best effort on shutdown
                 pass
         self._actors = []
+        self._starting = {}
         if self._owns:
             self._ray.shutdown()
             self._owns = False

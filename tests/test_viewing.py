@@ -99,3 +99,27 @@ def test_meshcat_serves_the_viewer_while_the_run_runs(tmp_path):
     assert "5.0 s simulated" in rest
     assert (out / "recording.html").stat().st_size > 100_000
     assert (out / "summary.png").read_bytes()[:8] == PNG
+
+
+def test_recording_opens_on_the_route_with_the_route_drawn(tmp_path):
+    """The recording's commands (msgpack, base64 in the HTML): camera target, route line."""
+    import base64
+    import re
+
+    msgpack = pytest.importorskip("msgpack")
+    out = tmp_path / "o"
+    assert main(["run", "--duration", "0.3", "--out", str(out), "--quiet"]) == 0
+    html = (out / "recording.html").read_text()
+    commands = [msgpack.unpackb(base64.b64decode(c), raw=False, strict_map_key=False)
+                for c in re.findall(r'data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"',
+                                    html)]
+    targets = [c["value"] for c in commands if c.get("type") == "set_target"]
+    assert targets, "no camera target in the recording"
+    x, y_up, minus_y = targets[-1]  # three.js is y-up: (x, z, -y) of Drake's world
+    from modrob_drake.builder import build
+    from modrob_drake.scenario import default_scenario
+
+    _, target = camera_framing(build(default_scenario()).route_W)
+    np.testing.assert_allclose([x, -minus_y, y_up], target, atol=0.05)
+    assert any(c.get("type") == "set_object" and c.get("path") == "/drake/route"
+               for c in commands)

@@ -173,13 +173,7 @@ def _make_learned_ik(builder: DiagramBuilder, spec: sc.LearnedIk, formation: For
     if not path.is_file():
         raise ValueError(f"scenario key 'controller.model': weights file not found: {spec.model} "
                          f"(make it with `modrob ik train --formation {formation.name} --out FILE`)")
-    import torch
-
-    # One small network call per control step: torch's thread pool only adds
-    # latency there (measured ~40x slower one-at-a-time calls with 2 threads
-    # on a busy 2-core machine).
-    torch.set_num_threads(1)
-    ik = LearnedIkCore.load(path, formation)
+    ik = LearnedIkCore.load(path, formation)  # numpy weights copy: no torch at run time
     controller = builder.AddSystem(LearnedIkSystem(
         ik, update_period=spec.update_period, refine=spec.refine,
         gravity_compensation=spec.gravity_compensation, velocity=spec.velocity))
@@ -188,6 +182,24 @@ def _make_learned_ik(builder: DiagramBuilder, spec: sc.LearnedIk, formation: For
     source.set_name("ik_target")
     builder.Connect(source.get_output_port(), controller.get_p_target_input_port())
     return controller, target
+
+
+def camera_framing(route_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(camera, target)`` positions [m] of a view that frames the route and the robot on it.
+
+    The target is the middle of the route's bounding box; the camera looks at
+    it from behind-left and above (azimuth ≈ 230° from +x, elevation ≈ 30°),
+    from a distance that fits the box in Meshcat's 75° field of view (at
+    least 1 m, so a short route still shows the robot large).
+    """
+    pts = np.asarray(route_W, dtype=float)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    target = 0.5 * (lo + hi)
+    target[2] = max(target[2], 0.0) + 0.05
+    extent = float(np.linalg.norm(hi[:2] - lo[:2]))
+    direction = np.array([-0.55, -0.65, 0.52])
+    camera = target + max(1.0, 0.9 * extent) * direction / np.linalg.norm(direction)
+    return camera, target
 
 
 def _add_flat_ground(plant: MultibodyPlant, mu: float) -> None:
@@ -493,6 +505,7 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
         pts = route_W.T.copy()
         pts[2, :] = np.maximum(pts[2, :], 0.0) + 0.002
         meshcat.SetLine("route", pts, 3.0, Rgba(0.1, 0.7, 0.2, 1.0))
+        meshcat.SetCameraPose(*camera_framing(route_W))
     # 9. Build.
     diagram = builder.Build()
     diagram.set_name(f"modrob:{formation.name}")

@@ -13,42 +13,12 @@ import importlib.util
 import sys
 from pathlib import Path
 
+from .cli_common import (EXIT_BAD_INPUT, EXIT_FAILED, CliError, repo_root,  # noqa: F401
+                         resolve_scenario_file, systems_dir)
+
 #: Modules adding subcommands with ``register(subparsers)``.
 _EXTENSIONS = ("modrob_drake.perception.cli", "modrob_drake.kinematics.cli",
                "modrob_drake.optimize.cli", "modrob_drake.study.cli")
-
-EXIT_BAD_INPUT = 2
-EXIT_FAILED = 1
-
-
-class CliError(Exception):
-    """A user-facing error: printed as one line, exit code ``code``."""
-
-    def __init__(self, message: str, code: int = EXIT_BAD_INPUT):
-        super().__init__(message)
-        self.code = code
-
-
-def repo_root() -> Path:
-    """The project folder holding ``systems/`` and ``models/`` (editable installs)."""
-    return Path(__file__).resolve().parents[1]
-
-
-def systems_dir() -> Path:
-    """Folder of the scenario files: ``./systems`` if present, else the project's."""
-    local = Path.cwd() / "systems"
-    return local if local.is_dir() else repo_root() / "systems"
-
-
-def resolve_scenario_file(arg: str) -> Path:
-    """A scenario file path, or the stem of a file in ``systems/``."""
-    path = Path(arg)
-    if path.is_file():
-        return path
-    for candidate in (systems_dir() / arg, systems_dir() / f"{arg}.yaml"):
-        if candidate.is_file():
-            return candidate
-    raise CliError(f"scenario file not found: {arg} (nor in {systems_dir()})")
 
 
 # ---------------------------------------------------------------- run

@@ -48,7 +48,7 @@ def register(subparsers) -> argparse.ArgumentParser:
 
 
 def _error(e: Exception):
-    from ..cli import CliError
+    from ..cli_common import CliError
 
     return CliError(str(e))
 

@@ -3,7 +3,7 @@
 ``register(subparsers)`` adds the subcommand to ``modrob``'s parser
 (:mod:`modrob_drake.cli` registers every area's subcommands).
 
-Every user error is a :class:`modrob_drake.cli.CliError` (one line, exit
+Every user error is a :class:`modrob_drake.cli_common.CliError` (one line, exit
 code 2) raised before anything is written: bad bounds or parameter names,
 budget < 1, an objective the scenario cannot compute, an existing journal
 without ``--resume``, or a journal of another scenario / other settings.
@@ -18,9 +18,9 @@ __all__ = ["register", "main"]
 
 
 def _cli():
-    from .. import cli  # lazy: modrob_drake.cli imports this module
+    from .. import cli_common
 
-    return cli
+    return cli_common
 
 
 def register(subparsers) -> argparse.ArgumentParser:

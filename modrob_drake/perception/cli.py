@@ -1,7 +1,7 @@
 """``modrob perception ...``: datasets, evaluation, calibration, segmentation net (SPEC §2).
 
 ``register(subparsers)`` adds the ``perception`` verb to the ``modrob``
-parser (the lead's :mod:`modrob_drake.cli` calls it); its subcommands:
+parser (the entry point :mod:`modrob_drake.cli` calls it); its subcommands:
 
     modrob perception dataset   --surfaces N --seed S --out DIR [--width W --height H]
     modrob perception eval      --data DIR --json OUT [--model pinhole|report]
@@ -24,7 +24,7 @@ __all__ = ["register"]
 
 
 def _cli_error():
-    from modrob_drake.cli import CliError
+    from modrob_drake.cli_common import CliError
     return CliError
 
 

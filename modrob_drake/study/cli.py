@@ -42,7 +42,7 @@ def register(subparsers) -> argparse.ArgumentParser:
 
 
 def _cmd_study(args: argparse.Namespace) -> int:
-    from ..cli import CliError
+    from ..cli_common import CliError
     from .run import StudySettings, study
 
     st = StudySettings(formations=tuple(s for s in args.formations.split(",") if s),

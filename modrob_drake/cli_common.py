@@ -1,0 +1,53 @@
+"""What every ``modrob`` sub-CLI shares: the one-line error, exit codes, project folders.
+
+The entry point (:mod:`modrob_drake.cli`) and the area CLIs
+(``perception``, ``optimize``, ``kinematics``, ``study``) import these from
+here; no module but the entry point imports :mod:`modrob_drake.cli`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+#: Exit code of bad input (a typo, a missing file, a refused output folder).
+EXIT_BAD_INPUT = 2
+#: Exit code of a failed simulation (diverged, left the world).
+EXIT_FAILED = 1
+#: Exit codes after SIGINT / SIGTERM (128 + signal number).
+EXIT_SIGINT = 130
+EXIT_SIGTERM = 143
+
+
+class CliError(Exception):
+    """A user-facing error: printed as one line ``modrob: error: ...``, exit code ``code``."""
+
+    def __init__(self, message: str, code: int = EXIT_BAD_INPUT):
+        super().__init__(message)
+        self.code = code
+
+
+def bad_input(e: BaseException) -> CliError:
+    """``e``'s message as a :class:`CliError` with exit code 2 (first line only)."""
+    return CliError(str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__)
+
+
+def repo_root() -> Path:
+    """The project folder holding ``systems/`` and ``models/`` (editable installs)."""
+    return Path(__file__).resolve().parents[1]
+
+
+def systems_dir() -> Path:
+    """Folder of the scenario files: ``./systems`` if present, else the project's."""
+    local = Path.cwd() / "systems"
+    return local if local.is_dir() else repo_root() / "systems"
+
+
+def resolve_scenario_file(arg: str) -> Path:
+    """A scenario file path, or the stem of a file in ``systems/``."""
+    path = Path(arg)
+    if path.is_file():
+        return path
+    for candidate in (systems_dir() / arg, systems_dir() / f"{arg}.yaml"):
+        if candidate.is_file():
+            return candidate
+    raise CliError(f"scenario file not found: {arg} (nor in {systems_dir()})")

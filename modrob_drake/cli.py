@@ -47,7 +47,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise CliError(str(e)) from None
     from .builder import build
-    from .simulate import SimulationDiverged, simulate, write_outputs
+    from .outdir import check_dir
+    from .simulate import RUN_OUTPUTS, SimulationDiverged, simulate, write_outputs
+
+    try:  # before the simulation: never simulate for a folder that will be refused
+        check_dir(args.out, own=RUN_OUTPUTS, force=args.force)
+    except ValueError as e:
+        raise CliError(str(e)) from None
 
     record = scenario.visualization.recording and not args.no_recording
     meshcat = None
@@ -63,8 +69,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise CliError(str(e)) from None
     out = Path(args.out)
-    written = write_outputs(result, out, extra={"scenario": label,
-                                                "formation": built.formation.name})
+    try:
+        written = write_outputs(result, out, extra={"scenario": label,
+                                                    "formation": built.formation.name},
+                                force=args.force)
+    except OSError as e:
+        raise CliError(f"--out {out}: cannot write ({e.strerror or e})") from None
+    except ValueError as e:
+        raise CliError(str(e)) from None
     s = result.summary()
     print(f"{label}: {built.formation.name}, {s['sim_time']:.1f} s simulated in "
           f"{s['wall_time']:.1f} s ({s['realtime_factor']:.1f}x realtime)")
@@ -88,29 +100,38 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------- models
 def _cmd_models(args: argparse.Namespace) -> int:
+    from ._io import atomic_write_text
     from .formation import DEFAULT_PRESETS, from_name
+    from .outdir import check_dir, staged_dir
 
     out = Path(args.out)
-    stale = []
-    for name in DEFAULT_PRESETS:
-        path = out / name / "model.sdf"
-        text = from_name(name).to_sdf()
-        if args.check:
-            if not path.is_file() or path.read_text(encoding="utf-8") != text:
+    own = tuple(f"{name}/" for name in DEFAULT_PRESETS)
+    if args.check:
+        stale = []
+        for name in DEFAULT_PRESETS:
+            path = out / name / "model.sdf"
+            if not path.is_file() or path.read_text(encoding="utf-8") != from_name(name).to_sdf():
                 stale.append(str(path))
-            continue
-        from ._io import atomic_write_text
-
-        atomic_write_text(path, text)
-        print(f"wrote {path}")
-    if stale:
-        raise CliError("out of date (run `modrob models`): " + ", ".join(stale), EXIT_FAILED)
+        if stale:
+            raise CliError("out of date (run `modrob models`): " + ", ".join(stale), EXIT_FAILED)
+        return 0
+    try:
+        check_dir(out, own=own, force=args.force)
+        with staged_dir(out, own=own, force=args.force, command="models") as tmp:
+            for name in DEFAULT_PRESETS:
+                atomic_write_text(tmp / name / "model.sdf", from_name(name).to_sdf())
+    except OSError as e:
+        raise CliError(f"--out {out}: cannot write ({e.strerror or e})") from None
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    for name in DEFAULT_PRESETS:
+        print(f"wrote {out / name / 'model.sdf'}")
     return 0
 
 
 # ---------------------------------------------------------------- terrain
 def _cmd_terrain(args: argparse.Namespace) -> int:
-    from .terrain import PRESETS, preset, preview_png
+    from .terrain import PRESETS, preset
     from .terrain.spec import load_course_spec
 
     if args.list:
@@ -119,19 +140,23 @@ def _cmd_terrain(args: argparse.Namespace) -> int:
         return 0
     if not args.source or not args.out:
         raise CliError("modrob terrain needs PRESET|FILE and --out DIR (or --list)")
+    from .outdir import check_dir
+    from .terrain.course import COURSE_OUTPUTS
+
     try:
+        check_dir(args.out, own=COURSE_OUTPUTS, force=args.force)
         if args.source in PRESETS:
             course = preset(args.source, seed=args.seed)
         else:
             course = load_course_spec(args.source)
+        sdf = course.write(args.out, force=args.force, preview=args.preview)
+    except OSError as e:
+        raise CliError(f"--out {args.out}: cannot write ({e.strerror or e})") from None
     except ValueError as e:
         raise CliError(str(e)) from None
-    sdf = course.write(args.out)
     print(f"wrote {sdf} ({len(course.patches)} patches; sidecar {sdf.with_name('course.json')})")
     if args.preview:
-        png = Path(args.out) / "preview.png"
-        preview_png(course, png)
-        print(f"wrote {png}")
+        print(f"wrote {sdf.with_name('preview.png')}")
     return 0
 
 
@@ -149,6 +174,7 @@ def make_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-recording", action="store_true", help="skip the Meshcat recording")
     run.add_argument("--list", action="store_true", help="list the scenarios in systems/")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--force", action="store_true", help="write into a folder that holds files modrob did not write (they are kept)")
     run.set_defaults(func=_cmd_run)
 
     models = sub.add_parser("models", help="write every formation preset as SDFormat")
@@ -156,6 +182,7 @@ def make_parser() -> argparse.ArgumentParser:
                         help="folder (default: the project's models/sdf)")
     models.add_argument("--check", action="store_true",
                         help="only check that the files equal the generator's output")
+    models.add_argument("--force", action="store_true", help="write into a folder that holds files modrob did not write (they are kept)")
     models.set_defaults(func=_cmd_models)
 
     terrain = sub.add_parser("terrain", help="generate a terrain course (SDFormat + meshes)")
@@ -164,6 +191,7 @@ def make_parser() -> argparse.ArgumentParser:
     terrain.add_argument("--seed", type=int, default=0, help="seed of the height variation")
     terrain.add_argument("--preview", action="store_true", help="also write preview.png")
     terrain.add_argument("--list", action="store_true", help="list the presets")
+    terrain.add_argument("--force", action="store_true", help="write into a folder that holds files modrob did not write (they are kept)")
     terrain.set_defaults(func=_cmd_terrain)
 
     for module in _EXTENSIONS:
@@ -178,17 +206,35 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``modrob`` console script."""
+    """Entry point of the ``modrob`` console script.
+
+    A :class:`CliError` prints one line ``modrob: error: ...`` and returns its
+    code; an I/O error a user can cause (a read-only or missing path) one line
+    naming the file (exit 2); Ctrl-C returns 130 and SIGTERM 143, each after one
+    line, the workers stopped and the journals closed by the commands'
+    ``finally`` blocks.
+    """
+    from .cli_common import EXIT_SIGINT, EXIT_SIGTERM, Terminated, sigterm_raises
+
     parser = make_parser()
     args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except CliError as e:
-        print(f"modrob: error: {e}", file=sys.stderr)
-        return e.code
-    except KeyboardInterrupt:
-        print("modrob: interrupted", file=sys.stderr)
-        return 130
+    with sigterm_raises():
+        try:
+            return int(args.func(args) or 0)
+        except CliError as e:
+            print(f"modrob: error: {e}", file=sys.stderr)
+            return e.code
+        except KeyboardInterrupt:
+            print("modrob: interrupted (SIGINT); workers stopped", file=sys.stderr)
+            return EXIT_SIGINT
+        except Terminated:
+            print("modrob: terminated (SIGTERM); workers stopped", file=sys.stderr)
+            return EXIT_SIGTERM
+        except OSError as e:
+            if e.filename is None:
+                raise
+            print(f"modrob: error: {e.filename}: {e.strerror or e}", file=sys.stderr)
+            return EXIT_BAD_INPUT
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -7,7 +7,11 @@ here; no module but the entry point imports :mod:`modrob_drake.cli`.
 
 from __future__ import annotations
 
+import contextlib
+import signal
+import threading
 from pathlib import Path
+from typing import Iterator
 
 #: Exit code of bad input (a typo, a missing file, a refused output folder).
 EXIT_BAD_INPUT = 2
@@ -51,3 +55,30 @@ def resolve_scenario_file(arg: str) -> Path:
         if candidate.is_file():
             return candidate
     raise CliError(f"scenario file not found: {arg} (nor in {systems_dir()})")
+
+
+class Terminated(BaseException):
+    """Raised in the main thread on SIGTERM (like ``KeyboardInterrupt`` on SIGINT), so
+    that ``finally`` blocks stop workers and close journals; exit code 143."""
+
+
+def _raise_terminated(signum, frame):  # noqa: ARG001
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def sigterm_raises() -> Iterator[None]:
+    """Within the block, SIGTERM raises :class:`Terminated` in the main thread
+    (outside the main thread, or where it cannot be set, nothing changes)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    try:
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    except (ValueError, OSError):
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)

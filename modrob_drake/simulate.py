@@ -4,7 +4,7 @@
 follow simulated time and a diverged state is caught close to where it
 happened), then scores the motion with the report's Val (SPEC §5, eq. 21).
 ``write_outputs`` writes ``recording.html``, ``score.json`` and
-``trajectory.csv`` only after a successful run, each file whole.
+``trajectory.csv`` only after a successful run, all together or none.
 """
 
 from __future__ import annotations
@@ -366,24 +366,50 @@ def plot_timeline(result: RunResult, path: Path) -> Path:
     return path
 
 
-def write_outputs(result: RunResult, out_dir: str | Path, *, extra: dict | None = None
-                  ) -> list[Path]:
-    """Write ``score.json``, ``trajectory.csv`` and (if recorded) ``recording.html`` whole.
+#: Names a run's output folder holds (its own outputs; see :func:`write_outputs`).
+RUN_OUTPUTS = ("score.json", "trajectory.csv", "recording.html", "timeline.csv", "timeline.png")
+
+
+def write_outputs(result: RunResult, out_dir: str | Path, *, extra: dict | None = None,
+                  force: bool = False) -> list[Path]:
+    """Write ``score.json``, ``trajectory.csv`` and (if recorded) ``recording.html``.
 
     With a camera: also ``timeline.csv`` and ``timeline.png`` (class seen, gait
-    used, speed).
+    used, speed). All or nothing (:func:`modrob_drake.outdir.staged_dir`):
+    the files appear together, and a previous run's outputs this run does not
+    write (e.g. ``recording.html`` after a run without recording) are
+    removed. A folder holding files modrob did not write is refused unless
+    ``force``.
     """
+    from .outdir import staged_dir
+
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    if result.timeline and "surface" in result.timeline:
-        written.append(atomic_write_text(out / "timeline.csv", timeline_csv(result)))
-        written.append(plot_timeline(result, out / "timeline.png"))
-    summary = result.summary()
-    if extra:
-        summary.update(extra)
-    written.append(atomic_write_text(out / "trajectory.csv", trajectory_csv(result)))
-    if result.recording_html is not None:
-        written.append(atomic_write_text(out / "recording.html", result.recording_html))
-    written.append(atomic_write_json(out / "score.json", summary))
-    return written
+    names = []
+    with staged_dir(out, own=RUN_OUTPUTS, force=force, command="run") as tmp:
+        if result.timeline and "surface" in result.timeline:
+            atomic_write_text(tmp / "timeline.csv", timeline_csv(result))
+            plot_timeline(result, tmp / "timeline.png")
+            names += ["timeline.csv", "timeline.png"]
+        summary = result.summary()
+        if extra:
+            summary.update(extra)
+        atomic_write_text(tmp / "trajectory.csv", trajectory_csv(result))
+        names.append("trajectory.csv")
+        if result.recording_html is not None:
+            atomic_write_text(tmp / "recording.html", result.recording_html)
+            names.append("recording.html")
+        atomic_write_json(tmp / "score.json", json_safe(summary))
+        names.append("score.json")
+    return [out / n for n in names]
+
+
+def json_safe(obj: Any) -> Any:
+    """``obj`` with every non-finite float replaced by ``None`` (strict JSON has no
+    ``Infinity`` / ``NaN``)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    return obj

@@ -12,7 +12,8 @@ from modrob_drake.cli import main
 def test_run_default_writes_its_three_files(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["run", "--duration", "0.3", "--out", str(out), "--quiet"]) == 0
-    assert {p.name for p in out.iterdir()} == {"recording.html", "score.json", "trajectory.csv"}
+    assert {p.name for p in out.iterdir()} == {"recording.html", "score.json", "trajectory.csv",
+                                               ".modrob-output.json"}  # + the marker
     score = json.loads((out / "score.json").read_text())
     for key in ("tr", "v_tr", "a_tr", "total_time", "val", "distance", "mean_speed",
                 "wall_time", "realtime_factor"):
@@ -32,7 +33,7 @@ def test_run_named_file_without_recording(tmp_path):
     out = tmp_path / "o"
     assert main(["run", "snake_flat", "--duration", "0.1", "--no-recording", "--out", str(out),
                  "--quiet"]) == 0
-    assert {p.name for p in out.iterdir()} == {"score.json", "trajectory.csv"}
+    assert {p.name for p in out.iterdir()} == {"score.json", "trajectory.csv", ".modrob-output.json"}
 
 
 def test_run_list(capsys):

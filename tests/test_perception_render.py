@@ -245,8 +245,11 @@ def test_make_dataset_leaves_nothing_half_written(tmp_path, monkeypatch):
     out.mkdir()
     (out / "keep.txt").write_text("old")
     calls["n"] = 0
-    with pytest.raises(RuntimeError):
+    with pytest.raises(ValueError, match="keep.txt.*--force"):  # refused before rendering
         ds.make_dataset(out, surfaces=3, seed=1, resolution=(64, 48), progress=False)
+    assert calls["n"] == 0
+    with pytest.raises(RuntimeError):
+        ds.make_dataset(out, surfaces=3, seed=1, resolution=(64, 48), progress=False, force=True)
     assert sorted(os.listdir(tmp_path)) == ["set"] and os.listdir(out) == ["keep.txt"]
 
 

@@ -54,10 +54,13 @@ def _error(e: Exception):
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
+    from ..outdir import check_file
     from . import train_ik
 
     out = Path(args.out)
-    try:
+    try:  # before the training
+        check_file(out, option="--out")
+        check_file(out.with_suffix(".cv.png"), option="--out (its learning curve)")
         report = train_ik(args.formation, samples=args.samples, seed=args.seed, out=out,
                           epochs_max=args.epochs_max, progress=not args.quiet,
                           learning_curve_png=out.with_suffix(".cv.png"), targets=args.targets,
@@ -75,11 +78,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 def _cmd_eval(args: argparse.Namespace) -> int:
     from .._io import atomic_write_json
+    from ..outdir import check_file
     from . import evaluate_ik
 
     if not Path(args.model).is_file():
         raise _error(ValueError(f"weights file not found: {args.model}"))
     try:
+        if args.json:
+            check_file(args.json, option="--json")
         figures = evaluate_ik(args.formation, args.model, tuples=args.tuples, seed=args.seed)
     except ValueError as e:
         raise _error(e) from None

@@ -64,6 +64,8 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--list-params", action="store_true",
                    help="list the scenario's parameter names and default bounds, then exit")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--force", action="store_true", help="write into a folder that holds files "
+                   "modrob did not write (they are kept)")
     p.set_defaults(func=cmd_optimize)
     return p
 
@@ -126,7 +128,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
             resume=args.resume, duration=args.duration, instances=args.instances,
             progress=not args.quiet, params=params, bounds=bounds, address=args.address,
             popsize=args.popsize, holdout_instances=args.holdout,
-            record=not args.no_recording, label=f"{label}_optimized")
+            record=not args.no_recording, label=f"{label}_optimized", force=args.force)
     except ValueError as e:
         raise cli.CliError(str(e)) from None
     unit = " m/s" if result.objective == "speed" else ""

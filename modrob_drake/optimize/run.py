@@ -240,7 +240,8 @@ def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str 
              holdout_instances: int | None = None, record: bool = True,
              label: str = "optimized", stuck_speed: float = 0.001,
              fall_drop: float | None = None, penalty: float | None = None,
-             on_evaluation: Callable[[dict], None] | None = None) -> OptimizeResult:
+             on_evaluation: Callable[[dict], None] | None = None,
+             force: bool = False) -> OptimizeResult:
     """Optimise the scenario's CPG gait parameters (SPEC §1, "Optimisation of gait parameters").
 
     Args:
@@ -269,12 +270,15 @@ def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str 
         label: scenario name in ``best.yaml``.
         stuck_speed, fall_drop, penalty: see :mod:`.evaluation`.
         on_evaluation: called with each new journal entry after it is written.
+        force: write into an ``out`` holding files modrob did not write (they
+            are kept; see :mod:`modrob_drake.outdir`).
 
     Raises:
         ValueError (incl. :class:`JournalError`): bad arguments, unknown
         parameter names or bounds, an objective the scenario cannot compute,
         an existing journal without ``resume``, a journal of another scenario
-        or other settings. All are raised before anything is written.
+        or other settings, an ``out`` that is a file or holds files modrob did
+        not write. All are raised before anything is written.
     """
     # ---------------------------------------------------------------- validation
     if optimizer not in OPTIMIZERS:
@@ -318,10 +322,14 @@ def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str 
         "optimizer": optimizer, "seed": seed, "popsize": popsize,
         "space": space.describe(), "evaluation": config.to_dict()}}
     out_dir = None if out is None else Path(out)
-    if out_dir is not None and out_dir.exists() and not out_dir.is_dir():
-        raise ValueError(f"output folder {out_dir} is a file")
+    if out_dir is not None:
+        from ..outdir import check_dir, claim_dir
+
+        check_dir(out_dir, own=OUTPUT_FILES, force=force)
     journal = Journal.open(None if out_dir is None else out_dir / "journal.jsonl", header,
                            resume=resume)
+    if out_dir is not None:  # every check passed: claim the folder (its marker)
+        claim_dir(out_dir, own=OUTPUT_FILES, force=force, command="optimize")
 
     # ---------------------------------------------------------------- search
     t0 = time.perf_counter()

@@ -45,6 +45,22 @@ _positive_int = _int_at_least(1)
 _non_negative_int = _int_at_least(0)
 
 
+def _check_out(path, option: str = "--out", folder: bool = False, force: bool = False,
+               own=()) -> None:
+    """Refuse an output path before any rendering or training (one line naming ``option``)."""
+    from modrob_drake.outdir import check_dir, check_file
+
+    if path is None:
+        return
+    try:
+        if folder:
+            check_dir(path, own=own, force=force, option=option)
+        else:
+            check_file(path, option=option)
+    except ValueError as e:
+        raise _cli_error()(str(e)) from None
+
+
 def _dataset_dir(path: str) -> Path:
     p = Path(path)
     if not (p / "manifest.json").is_file():
@@ -54,11 +70,15 @@ def _dataset_dir(path: str) -> Path:
 
 
 def _cmd_dataset(args: argparse.Namespace) -> int:
-    from modrob_drake.perception.dataset import make_dataset
+    from modrob_drake.perception.dataset import DATASET_OUTPUTS, make_dataset
 
+    _check_out(args.out, folder=True, force=args.force, own=DATASET_OUTPUTS)
     try:
         m = make_dataset(args.out, surfaces=args.surfaces, seed=args.seed,
-                         resolution=(args.width, args.height), progress=not args.quiet)
+                         resolution=(args.width, args.height), progress=not args.quiet,
+                         force=args.force)
+    except OSError as e:
+        raise _cli_error()(f"--out {args.out}: cannot write ({e.strerror or e})") from None
     except ValueError as e:
         raise _cli_error()(str(e)) from None
     t = m["timing"]
@@ -76,6 +96,8 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     from modrob_drake.perception.dataset import evaluate_dataset
 
     data = _dataset_dir(args.data)
+    _check_out(args.json, "--json")
+    _check_out(args.plots, "--plots", folder=True, force=True)
     try:
         res = evaluate_dataset(data, model=args.model, mask=args.mask, noisy=not args.exact,
                                rules=args.rules, json_out=args.json, plots_dir=args.plots,
@@ -101,6 +123,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> int:
     from modrob_drake.perception.dataset import calibrate
 
     data = _dataset_dir(args.data)
+    _check_out(args.out)
     try:
         rules = calibrate(data, args.out, progress=not args.quiet)
     except ValueError as e:
@@ -119,6 +142,7 @@ def _cmd_train_seg(args: argparse.Namespace) -> int:
     from modrob_drake.perception.segnet import train_segnet
 
     data = _dataset_dir(args.data)
+    _check_out(args.out)
     try:
         net = train_segnet(data, args.out, epochs=args.epochs, seed=args.seed,
                            progress=not args.quiet)
@@ -147,6 +171,8 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     d.add_argument("--width", type=_positive_int, default=424, help="image width (424)")
     d.add_argument("--height", type=_positive_int, default=240, help="image height (240)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d.add_argument("--force", action="store_true", help="write into a folder that holds files "
+                   "modrob did not write (they are kept)")
     d.set_defaults(func=_cmd_dataset)
 
     e = sub.add_parser("eval", help="classify a dataset and score it (report Tables 1-2)")

@@ -375,7 +375,7 @@ def _check_resolution(resolution: Any) -> tuple[int, int]:
 
 def make_dataset(out_dir: str | os.PathLike, *, surfaces: int, seed: int,
                  resolution: Sequence[int] = (424, 240), progress: bool = True,
-                 start: int = 0) -> dict[str, Any]:
+                 start: int = 0, force: bool = False) -> dict[str, Any]:
     """Render a seeded dataset of ``surfaces`` surfaces into ``out_dir`` (SPEC §2).
 
     Per surface ``surface_XXXXX.npz`` with ``depth`` (exact z-depth, float32,
@@ -389,9 +389,11 @@ def make_dataset(out_dir: str | os.PathLike, *, surfaces: int, seed: int,
     start + i)``. ``manifest.json`` lists the surfaces, the configuration
     and the measured rendering times.
 
-    All files are written into a temporary sibling folder that replaces
-    ``out_dir`` only when every surface is done, so an exception (or Ctrl-C)
-    leaves ``out_dir`` as it was and no half-written dataset behind.
+    All files are written into a staging folder whose files replace
+    ``out_dir``'s only when every surface is done
+    (:func:`modrob_drake.outdir.staged_dir`), so an exception (or Ctrl-C)
+    leaves ``out_dir`` as it was and no half-written dataset behind; a folder
+    holding files modrob did not write is refused unless ``force``.
     Returns the manifest.
     """
     if isinstance(surfaces, bool) or not isinstance(surfaces, (int, np.integer)) or surfaces < 1:
@@ -402,10 +404,10 @@ def make_dataset(out_dir: str | os.PathLike, *, surfaces: int, seed: int,
         raise ValueError(f"start: {start!r} must be an int ≥ 0")
     w, h = _check_resolution(resolution)
     config = D435Config(width=w, height=h, seed=int(seed))
-    out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
-    os.chmod(tmp, 0o755)
+    from ..outdir import staged_dir
+
+    stage = staged_dir(out_dir, own=DATASET_OUTPUTS, force=force, command="perception dataset")
+    tmp = stage.__enter__()
     from tqdm.auto import tqdm
 
     entries, times = [], []
@@ -455,31 +457,15 @@ def make_dataset(out_dir: str | os.PathLike, *, surfaces: int, seed: int,
             "surfaces": entries,
         }
         atomic_write_json(tmp / "manifest.json", manifest)
-        _replace_dir(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+    except BaseException as e:
+        stage.__exit__(type(e), e, e.__traceback__)
         raise
+    stage.__exit__(None, None, None)
     return manifest
 
 
-def _replace_dir(tmp: Path, target: Path) -> None:
-    """Move ``tmp`` to ``target``; an existing ``target`` is moved aside first
-    and deleted after the swap (put back if the swap fails)."""
-    try:
-        os.replace(tmp, target)
-        return
-    except OSError:
-        if not target.exists():
-            raise
-    trash = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.parent))
-    os.replace(target, trash / "old")
-    try:
-        os.replace(tmp, target)
-    except BaseException:
-        os.replace(trash / "old", target)
-        shutil.rmtree(trash, ignore_errors=True)
-        raise
-    shutil.rmtree(trash, ignore_errors=True)
+#: Names a dataset folder holds (its own outputs).
+DATASET_OUTPUTS = ("surface_*.npz", "manifest.json")
 
 
 # --------------------------------------------------------------------------

@@ -37,6 +37,8 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true")
     p.add_argument("--no-recording", action="store_true")
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--force", action="store_true", help="write into a folder that holds files "
+                   "modrob did not write (they are kept)")
     p.set_defaults(func=_cmd_study)
     return p
 
@@ -54,7 +56,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
     try:
         summary = study(st, args.out, workers=args.workers, executor=args.executor,
                         address=args.address, resume=args.resume, progress=not args.quiet,
-                        record=not args.no_recording)
+                        record=not args.no_recording, force=args.force)
     except ValueError as e:
         raise CliError(str(e)) from None
     print(json.dumps(summary, indent=2))

@@ -206,6 +206,8 @@ def _validate(st: StudySettings) -> None:
         raise ValueError(f"--budget must be >= 1; got {st.budget}")
     if st.instances < 1:
         raise ValueError(f"--instances must be >= 1; got {st.instances}")
+    if st.train_instances < 1:
+        raise ValueError(f"--train-instances must be >= 1; got {st.train_instances}")
     if st.warm_start is not None and st.warm_start not in st.terrains:
         raise ValueError(f"--warm-start: {st.warm_start!r} is not one of --terrains {list(st.terrains)}")
     if st.cross_instances is not None and st.cross_instances < 0:
@@ -595,23 +597,46 @@ def record_best(cells: list[dict], terrain: str, out: Path, duration: float) -> 
     return atomic_write_text(out / "recordings" / f"{terrain}.html", r.recording_html)
 
 
+#: Names a study folder holds (its own outputs).
+STUDY_OUTPUTS = ("study.json", "table.csv", "table.md", "cross.csv", "cross.md", "policy.yaml",
+                 "heatmap.png", "cells/", "cross/", "recordings/")
+
+
 def study(settings: StudySettings, out: str | Path, *, workers: int | None = None,
           executor: str = "process", address: str | None = None, resume: bool = False,
-          progress: bool = True, record: bool = True) -> dict:
-    """Run the whole study (SPEC §6) and write its outputs; returns a summary dict."""
+          progress: bool = True, record: bool = True, force: bool = False) -> dict:
+    """Run the whole study (SPEC §6) and write its outputs; returns a summary dict.
+
+    Every input is validated before anything is written: the settings, and an
+    existing ``out`` (a ``study.json`` of other settings is refused, resume or
+    not; a folder holding files modrob did not write is refused unless
+    ``force``, see :mod:`modrob_drake.outdir`).
+    """
+    from ..outdir import check_dir, claim_dir
+
     _validate(settings)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise ValueError(f"--workers must be an integer >= 1; got {workers!r}")
     out = Path(out)
-    if out.exists() and any(out.iterdir()) and not resume \
-            and not (out / "study.json").is_file():
-        raise ValueError(f"{out} exists and is not empty; use --resume or another --out")
-    out.mkdir(parents=True, exist_ok=True)
+    check_dir(out, own=STUDY_OUTPUTS, force=force)
     meta = {"settings": settings.key(), "formations": list(settings.formations),
             "terrains": list(settings.terrains)}
     prev = out / "study.json"
-    if prev.is_file():
-        old = json.loads(prev.read_text())
-        if old.get("settings") != meta["settings"] and not resume:
-            raise ValueError(f"{out} holds a study with other settings; use another --out")
+    if prev.is_file():  # validated before anything is written
+        try:
+            old = json.loads(prev.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, ValueError) as e:
+            raise ValueError(f"{prev}: not a study file ({e})") from None
+        old_key = old.get("settings") if isinstance(old, dict) else None
+        if old_key != meta["settings"]:
+            diff = sorted(k for k in meta["settings"]
+                          if not isinstance(old_key, dict) or old_key.get(k) != meta["settings"][k])
+            raise ValueError(f"{out} holds a study with other settings ({', '.join(diff)} "
+                             "differ); run it with its own settings or use another --out")
+    elif resume and out.is_dir() and any((out / "cells").glob("*")):
+        raise ValueError(f"--resume: {out} has cells but no study.json; use another --out")
+    claim_dir(out, own=STUDY_OUTPUTS, force=force, command="study")
     atomic_write_json(prev, meta)
     first = [settings.warm_start] if settings.warm_start else []
     order = first + [t for t in settings.terrains if t not in first]

@@ -401,36 +401,32 @@ class Course:
         atomic_write_text(root / "model.sdf", sdf)
         atomic_write_json(root / "course.json", sidecar)   # last: marks completeness
 
-    def write(self, directory: str | os.PathLike) -> Path:
+    def write(self, directory: str | os.PathLike, *, force: bool = False,
+              preview: bool = False) -> Path:
         """Write the course into ``directory``; return the path of model.sdf.
 
-        The files are written into a temporary sibling folder which then
-        replaces ``directory`` (an existing one is moved aside first and
-        deleted after the swap), so readers never see a half-written course.
+        Through :func:`modrob_drake.outdir.staged_dir`: the files are written
+        into a staging folder and moved in when complete (readers never see a
+        half-written course); a folder holding files modrob did not write is
+        refused unless ``force``, and nothing but the course's own files
+        (:data:`COURSE_OUTPUTS`) is ever replaced. ``preview``: also
+        ``preview.png`` (a top view, :func:`~.preview.preview_png`).
         """
+        from ..outdir import staged_dir
+
         directory = Path(directory)
-        directory.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{directory.name}.", dir=directory.parent))
-        os.chmod(tmp, 0o755)          # mkdtemp makes 0700; the course is for everyone
-        try:
+        with staged_dir(directory, own=COURSE_OUTPUTS, force=force,
+                        command="terrain") as tmp:
             self._write_tree(tmp)
-            try:
-                os.replace(tmp, directory)
-            except OSError:
-                trash = Path(tempfile.mkdtemp(prefix=f".{directory.name}.old.",
-                                              dir=directory.parent))
-                os.replace(directory, trash / "old")
-                try:
-                    os.replace(tmp, directory)
-                except BaseException:
-                    os.replace(trash / "old", directory)    # put the old course back
-                    shutil.rmtree(trash, ignore_errors=True)
-                    raise
-                shutil.rmtree(trash, ignore_errors=True)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
+            if preview:
+                from .preview import preview_png
+
+                preview_png(self, tmp / "preview.png")
         return directory / "model.sdf"
+
+
+#: Names a course folder holds (its own outputs; see :meth:`Course.write`).
+COURSE_OUTPUTS = ("model.sdf", "course.json", "meshes/", "preview.png", "cache_key.json")
 
 
 # ---------------------------------------------------------------------- sidecar, labels

@@ -79,11 +79,15 @@ def foreign_entries(directory: str | os.PathLike, own: Iterable[str] = ()) -> li
     return sorted(n for n in os.listdir(d) if not _is_own(d, n, listed, own))
 
 
-def _nearest_existing(path: Path) -> Path:
-    p = path
-    while not p.exists() and p != p.parent:
-        p = p.parent
-    return p
+def _check_creatable(p: Path, path, option: str) -> None:
+    """The nearest existing ancestor of ``p`` must be a writable folder."""
+    base = p.parent
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    if not base.is_dir():
+        raise OutputDirError(f"{option} {path}: {base} is a file, not a folder")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise OutputDirError(f"{option} {path}: cannot write there ({base} is not writable)")
 
 
 def check_dir(path: str | os.PathLike, *, own: Iterable[str] = (), force: bool = False,
@@ -112,11 +116,7 @@ def check_dir(path: str | os.PathLike, *, own: Iterable[str] = (), force: bool =
                 f"{'y' if len(foreign) == 1 else 'ies'} modrob did not write ({shown}); "
                 "choose an empty or new folder, or pass --force to write beside them")
     else:
-        base = _nearest_existing(p.parent)
-        if not base.is_dir():
-            raise OutputDirError(f"{option} {path}: {base} is a file, not a folder")
-        if not os.access(base, os.W_OK | os.X_OK):
-            raise OutputDirError(f"{option} {path}: cannot create it ({base} is not writable)")
+        _check_creatable(p, path, option)
     return p
 
 
@@ -131,11 +131,7 @@ def check_file(path: str | os.PathLike, *, option: str = "--out") -> Path:
         raise OutputDirError(f"{option} {path}: is an existing folder, not a file")
     if p.exists() and not os.access(p, os.W_OK):
         raise OutputDirError(f"{option} {path}: file is not writable")
-    base = _nearest_existing(p.parent)
-    if not base.is_dir():
-        raise OutputDirError(f"{option} {path}: {base} is a file, not a folder")
-    if not os.access(base, os.W_OK | os.X_OK):
-        raise OutputDirError(f"{option} {path}: cannot write there ({base} is not writable)")
+    _check_creatable(p, path, option)
     return p
 
 

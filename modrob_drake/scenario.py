@@ -284,6 +284,14 @@ class VisualizationSpec:
     fps: float = 30.0
 
 
+#: Largest plant time step [s]. Measured on the default scenario (4 s, SAP): progress
+#: 0.269 m at 0.004 s (the default), 0.268 m at 0.01 s, 0.231 m at 0.02 s, 0.171 m at
+#: 0.05 s; at 0.5 s the robot fell through the ground (z = -26 m) and still "progressed".
+MAX_TIME_STEP = 0.01
+#: MultibodyPlantConfig.contact_model values Drake accepts.
+CONTACT_MODELS = ("point", "hydroelastic", "hydroelastic_with_fallback")
+
+
 def _default_plant_config() -> MultibodyPlantConfig:
     """SAP at 4 ms, hydroelastic with point-contact fallback, live output ports.
 
@@ -458,6 +466,17 @@ def _validate(s: Scenario) -> None:
         _fail("terrain.route", t.route, "must be 'course' or 'scenario'")
     pc = s.plant_config
     _positive("plant_config.time_step", pc.time_step)
+    if pc.time_step > MAX_TIME_STEP:
+        _fail("plant_config.time_step", pc.time_step,
+              f"must be <= {MAX_TIME_STEP} s (contact: larger steps change the motion, and at "
+              "0.5 s the formation falls through the ground)")
+    control_period = getattr(c, "update_period", None)
+    if control_period is not None and pc.time_step > control_period:
+        _fail("plant_config.time_step", pc.time_step,
+              f"must be <= the control period controller.update_period = {control_period:g} s")
+    if pc.contact_model not in CONTACT_MODELS:
+        _fail("plant_config.contact_model", pc.contact_model,
+              "must be one of " + ", ".join(repr(m) for m in CONTACT_MODELS))
     if pc.discrete_contact_approximation not in ("sap", "similar", "lagged"):
         _fail("plant_config.discrete_contact_approximation", pc.discrete_contact_approximation,
               "must be 'sap', 'similar' or 'lagged' (joint PD gains need a SAP-family solver; "
@@ -474,6 +493,9 @@ def _validate(s: Scenario) -> None:
     if r.frame not in ("start", "world"):
         _fail("route.frame", r.frame, "must be 'start' or 'world'")
     _non_negative("route.target_speed", r.target_speed)
+    if r.target_speed == 0 and not formation.fixed_base:
+        _fail("route.target_speed", r.target_speed, "must be positive for a formation that "
+              "travels (Val's time to the route's end is extrapolated at it)")
 
     sc = s.score
     for key in ("d_max", "piece_duration", "sample_period"):

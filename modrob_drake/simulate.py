@@ -30,6 +30,52 @@ class SimulationDiverged(RuntimeError):
     """The simulation produced a non-finite state or the solver failed."""
 
 
+class LeftWorld(SimulationDiverged):
+    """A body of the formation left the world: below the terrain or beyond its edge."""
+
+
+#: A body this far below the lowest terrain surface has fallen through it [m].
+WORLD_Z_MARGIN = 0.5
+#: Half-width of the flat ground slab (``builder._add_flat_ground``: 200 m × 200 m) [m].
+FLAT_GROUND_HALF_WIDTH = 100.0
+#: How far beyond a course's bounds (its ground margin included) a body may be [m].
+COURSE_XY_MARGIN = 5.0
+
+
+def world_bounds(built: BuiltDiagram) -> tuple[float, np.ndarray, np.ndarray]:
+    """(z_min, xy_lo, xy_hi) of the world a formation must stay in.
+
+    z_min is :data:`WORLD_Z_MARGIN` below the lowest terrain surface (the flat
+    ground's top z = 0, or a course's lowest bound); xy the flat ground's
+    slab or the course's bounds grown by :data:`COURSE_XY_MARGIN`.
+    """
+    if built.course_sidecar is None:
+        h = FLAT_GROUND_HALF_WIDTH
+        return -WORLD_Z_MARGIN, np.array([-h, -h]), np.array([h, h])
+    b = np.asarray(built.course_sidecar["bounds"], dtype=float)
+    z0 = min(0.0, float(b[0, 2]))
+    return (z0 - WORLD_Z_MARGIN, b[0, :2] - COURSE_XY_MARGIN, b[1, :2] + COURSE_XY_MARGIN)
+
+
+def check_in_world(plant, plant_context, bodies, bounds: tuple[float, np.ndarray, np.ndarray],
+                   t: float) -> None:
+    """Raise :class:`LeftWorld` if a body's origin is outside ``bounds`` (:func:`world_bounds`).
+
+    Cheap (one pose per body): call it after every simulated chunk. The
+    message names the body, where it is and the simulated time ``t``.
+    """
+    z_min, lo, hi = bounds
+    for body in bodies:
+        p = plant.EvalBodyPoseInWorld(plant_context, body).translation()
+        if p[2] < z_min:
+            raise LeftWorld(f"simulation failed at t = {t:.3f} s: body {body.name()} fell below "
+                            f"the terrain (z = {p[2]:.3f} m < {z_min:.3f} m)")
+        if np.any(p[:2] < lo) or np.any(p[:2] > hi):
+            raise LeftWorld(f"simulation failed at t = {t:.3f} s: body {body.name()} left the "
+                            f"terrain at (x, y) = ({p[0]:.2f}, {p[1]:.2f}) m (the world spans "
+                            f"x {lo[0]:.1f}..{hi[0]:.1f}, y {lo[1]:.1f}..{hi[1]:.1f} m)")
+
+
 @dataclass
 class RunResult:
     """What one simulation produced."""
@@ -101,6 +147,9 @@ class RunResult:
             "progress": self.progress(), "displacement": self.displacement(),
             "route_completed": self.route_completed, "completion_time": self.completion_time,
             "val_to_route_end": self.val_to_route_end(),
+            **({} if math.isfinite(self.val_to_route_end()) else {
+                "val_to_route_end_note": "not finite (route.target_speed is 0 or no route); "
+                                         "written as null"}),
             "sim_time": self.sim_time, "wall_time": self.wall_time,
             "realtime_factor": self.realtime_factor,
             "cpu_time": self.cpu_time,
@@ -146,7 +195,8 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
 
     Raises:
         SimulationDiverged: a non-finite state or a solver failure, with the
-            simulated time and what diverged.
+            simulated time and what diverged; :class:`LeftWorld` (a subclass)
+            when a body fell below the terrain or left it.
     """
     duration = built.scenario.duration if duration is None else float(duration)
     if not (math.isfinite(duration) and duration > 0):
@@ -174,6 +224,8 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     wall = 0.0
     cpu = 0.0
     t = 0.0
+    bounds = world_bounds(built)
+    bodies = [built.plant.get_body(i) for i in built.plant.GetBodyIndices(built.model_instance)]
     try:
         while t < duration - 1e-12:
             t_next = min(duration, t + chunk)
@@ -195,6 +247,7 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
                 raise SimulationDiverged(
                     f"simulation diverged between t = {t:.3f} s and t = {t_next:.3f} s: "
                     f"non-finite {_describe_nonfinite(built, x)}")
+            check_in_world(built.plant, plant_context, bodies, bounds, t_next)
             bar.update(t_next - t)
             t = t_next
             if stop_at_route_end:

@@ -245,3 +245,30 @@ def test_mixed_large_descends_the_large_stairs_then_crosses_mixed():
     assert course.height_at(0.5, 0.0)[0] == pytest.approx(0.18)
     assert course.height_at(1.7, 0.0)[0] == 0.0
     assert z.max() == pytest.approx(0.18) and np.ptp(z[course.route[:, 0] > 2.0]) > 0.05
+
+
+def test_cache_verifies_its_files_and_regenerates_corrupted_ones(tmp_path):
+    from modrob_drake.terrain.course import verify_cached
+
+    cache = tmp_path / "cache"
+    sdf = generate_cached("rough_small", {"seed": 0}, cache)
+    folder = sdf.parent
+    mesh = folder / "meshes" / "patch_00.obj"
+    good = mesh.read_bytes()
+    assert verify_cached(folder)
+    mesh.write_bytes(good[: len(good) // 2])        # truncated mesh
+    assert not verify_cached(folder)
+    assert generate_cached("rough_small", {"seed": 0}, cache) == sdf
+    assert mesh.read_bytes() == good and verify_cached(folder)
+    (folder / "course.json").write_text("{not json")  # unparsable sidecar
+    assert generate_cached("rough_small", {"seed": 0}, cache) == sdf
+    assert load_sidecar(folder)["patches"]
+    (folder / "cache_key.json").write_text("garbage")
+    generate_cached("rough_small", {"seed": 0}, cache)
+    assert verify_cached(folder) and mesh.read_bytes() == good
+    assert sorted(p.name for p in cache.iterdir()) == [folder.name]   # nothing left aside
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "course.json").write_text("")
+    with pytest.raises(ValueError, match="course.json.*not a course sidecar"):
+        load_sidecar(bad)

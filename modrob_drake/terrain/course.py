@@ -437,7 +437,12 @@ def load_sidecar(path: str | os.PathLike) -> dict[str, Any]:
         path = path / "course.json"
     elif path.suffix == ".sdf":
         path = path.with_name("course.json")
-    return json.loads(path.read_text())
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"{path}: course sidecar not found") from None
+    except (UnicodeDecodeError, ValueError) as e:
+        raise ValueError(f"{path}: not a course sidecar (invalid JSON: {e})") from None
 
 
 def assign_render_labels(plant: Any, scene_graph: Any,
@@ -477,6 +482,32 @@ def assign_render_labels(plant: Any, scene_graph: Any,
 
 
 # ---------------------------------------------------------------------- cache
+def _file_hashes(root: Path) -> dict[str, str]:
+    """SHA-256 of every file under ``root`` but ``cache_key.json``, by relative path."""
+    out = {}
+    for p in sorted(root.rglob("*")):
+        if p.is_file() and p.name != "cache_key.json":
+            out[p.relative_to(root).as_posix()] = hashlib.sha256(p.read_bytes()).hexdigest()
+    return out
+
+
+def verify_cached(folder: str | os.PathLike) -> bool:
+    """Whether ``folder`` holds a complete cached course: its ``cache_key.json``
+    parses and every file it lists has the recorded SHA-256 (and no file is missing)."""
+    folder = Path(folder)
+    try:
+        key = json.loads((folder / "cache_key.json").read_text(encoding="utf-8"))
+        files = key["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return False
+    if not isinstance(files, dict) or "course.json" not in files or "model.sdf" not in files:
+        return False
+    try:
+        return _file_hashes(folder) == files
+    except OSError:
+        return False
+
+
 def generate_cached(spec_or_preset_name: str | Callable[..., Course],
                     params_dict: dict[str, Any] | None,
                     cache_dir: str | os.PathLike) -> Path:
@@ -487,7 +518,10 @@ def generate_cached(spec_or_preset_name: str | Callable[..., Course],
     ``{"seed": 3}``) or a callable returning a :class:`Course` from
     ``**params_dict`` (its ``__module__.__qualname__`` is part of the key). The
     folder is ``cache_dir/<sha256 of the canonical JSON of {format, spec,
-    params}>[:16]``; it is generated only if its ``course.json`` is missing.
+    params}>[:16]``; it is generated only if it does not hold a verified
+    course: ``cache_key.json`` lists the SHA-256 of every file written, and a
+    folder whose files are missing, truncated or altered (or whose key file is
+    unreadable) is discarded and generated again.
     Concurrent processes are safe: each writes a private temporary folder and
     the first ``os.replace`` wins; a loser discards its copy.
     """
@@ -514,8 +548,13 @@ def generate_cached(spec_or_preset_name: str | Callable[..., Course],
                                          "params": params}).encode()).hexdigest()[:16]
     cache_dir = Path(cache_dir)
     target = cache_dir / key
-    if (target / "course.json").is_file():
+    if verify_cached(target):
         return target / "model.sdf"
+    if target.exists() and not verify_cached(target):  # corrupted / older format: regenerate
+        trash = Path(tempfile.mkdtemp(prefix=f".{key}.bad.", dir=cache_dir))
+        with contextlib.suppress(OSError):
+            os.replace(target, trash / "old")
+        shutil.rmtree(trash, ignore_errors=True)
     course = build()
     if not isinstance(course, Course):
         raise ValueError(f"{spec_name} returned {type(course).__name__}, not a Course")
@@ -525,11 +564,12 @@ def generate_cached(spec_or_preset_name: str | Callable[..., Course],
     try:
         course._write_tree(tmp)
         atomic_write_json(tmp / "cache_key.json", {"format": FORMAT, "spec": spec_name,
-                                                   "params": _json_ready(params)})
+                                                   "params": _json_ready(params),
+                                                   "files": _file_hashes(tmp)})
         try:
             os.replace(tmp, target)
         except OSError:
-            if not (target / "course.json").is_file():
+            if not verify_cached(target):
                 raise
     finally:
         with contextlib.suppress(FileNotFoundError):

@@ -217,7 +217,9 @@ def test_route_progress_extends_past_the_ends_of_the_route():
 
 # ---------------------------------------------------------------- journal
 def _header(h="abc"):
-    return {"kind": "header", "format": 1, "scenario_hash": h, "config": {"seed": 0}}
+    from modrob_drake.optimize.journal import FORMAT
+
+    return {"kind": "header", "format": FORMAT, "scenario_hash": h, "config": {"seed": 0}}
 
 
 def _entry(i):
@@ -262,6 +264,22 @@ def test_journal_drops_a_line_cut_by_a_kill(tmp_path):
     # A corrupt line in the middle is an error, not silently dropped.
     path.write_text(path.read_text().replace('"index":1', '"index":1,,'))
     with pytest.raises(JournalError, match="not JSON"):
+        Journal.open(path, _header(), resume=True)
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda t: t.replace('"objective":-0.01', '"objective":-99.0'), "line 3 fails its checksum"),
+    (lambda t: t.replace(t.splitlines()[2], "42"), "line 3 is not a journal record"),
+    (lambda t: t.replace('"format":2', '"format":1'), "journal format 1"),
+])
+def test_journal_refuses_edited_or_foreign_lines(tmp_path, edit, words):
+    path = tmp_path / "journal.jsonl"
+    j = Journal.open(path, _header(), resume=False)
+    for i in range(3):
+        j.append(_entry(i))
+    j.close()
+    path.write_text(edit(path.read_text()))
+    with pytest.raises(JournalError, match=words):
         Journal.open(path, _header(), resume=True)
 
 
@@ -314,7 +332,9 @@ def test_cli_refuses_an_existing_journal_and_a_foreign_one(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
     journal = out / "journal.jsonl"
-    journal.write_text(json.dumps(_header("0" * 64)) + "\n")
+    from modrob_drake.optimize.journal import record_line
+
+    journal.write_text(record_line(_header("0" * 64)) + "\n")
     before = journal.read_text()
     code, err = _run_cli([str(CATERPILLAR), "--budget", "2", "--out", str(out)])
     assert code == 2 and "--resume" in err

@@ -57,7 +57,7 @@ def test_tiny_real_optimisation_improves_on_the_preset_and_writes_its_outputs(tm
     assert r.reproduced_objective == pytest.approx(r.best_objective, rel=1e-9, abs=1e-12)
     rows = list(csv.DictReader(open(out / "history.csv")))
     assert len(rows) == 6 and float(rows[-1]["best_value"]) == pytest.approx(r.best_value())
-    assert _lines(out / "journal.jsonl")[0].startswith('{"config"')
+    assert _lines(out / "journal.jsonl")[0].startswith('{"check"')
     summary = json.loads((out / "result.json").read_text())
     assert summary["holdout"]["seeds"] == [1]  # never one of the training seeds [0]
     assert summary["holdout"]["best"]["value"] == pytest.approx(r.best_value())  # flat ground
@@ -100,9 +100,11 @@ def test_resume_after_an_interruption_reproduces_the_uninterrupted_run(tmp_path)
     again = _run(budget=8, out=cut, resume=True)
     assert again.replayed == 4 and again.simulated == 4
     assert _lines(cut / "journal.jsonl") == reference
-    # A resumed run may extend the budget; a shorter one replays a prefix.
-    shorter = _run(budget=5, out=cut, resume=True)
-    assert shorter.simulated == 0 and [e["index"] for e in shorter.history] == list(range(5))
+    # A resumed run may extend the budget; a shorter one is refused (the journal's best
+    # may lie beyond it: best.yaml must never become worse than the journal holds).
+    with pytest.raises(JournalError, match="--budget 5 is below the journal's 8"):
+        _run(budget=5, out=cut, resume=True)
+    assert _lines(cut / "journal.jsonl") == reference
     # Another duration is another scenario: its hash does not match.
     with pytest.raises(JournalError, match="another scenario"):
         _run(budget=8, out=cut, resume=True, duration=0.5)

@@ -14,6 +14,12 @@ Layout of ``journal.jsonl``:
   deterministic content: two runs with the same seed write identical files,
   whatever executor ran them.
 
+Every line carries ``"check"``: the SHA-256 (first 16 hex digits) of the
+line's canonical JSON without it (:func:`record_check`). A line whose check
+does not match (edited by hand, corrupted) or that is not a record is an
+error when the journal is read for resuming, so a replay never reports a
+value no evaluation produced.
+
 Each line is written whole, flushed and fsynced before the next evaluation
 is reported. Floats are written with Python's shortest round-trip repr, so a
 replayed value is bit-identical to the one first computed. A line cut off by
@@ -31,10 +37,10 @@ from typing import Any
 
 from .._io import atomic_write_text
 
-__all__ = ["Journal", "JournalError", "scenario_hash", "FORMAT"]
+__all__ = ["Journal", "JournalError", "scenario_hash", "FORMAT", "record_check", "record_line"]
 
-#: Journal format version.
-FORMAT = 1
+#: Journal format version (2: every line carries its checksum ``"check"``).
+FORMAT = 2
 
 
 class JournalError(ValueError):
@@ -52,6 +58,22 @@ def _dumps(obj: Any) -> str:
 
 def _canonical(obj: Any) -> Any:
     return json.loads(_dumps(obj))
+
+
+def record_check(record: dict) -> str:
+    """The checksum of a journal record: SHA-256 of its canonical JSON without ``"check"``."""
+    body = {k: v for k, v in record.items() if k != "check"}
+    return hashlib.sha256(_dumps(body).encode("utf-8")).hexdigest()[:16]
+
+
+def record_line(record: dict) -> str:
+    """One journal line: the record with its ``"check"`` (no newline)."""
+    body = {k: v for k, v in record.items() if k != "check"}
+    return _dumps({**body, "check": record_check(body)})
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
 class Journal:
@@ -92,17 +114,24 @@ class Journal:
         records, truncated = [], False
         for k, line in enumerate(lines):
             try:
-                records.append(json.loads(line))
+                rec = json.loads(line)
             except json.JSONDecodeError:
                 if k == len(lines) - 1:
                     truncated = True  # cut off by a kill: drop it
                     break
                 raise JournalError(f"{path}: line {k + 1} is not JSON") from None
+            if not isinstance(rec, dict):
+                raise JournalError(f"{path}: line {k + 1} is not a journal record")
+            if k == 0 and rec.get("format") != FORMAT:
+                raise JournalError(f"{path}: journal format {rec.get('format')!r}, expected "
+                                   f"{FORMAT}; use another --out")
+            if rec.get("check") != record_check(rec):
+                raise JournalError(f"{path}: line {k + 1} fails its checksum (edited or "
+                                   "corrupted); restore it or use another --out")
+            records.append({k2: v for k2, v in rec.items() if k2 != "check"})
         if not records or records[0].get("kind") != "header":
             raise JournalError(f"{path} is not an optimisation journal (no header line)")
         old = records[0]
-        if old.get("format") != FORMAT:
-            raise JournalError(f"{path}: journal format {old.get('format')!r}, expected {FORMAT}")
         if old.get("scenario_hash") != header["scenario_hash"]:
             raise JournalError(
                 f"{path} belongs to another scenario (scenario hash "
@@ -117,9 +146,13 @@ class Journal:
         for k, e in enumerate(entries):
             if e.get("kind") != "evaluation" or e.get("index") != k:
                 raise JournalError(f"{path}: record {k + 2} is not evaluation {k}")
+            if not (_number(e.get("objective")) and isinstance(e.get("u"), list)
+                    and all(map(_number, e["u"])) and isinstance(e.get("status"), str)):
+                raise JournalError(f"{path}: record {k + 2} lacks a numeric objective, "
+                                   "unit vector u or status")
         journal = cls(path, header, entries)
         if truncated or not text.endswith("\n"):  # rewrite without the partial line, whole
-            atomic_write_text(path, "".join(_dumps(r) + "\n" for r in records))
+            atomic_write_text(path, "".join(record_line(r) + "\n" for r in records))
         return journal
 
     def append(self, entry: dict) -> dict:
@@ -137,7 +170,7 @@ class Journal:
         return entry
 
     def _write(self, record: dict) -> None:
-        self._fh.write(_dumps(record) + "\n")
+        self._fh.write(record_line(record) + "\n")
         self._fh.flush()
         os.fsync(self._fh.fileno())
 

@@ -328,6 +328,9 @@ def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str 
         check_dir(out_dir, own=OUTPUT_FILES, force=force)
     journal = Journal.open(None if out_dir is None else out_dir / "journal.jsonl", header,
                            resume=resume)
+    if len(journal.entries) > budget:  # its best may lie beyond the budget: never write worse
+        raise JournalError(f"--budget {budget} is below the journal's {len(journal.entries)} "
+                           f"evaluations; resume with --budget >= {len(journal.entries)}")
     if out_dir is not None:  # every check passed: claim the folder (its marker)
         claim_dir(out_dir, own=OUTPUT_FILES, force=force, command="optimize")
 

@@ -70,3 +70,42 @@ def read_yaml_file(path: str | os.PathLike, what: str = "file") -> Any:
         return yaml.safe_load(path.read_text(encoding="utf-8"))
     except yaml.YAMLError as e:
         raise ValueError(f"{path}: not valid YAML: {e}") from None
+
+
+def read_json_file(path: str | os.PathLike, what: str = "file") -> Any:
+    """JSON data of a file; ``ValueError`` naming ``what`` and the path if it is missing,
+    not UTF-8 text, or not valid JSON (truncated, corrupted)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{what} not found: {path}")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, ValueError) as e:
+        raise ValueError(f"{path}: not a valid {what} (invalid JSON: {e})") from None
+
+
+def load_weights_file(path: str | os.PathLike, what: str = "modrob weights file") -> dict:
+    """``torch.load(path, weights_only=True)`` of a modrob weights file (a dict).
+
+    Random bytes, a truncated file, or a pickle of code (which ``weights_only``
+    refuses, with a multi-line message) all become one ``ValueError``:
+    "PATH is not a modrob weights file".
+    """
+    import pickle
+    import warnings
+
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{what} not found: {path}")
+    try:
+        with warnings.catch_warnings():  # torch warns (multi-line) about foreign pickles
+            warnings.simplefilter("ignore")
+            blob = torch.load(path, map_location="cpu", weights_only=True)
+    except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError,
+            AttributeError, TypeError, KeyError, IndexError):
+        blob = None
+    if not isinstance(blob, dict):
+        raise ValueError(f"{path} is not a {what}")
+    return blob

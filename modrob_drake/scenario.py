@@ -549,12 +549,74 @@ def _load(filename: str | Path | None, data: str | None, name: str | None) -> Sc
         raise ValueError(f"invalid scenario: {e}") from None
 
 
+def _read_text(path: Path) -> str:
+    if not path.is_file():
+        raise ValueError(f"scenario file not found: {path}")
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not a text (UTF-8) scenario file") from None
+
+
 def scenario_names(filename: str | Path) -> list[str]:
     """Names of the scenarios in a YAML file (its top-level keys)."""
     path = Path(filename)
-    if not path.is_file():
-        raise ValueError(f"scenario file not found: {path}")
-    return _top_level_keys(path.read_text(encoding="utf-8"), str(path))
+    return _top_level_keys(_read_text(path), str(path))
+
+
+def _check_tree(text: str, where: str, name: str) -> None:
+    """Errors Drake's loader reports without the key: duplicate keys anywhere in the
+    document, and non-numbers where scenario ``name``'s schema wants a number."""
+    import yaml
+
+    root = yaml.compose(text)
+
+    def walk(node, path):
+        if isinstance(node, yaml.MappingNode):
+            seen = set()
+            for k, v in node.value:
+                key = f"{path}.{k.value}" if path else str(k.value)
+                if k.value in seen:
+                    raise ValueError(f"{where}: duplicate key '{key}' (line {k.start_mark.line + 1})")
+                seen.add(k.value)
+                walk(v, key)
+        elif isinstance(node, yaml.SequenceNode):
+            for i, v in enumerate(node.value):
+                walk(v, f"{path}[{i}]")
+
+    walk(root, "")
+    for k, v in root.value:
+        if k.value == name:
+            _check_numbers(v, Scenario, "")
+
+
+def _check_numbers(node, tp, key: str) -> None:
+    import typing
+
+    import yaml
+
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if isinstance(node, yaml.MappingNode):
+            types = {f.name: f.type for f in dataclasses.fields(tp)}
+            for k, v in node.value:
+                if k.value in types:
+                    _check_numbers(v, types[k.value], f"{key}.{k.value}" if key else k.value)
+    elif origin is Union:
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        tagged = [a for a in args if f"!{getattr(a, '__name__', '')}" == node.tag]
+        if tagged or len(args) == 1:
+            _check_numbers(node, (tagged or args)[0], key)
+    elif origin is list and isinstance(node, yaml.SequenceNode):
+        (arg,) = typing.get_args(tp) or (Any,)
+        for i, v in enumerate(node.value):
+            _check_numbers(v, arg, f"{key}[{i}]")
+    elif tp in (float, int) and isinstance(node, yaml.ScalarNode):
+        value = yaml.safe_load(node.value) if node.style is None else node.value
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if not ok or (tp is int and isinstance(value, float)):
+            kind = "an integer" if tp is int else "a number"
+            raise ValueError(f"scenario key '{key}': must be {kind}; got {node.value!r}")
 
 
 def _top_level_keys(text: str, where: str) -> list[str]:
@@ -586,9 +648,10 @@ def load_scenario(filename: str | Path | None = None, *, data: str | None = None
     if (filename is None) == (data is None):
         raise ValueError("load_scenario needs exactly one of filename or data")
     if filename is not None:
-        names = scenario_names(filename)
+        text, where = _read_text(Path(filename)), str(filename)
     else:
-        names = _top_level_keys(data, "scenario data")
+        text, where = data, "scenario data"
+    names = _top_level_keys(text, where)
     if name is None:
         if len(names) != 1:
             raise ValueError(f"the scenario file holds {len(names)} scenarios {names}; "
@@ -596,6 +659,7 @@ def load_scenario(filename: str | Path | None = None, *, data: str | None = None
         name = names[0]
     elif name not in names:
         raise ValueError(f"no scenario named {name!r}; available: {names}")
+    _check_tree(text, where, name)
     scenario = _load(filename, data, name)
     if overrides:
         try:

@@ -23,7 +23,6 @@ training figures (CV curve, chosen epochs, training MAE, times).
 from __future__ import annotations
 
 import os
-import pickle
 from pathlib import Path
 from typing import Any
 
@@ -138,15 +137,16 @@ def save_model_file(path: str | os.PathLike, model: IkMlp, meta: dict[str, Any])
 
 def load_model_file(path: str | os.PathLike) -> tuple[IkMlp, dict[str, Any]]:
     """Read a weights file safely (``weights_only=True``); return the network (eval mode) and metadata."""
-    try:
-        blob = torch.load(path, map_location="cpu", weights_only=True)
-    except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:
-        raise ValueError(f"{path}: cannot read a learned-IK weights file ({exc})") from exc
-    if not isinstance(blob, dict) or blob.get("format") != MODEL_FORMAT:
+    from .._io import load_weights_file
+
+    blob = load_weights_file(path, "modrob weights file (learned IK)")
+    if blob.get("format") != MODEL_FORMAT:
         raise ValueError(f"{path}: not a learned-IK weights file (format tag "
                          f"{blob.get('format') if isinstance(blob, dict) else None!r}, "
                          f"expected {MODEL_FORMAT!r})")
-    meta = blob["meta"]
+    meta = blob.get("meta")
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path}: weights file lacks its metadata 'meta'")
     for key in ("formation", "joint_names", "joint_axes", "module_size", "lower", "upper",
                 "normalization", "hidden", "dropout", "activation"):
         if key not in meta:

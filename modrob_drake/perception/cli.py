@@ -98,6 +98,13 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     data = _dataset_dir(args.data)
     _check_out(args.json, "--json")
     _check_out(args.plots, "--plots", folder=True, force=True)
+    if args.rules is not None:  # a truncated rules file: one line naming it
+        from modrob_drake._io import read_json_file
+
+        try:
+            read_json_file(args.rules, "--rules file")
+        except ValueError as e:
+            raise _cli_error()(str(e)) from None
     try:
         res = evaluate_dataset(data, model=args.model, mask=args.mask, noisy=not args.exact,
                                rules=args.rules, json_out=args.json, plots_dir=args.plots,

@@ -478,7 +478,12 @@ def load_manifest(data_dir: str | os.PathLike) -> dict[str, Any]:
     if not path.is_file():
         raise ValueError(f"data_dir: {str(data_dir)!r} holds no manifest.json (not a dataset "
                          "written by make_dataset)")
-    return json.loads(path.read_text(encoding="utf-8"))
+    from modrob_drake._io import read_json_file
+
+    m = read_json_file(path, "dataset manifest")
+    if not isinstance(m, dict) or not isinstance(m.get("surfaces"), list):
+        raise ValueError(f"{path}: not a dataset manifest (no 'surfaces' list)")
+    return m
 
 
 def list_samples(data_dir: str | os.PathLike) -> list[Path]:
@@ -492,9 +497,17 @@ def load_sample(path: str | os.PathLike) -> dict[str, Any]:
     ``X_WC`` (4×4)."""
     from pydrake.systems.sensors import CameraInfo
 
-    with np.load(path, allow_pickle=False) as z:
-        out = {k: z[k] for k in z.files}
-    out["truth"] = json.loads(str(out["truth"]))
+    import zipfile
+
+    if not Path(path).is_file():
+        raise ValueError(f"{path}: surface file of the dataset is missing")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            out = {k: z[k] for k in z.files}
+        out["truth"] = json.loads(str(out["truth"]))
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+        raise ValueError(f"{path}: not a readable surface file ({type(e).__name__}: "
+                         f"{str(e).splitlines()[0] if str(e) else ''})") from None
     w, h, fx, fy, cx, cy = out["intrinsics"]
     out["camera_info"] = CameraInfo(int(w), int(h), fx, fy, cx, cy)
     out["target_label"] = int(out["target_label"])

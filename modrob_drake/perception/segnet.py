@@ -340,8 +340,10 @@ def load_segnet(path: str | os.PathLike) -> Any:
     if not path.is_file():
         raise ValueError(f"segnet weights: file {str(path)!r} does not exist (train one with "
                          "`modrob perception train-seg`)")
-    blob = torch.load(path, map_location="cpu", weights_only=True)
-    meta = blob.get("meta", {}) if isinstance(blob, dict) else {}
+    from modrob_drake._io import load_weights_file
+
+    blob = load_weights_file(path, "modrob weights file (segnet)")
+    meta = blob.get("meta", {}) if isinstance(blob.get("meta"), dict) else {}
     if meta.get("format") != FORMAT:
         raise ValueError(f"segnet weights: {str(path)!r} is not a {FORMAT} file")
     net = _new_net(int(meta.get("base_channels", 16)))

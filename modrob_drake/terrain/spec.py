@@ -32,6 +32,13 @@ def course_from_spec(spec: dict[str, Any]) -> Course:
     unknown = set(spec) - {"preset", "seed", "patches", "start", "gap", "mu"}
     if unknown:
         raise ValueError(f"course spec: unknown keys {sorted(unknown)}")
+    if "seed" in spec and (isinstance(spec["seed"], bool) or not isinstance(spec["seed"], int)
+                           or spec["seed"] < 0):
+        raise ValueError(f"course spec 'seed': must be an integer >= 0; got {spec['seed']!r}")
+    for key in ("start", "gap", "mu"):
+        v = spec.get(key, 0.0)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v or abs(v) == float("inf"):
+            raise ValueError(f"course spec '{key}': must be a finite number; got {v!r}")
     if "preset" in spec:
         if "patches" in spec:
             raise ValueError("course spec: give either 'preset' or 'patches', not both")
@@ -51,7 +58,7 @@ def course_from_spec(spec: dict[str, Any]) -> Course:
             kwargs["seed"] = int(spec["seed"]) + i
         try:
             built.append(GENERATORS[p["kind"]](**kwargs))
-        except TypeError as e:
+        except (TypeError, ValueError) as e:
             raise ValueError(f"course spec 'patches[{i}]': {e}") from None
     return Course.along_x(built, start=float(spec.get("start", 1.0)),
                           gap=float(spec.get("gap", 0.0)), mu=float(spec.get("mu", 0.8)))

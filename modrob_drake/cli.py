@@ -46,6 +46,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             scenario.duration = args.duration
     except ValueError as e:
         raise CliError(str(e)) from None
+    for w in sc.joint_limit_warnings(scenario):
+        print(f"modrob: warning: {w}", file=sys.stderr)
     from .builder import build
     from .outdir import check_dir
     from .simulate import RUN_OUTPUTS, SimulationDiverged, simulate, write_outputs

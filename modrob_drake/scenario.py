@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Union
 
+import numpy as np
+
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
@@ -288,6 +290,9 @@ class VisualizationSpec:
 #: 0.269 m at 0.004 s (the default), 0.268 m at 0.01 s, 0.231 m at 0.02 s, 0.171 m at
 #: 0.05 s; at 0.5 s the robot fell through the ground (z = -26 m) and still "progressed".
 MAX_TIME_STEP = 0.01
+#: Most modules a formation may have. Measured (caterpillar-N, 0.5 s simulated, this
+#: 2-core machine): 6 modules 0.18 s, 32 modules 4.7 s, 64 modules 5.9 s of wall time.
+MAX_MODULES = 64
 #: MultibodyPlantConfig.contact_model values Drake accepts.
 CONTACT_MODELS = ("point", "hydroelastic", "hydroelastic_with_fallback")
 
@@ -341,6 +346,36 @@ class Scenario:
         return self
 
 
+# ----------------------------------------------------------------- warnings
+def joint_limit_warnings(s: "Scenario") -> list[str]:
+    """Commanded joint angles beyond ``formation.module.joint_limit_deg`` (the joint
+    limit stops the joint there: the gait is clipped). One line per controller key.
+
+    Ijspeert: ``|offset| + amplitude`` per joint (eq. of the CPG's output
+    ``offset + r cos θ`` with r → amplitude); gait table: the keyframes.
+    """
+    limit = math.radians(s.formation.module.joint_limit_deg)
+    c = s.controller
+    out = []
+
+    def report(key: str, peak: float) -> None:
+        out.append(f"{key} reaches {math.degrees(peak):.1f}° beyond the joint limit "
+                   f"±{s.formation.module.joint_limit_deg:g}° (formation.module.joint_limit_deg):"
+                   " the limit clips the motion")
+
+    if isinstance(c, IjspeertCpg):
+        amp, off = list(c.amplitude), list(c.offset)
+        n = max(len(amp), len(off))
+        peak = max(abs(off[i % len(off)]) + amp[i % len(amp)] for i in range(n))
+        if peak > limit + 1e-9:
+            report("controller.amplitude + |controller.offset|", peak)
+    elif isinstance(c, GaitTable):
+        peak = max((abs(v) for row in c.keyframes for v in row), default=0.0)
+        if peak > limit + 1e-9:
+            report("controller.keyframes", peak)
+    return out
+
+
 # ----------------------------------------------------------------- validation
 def _fail(key: str, value: Any, allowed: str) -> None:
     raise ValueError(f"scenario key '{key}': {allowed}; got {value!r}")
@@ -375,6 +410,10 @@ def _validate(s: Scenario) -> None:
         formation = from_name(f.preset)
     except ValueError as e:
         raise ValueError(f"scenario key 'formation.preset': {e}") from None
+    if formation.num_modules > MAX_MODULES:
+        _fail("formation.preset", f.preset,
+              f"must have at most {MAX_MODULES} modules (the simulation slows with the count: "
+              "64 modules simulate 0.5 s in about 6 s on 2 cores)")
     m = f.module
     for key in ("size", "mass", "effort_limit", "joint_limit_deg"):
         _positive(f"formation.module.{key}", getattr(m, key))
@@ -444,6 +483,13 @@ def _validate(s: Scenario) -> None:
         if not any(c.normal):
             _fail("controller.normal", c.normal, "must be a non-zero vector")
         _non_negative("controller.radius", c.radius)
+        reach = formation.num_modules * m.size  # > the straight chain's (n - 1/2) × size
+        far = float(np.linalg.norm(c.center)) + c.radius
+        if far > reach:
+            _fail("controller.center", c.center,
+                  f"with controller.radius {c.radius:g} the target circle reaches {far:.3f} m "
+                  f"from the base, beyond the chain's reach ({formation.num_modules} modules × "
+                  f"{m.size:g} m = {reach:.3f} m): unreachable")
         if c.velocity not in ("zero", "finite_difference"):
             _fail("controller.velocity", c.velocity, "must be 'zero' or 'finite_difference'")
         _positive("controller.period", c.period)

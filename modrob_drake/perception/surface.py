@@ -893,8 +893,14 @@ def estimate_surface(points_W: Any, *, K: int = 10, rules: Any = None) -> Surfac
     ``MIN_POINTS`` (50) finite points remain, the points are (nearly)
     collinear in 3-D or in the horizontal plane (second principal standard
     deviation < 1e-4 × the first) or the fitted plane is steeper than 85°.
-    The arrays of the result are read-only.
+    The arrays of the result are read-only. Coordinates beyond ±1e6 m (where
+    the fit's squares overflow) are a ValueError too.
     """
+    P = np.asarray(points_W, dtype=float)
+    finite = P[np.all(np.isfinite(P), axis=-1)] if P.ndim == 2 else P
+    if finite.size and np.max(np.abs(finite)) > 1e6:
+        raise ValueError(f"points_W: coordinates up to {np.max(np.abs(finite)):.3g} m; world "
+                         "points of a view must lie within ±1e6 m")
     r = load_rules(rules)
     feats, g = _surface_features(points_W, K, r)
     slope, height = _classify(feats, r)

@@ -149,6 +149,9 @@ def _cmd_terrain(args: argparse.Namespace) -> int:
         check_dir(args.out, own=COURSE_OUTPUTS, force=args.force)
         if args.source in PRESETS:
             course = preset(args.source, seed=args.seed)
+        elif not Path(args.source).is_file():
+            raise CliError(f"{args.source}: neither a terrain preset (see `modrob terrain "
+                           "--list`) nor a course spec file")
         else:
             course = load_course_spec(args.source)
         sdf = course.write(args.out, force=args.force, preview=args.preview)
@@ -223,8 +226,9 @@ def main(argv: list[str] | None = None) -> int:
     with sigterm_raises():
         try:
             return int(args.func(args) or 0)
-        except CliError as e:
-            print(f"modrob: error: {e}", file=sys.stderr)
+        except CliError as e:  # one line, whatever the message held
+            print("modrob: error: " + "; ".join(ln.strip() for ln in str(e).splitlines()
+                                                if ln.strip()), file=sys.stderr)
             return e.code
         except KeyboardInterrupt:
             print("modrob: interrupted (SIGINT); workers stopped", file=sys.stderr)

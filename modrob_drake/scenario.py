@@ -672,7 +672,9 @@ def _top_level_keys(text: str, where: str) -> list[str]:
     try:
         node = yaml.compose(text)
     except yaml.YAMLError as e:
-        raise ValueError(f"{where}: not valid YAML: {e}") from None
+        from ._io import yaml_error_line
+
+        raise ValueError(f"{where}: not valid YAML: {yaml_error_line(e)}") from None
     if not isinstance(node, yaml.MappingNode) or not node.value:
         raise ValueError(f"{where}: expected a mapping of scenario names to scenarios")
     return [str(k.value) for k, _ in node.value]

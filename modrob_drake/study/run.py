@@ -194,7 +194,10 @@ def _validate(st: StudySettings) -> None:
     if not st.formations:
         raise ValueError("--formations: give at least one formation")
     for f in st.formations:
-        preset_gait(f)  # unknown formation → ValueError
+        try:
+            preset_gait(f)  # unknown formation → ValueError
+        except ValueError as e:
+            raise ValueError(f"--formations: {e}") from None
         if from_name(f).fixed_base:
             raise ValueError(f"--formations: {f!r} has a fixed base and cannot travel")
     if not st.terrains:

@@ -68,13 +68,17 @@ def _raise_terminated(signum, frame):  # noqa: ARG001
 
 @contextlib.contextmanager
 def sigterm_raises() -> Iterator[None]:
-    """Within the block, SIGTERM raises :class:`Terminated` in the main thread
-    (outside the main thread, or where it cannot be set, nothing changes)."""
+    """Within the block, SIGTERM raises :class:`Terminated` and SIGINT
+    ``KeyboardInterrupt`` in the main thread (outside the main thread, or where
+    the handlers cannot be set, nothing changes)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     try:
         previous = signal.signal(signal.SIGTERM, _raise_terminated)
+        # SIGINT too: a shell starts background jobs with SIGINT ignored, and
+        # then `kill -INT` would not stop a command at all.
+        previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     except (ValueError, OSError):
         yield
         return
@@ -82,3 +86,4 @@ def sigterm_raises() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)

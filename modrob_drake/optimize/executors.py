@@ -8,10 +8,11 @@ order); the caller orders them by index. Because a rollout is a deterministic
 function of (vector, seed), the three executors give the same results.
 
 * ``serial``: one worker in this process.
-* ``process``: ``concurrent.futures.ProcessPoolExecutor`` with ``workers``
-  processes (``spawn`` start method: no forked Drake/threads state), whose
-  initializer builds the worker — the diagrams — once per process and caps
-  the process's OpenMP threads at one (Drake's bundled libgomp; Ray does the
+* ``process``: :func:`modrob_drake.workers.spawned_pool` with ``workers``
+  processes (``spawn`` start method: no forked Drake/threads state; workers
+  ignore Ctrl-C and die with their parent), whose initializer builds the
+  worker — the diagrams — once per process and caps the process's OpenMP
+  threads at one (Drake's bundled libgomp; Ray does the
   same for its workers). Measured on this 2-core machine: two processes each
   running 5 s caterpillar rollouts took 0.72 s per rollout with OpenMP's
   default thread count and 0.40 s with one thread (0.32 s for one process
@@ -31,6 +32,7 @@ from typing import Iterable, Iterator, Sequence
 
 import numpy as np
 
+from ..workers import limit_openmp_threads, spawned_pool, stop_pool
 from .evaluation import EvalConfig, RolloutWorker
 
 __all__ = ["EXECUTORS", "default_workers", "make_executor", "SerialExecutor",
@@ -74,38 +76,9 @@ class SerialExecutor:
 _PROCESS_WORKER: RolloutWorker | None = None
 
 
-def limit_openmp_threads(n: int = 1) -> bool:
-    """Cap the OpenMP threads of this process's later parallel regions at ``n``.
-
-    Calls ``omp_set_num_threads`` of every OpenMP runtime mapped into the
-    process (Drake wheels bundle ``libgomp``), found in ``/proc/self/maps``;
-    ``OMP_NUM_THREADS`` is set too, for child processes. Returns whether a
-    runtime was found (False off Linux: then nothing changes).
-    """
-    import ctypes
-    import re
-
-    os.environ["OMP_NUM_THREADS"] = str(int(n))
-    try:
-        with open("/proc/self/maps", encoding="utf-8") as fh:
-            paths = {m.group(1) for line in fh
-                     if (m := re.search(r"(/\S*/lib(?:g|i)?omp[^/\s]*\.so[^/\s]*)", line))}
-    except OSError:
-        return False
-    found = False
-    for path in sorted(paths):
-        try:
-            ctypes.CDLL(path).omp_set_num_threads(int(n))
-            found = True
-        except (OSError, AttributeError):
-            continue
-    return found
-
-
 def _init_process_worker(scenario_yaml: str, config: EvalConfig) -> None:
     global _PROCESS_WORKER
     _PROCESS_WORKER = RolloutWorker(scenario_yaml, config, build_now=True)
-    limit_openmp_threads(1)  # after the build: Drake (and its libgomp) are loaded
 
 
 def _process_evaluate(vector, seeds) -> dict:
@@ -119,13 +92,8 @@ class ProcessExecutor:
     name = "process"
 
     def __init__(self, scenario_yaml: str, config: EvalConfig, workers: int) -> None:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
         self.workers = int(workers)
-        self._pool = ProcessPoolExecutor(
-            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn"),
-            initializer=_init_process_worker, initargs=(scenario_yaml, config))
+        self._pool = spawned_pool(self.workers, _init_process_worker, (scenario_yaml, config))
 
     def run(self, tasks: Iterable[Task]) -> Iterator[tuple[int, dict]]:
         """Submit every task; yield ``(index, result)`` as they finish."""
@@ -142,8 +110,9 @@ class ProcessExecutor:
                 fut.cancel()
 
     def close(self) -> None:
-        """Shut the pool down (pending evaluations are cancelled)."""
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        """Shut the pool down (pending evaluations are cancelled); during an exception
+        (Ctrl-C, SIGTERM) the workers are terminated at once (:func:`~modrob_drake.workers.stop_pool`)."""
+        stop_pool(self._pool)
 
     def __enter__(self):
         return self

@@ -340,12 +340,8 @@ def _cross_scenario(cell: dict, terrain: str, cell_dir: Path, duration: float, s
 
 
 def _init_cross_worker() -> None:
-    """Pool initializer: load Drake, then cap OpenMP at one thread (as the optimiser's pool does)."""
+    """Pool initializer: load Drake (the pool then caps its OpenMP at one thread)."""
     import pydrake.multibody.plant  # noqa: F401  (maps Drake's libgomp into the process)
-
-    from ..optimize.executors import limit_openmp_threads
-
-    limit_openmp_threads(1)
 
 
 def _cross_job(job: tuple[dict, str, Path, float, int, list[int]]) -> list[dict]:
@@ -401,17 +397,17 @@ def cross_evaluate(cells: list[dict], st: StudySettings, out: str | Path, *,
         results[key] = rec
 
     if workers and workers > 1 and len(todo) > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
+        from ..workers import spawned_pool, stop_pool
 
-        # Like the optimiser's process executor: spawned workers (no forked Drake
-        # state), one OpenMP thread each (two workers on two cores otherwise
-        # oversubscribe them).
-        with ProcessPoolExecutor(max_workers=min(workers, len(todo)),
-                                 mp_context=multiprocessing.get_context("spawn"),
-                                 initializer=_init_cross_worker) as pool:
+        # The optimiser's pool: spawned workers (no forked Drake state), one OpenMP
+        # thread each (two workers on two cores otherwise oversubscribe them),
+        # stopped at once on Ctrl-C / SIGTERM.
+        pool = spawned_pool(min(workers, len(todo)), _init_cross_worker)
+        try:
             for item, rows in zip(todo, pool.map(_cross_job, [j[3] for j in todo])):
                 store(item, rows)
+        finally:
+            stop_pool(pool)
     else:
         for i, item in enumerate(todo):
             if progress:

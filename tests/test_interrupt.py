@@ -1,0 +1,148 @@
+"""Interruptions (issue 12 §3): SIGINT / SIGTERM / SIGKILL leave no process and a consistent journal.
+
+Each test starts ``python -m modrob_drake.cli ...`` as a subprocess, waits until
+it is working (journal lines, worker processes, rendered surfaces), signals it,
+and checks: exit code 130 (SIGINT) / 143 (SIGTERM), one line on stderr, no
+descendant process alive 10 s later, and (optimise) that ``--resume`` then
+writes exactly the journal of an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from modrob_drake.cli import main
+
+pytestmark = [pytest.mark.slow,
+              pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")]
+
+ROOT = Path(__file__).resolve().parents[1]
+CATERPILLAR = str(ROOT / "systems" / "caterpillar_flat.yaml")
+OPT = ["optimize", CATERPILLAR, "--budget", "6", "--duration", "0.5", "--holdout", "0",
+       "--popsize", "4", "--quiet", "--no-recording"]
+
+
+def _descendants(pid: int) -> set[int]:
+    children: dict[int, list[int]] = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                stat = Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            children.setdefault(int(stat[1]), []).append(int(d))
+    out, todo = set(), [pid]
+    while todo:
+        for c in children.get(todo.pop(), []):
+            out.add(c)
+            todo.append(c)
+    return out
+
+
+def _alive(pids) -> list[int]:
+    alive = []
+    for p in pids:
+        try:
+            state = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z":
+            alive.append(p)
+    return alive
+
+
+def _start(argv: list[str]) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    return subprocess.Popen([sys.executable, "-m", "modrob_drake.cli", *argv],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env=env, cwd=ROOT)
+
+
+def _wait_for(p: subprocess.Popen, ready, timeout: float = 120.0) -> set[int]:
+    """Wait until ``ready()``; return the descendants seen meanwhile."""
+    seen: set[int] = set()
+    t0 = time.monotonic()
+    while not ready():
+        assert p.poll() is None, p.stderr.read()
+        assert time.monotonic() - t0 < timeout, "the command never got going"
+        seen |= _descendants(p.pid)
+        time.sleep(0.1)
+    return seen | _descendants(p.pid)
+
+
+def _evaluations(out: Path) -> int:
+    j = out / "journal.jsonl"
+    return j.read_text().count('"kind":"evaluation"') if j.exists() else 0
+
+
+def _stop(p: subprocess.Popen, sig: int, seen: set[int]) -> str:
+    p.send_signal(sig)
+    err = p.communicate(timeout=30)[1]
+    deadline = time.monotonic() + 10
+    while _alive(seen) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _alive(seen) == [], f"left behind: {_alive(seen)}"
+    return err
+
+
+@pytest.mark.parametrize("sig, code, word", [(signal.SIGINT, 130, "interrupted"),
+                                             (signal.SIGTERM, 143, "terminated")])
+def test_optimize_process_pool_stops_and_resumes_exactly(tmp_path, sig, code, word):
+    out = tmp_path / "cut"
+    p = _start(OPT + ["--executor", "process", "--workers", "2", "--out", str(out)])
+    # working: two evaluations journaled and both workers started (no spawn under way)
+    seen = _wait_for(p, lambda: _evaluations(out) >= 2 and len(_descendants(p.pid)) >= 3)
+    err = _stop(p, sig, seen)
+    assert p.returncode == code, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and word in lines[0] and "Traceback" not in err, err
+    done = _evaluations(out)
+    assert 2 <= done < 6
+    # resume (serial here: same seed -> same journal on every executor) == uninterrupted
+    assert main(OPT + ["--executor", "serial", "--resume", "--out", str(out)]) == 0
+    assert main(OPT + ["--executor", "serial", "--out", str(tmp_path / "full")]) == 0
+    assert (out / "journal.jsonl").read_text() == (tmp_path / "full" / "journal.jsonl").read_text()
+    assert (out / "best.yaml").read_text() == (tmp_path / "full" / "best.yaml").read_text()
+
+
+def test_workers_exit_when_the_parent_is_killed(tmp_path):
+    out = tmp_path / "killed"
+    p = _start(OPT + ["--executor", "process", "--workers", "2", "--out", str(out)])
+    seen = _wait_for(p, lambda: _evaluations(out) >= 1 and len(_descendants(p.pid)) >= 3)
+    p.kill()  # SIGKILL: no cleanup in the parent at all
+    p.wait(timeout=10)
+    deadline = time.monotonic() + 10
+    while _alive(seen) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert _alive(seen) == [], f"left behind: {_alive(seen)}"
+
+
+def test_study_sigterm_stops_its_workers(tmp_path):
+    out = tmp_path / "study"
+    p = _start(["study", "--formations", "caterpillar-6", "--terrains", "flat", "--budget", "6",
+                "--instances", "1", "--cross-instances", "0", "--duration", "0.5",
+                "--executor", "process", "--workers", "2", "--no-recording", "--quiet",
+                "--out", str(out)])
+    cell = out / "cells" / "caterpillar-6__flat"
+    seen = _wait_for(p, lambda: _evaluations(cell) >= 1 and len(_descendants(p.pid)) >= 3)
+    err = _stop(p, signal.SIGTERM, seen)
+    assert p.returncode == 143 and len(err.strip().splitlines()) == 1, err
+    assert (out / "study.json").is_file() and not (cell / "cell.json").exists()
+
+
+def test_dataset_sigterm_leaves_no_staging_folder(tmp_path):
+    out = tmp_path / "ds"
+    p = _start(["perception", "dataset", "--surfaces", "40", "--seed", "3", "--width", "64",
+                "--height", "48", "--quiet", "--out", str(out)])
+    seen = _wait_for(p, lambda: out.is_dir() and any(out.glob(".modrob-staging-*/surface_*")))
+    err = _stop(p, signal.SIGTERM, seen)
+    assert p.returncode == 143 and len(err.strip().splitlines()) == 1, err
+    assert not out.exists()  # created for the run, removed again: nothing half-written
+    assert os.listdir(tmp_path) == []

@@ -62,8 +62,25 @@ class Terminated(BaseException):
     that ``finally`` blocks stop workers and close journals; exit code 143."""
 
 
+#: The signal received within :func:`sigterm_raises` (None: none yet).
+_RECEIVED: list[int] = []
+
+
 def _raise_terminated(signum, frame):  # noqa: ARG001
+    _RECEIVED.append(signum)
     raise Terminated()
+
+
+def _raise_interrupt(signum, frame):  # noqa: ARG001
+    _RECEIVED.append(signum)
+    raise KeyboardInterrupt()
+
+
+def raise_if_signalled() -> None:
+    """Raise again for a SIGINT / SIGTERM received earlier whose exception some code
+    swallowed (long loops call it between work items)."""
+    if _RECEIVED:
+        raise Terminated() if _RECEIVED[-1] == signal.SIGTERM else KeyboardInterrupt()
 
 
 @contextlib.contextmanager
@@ -78,7 +95,7 @@ def sigterm_raises() -> Iterator[None]:
         previous = signal.signal(signal.SIGTERM, _raise_terminated)
         # SIGINT too: a shell starts background jobs with SIGINT ignored, and
         # then `kill -INT` would not stop a command at all.
-        previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
+        previous_int = signal.signal(signal.SIGINT, _raise_interrupt)
     except (ValueError, OSError):
         yield
         return
@@ -87,3 +104,4 @@ def sigterm_raises() -> Iterator[None]:
     finally:
         signal.signal(signal.SIGTERM, previous)
         signal.signal(signal.SIGINT, previous_int)
+        _RECEIVED.clear()

@@ -102,8 +102,11 @@ class ProcessExecutor:
         futures = {self._pool.submit(_process_evaluate, np.asarray(v, dtype=float),
                                      None if s is None else tuple(s)): i
                    for i, v, s in tasks}
+        from ..cli_common import raise_if_signalled
+
         try:
             for fut in as_completed(futures):
+                raise_if_signalled()
                 yield futures[fut], fut.result()
         finally:
             for fut in futures:

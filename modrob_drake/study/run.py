@@ -273,6 +273,9 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
     cell["note"] = "" if cell["can_cross"] else \
         f"cannot cross: {cell['success']:.0%} of unseen instances succeeded ({'; '.join(reasons)})"
     atomic_write_json(done, cell)
+    from ..outdir import record_outputs
+
+    record_outputs(cell_dir, ["cell.json"], command="study")  # ours: a rerun may replace it
     return cell
 
 

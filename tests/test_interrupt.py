@@ -3,8 +3,8 @@
 Each test starts ``python -m modrob_drake.cli ...`` as a subprocess, waits until
 it is working (journal lines, worker processes, rendered surfaces), signals it,
 and checks: exit code 130 (SIGINT) / 143 (SIGTERM), one line on stderr, no
-descendant process alive 10 s later, and (optimise) that ``--resume`` then
-writes exactly the journal of an uninterrupted run.
+descendant process alive 10 s later, and (optimise, study) that ``--resume``
+then writes exactly the journal (and table) of an uninterrupted run.
 """
 
 from __future__ import annotations
@@ -124,17 +124,24 @@ def test_workers_exit_when_the_parent_is_killed(tmp_path):
     assert _alive(seen) == [], f"left behind: {_alive(seen)}"
 
 
-def test_study_sigterm_stops_its_workers(tmp_path):
+STUDY = ["study", "--formations", "caterpillar-6", "--terrains", "flat", "--budget", "6",
+         "--instances", "1", "--cross-instances", "0", "--duration", "0.5", "--no-recording",
+         "--quiet"]
+
+
+def test_study_sigterm_stops_its_workers_and_resumes_exactly(tmp_path):
     out = tmp_path / "study"
-    p = _start(["study", "--formations", "caterpillar-6", "--terrains", "flat", "--budget", "6",
-                "--instances", "1", "--cross-instances", "0", "--duration", "0.5",
-                "--executor", "process", "--workers", "2", "--no-recording", "--quiet",
-                "--out", str(out)])
+    p = _start(STUDY + ["--executor", "process", "--workers", "2", "--out", str(out)])
     cell = out / "cells" / "caterpillar-6__flat"
     seen = _wait_for(p, lambda: _evaluations(cell) >= 1 and len(_descendants(p.pid)) >= 3)
     err = _stop(p, signal.SIGTERM, seen)
     assert p.returncode == 143 and len(err.strip().splitlines()) == 1, err
     assert (out / "study.json").is_file() and not (cell / "cell.json").exists()
+    assert main(STUDY + ["--executor", "serial", "--resume", "--out", str(out)]) == 0
+    assert main(STUDY + ["--executor", "serial", "--out", str(tmp_path / "full")]) == 0
+    full = tmp_path / "full" / "cells" / "caterpillar-6__flat"
+    assert (cell / "journal.jsonl").read_text() == (full / "journal.jsonl").read_text()
+    assert (out / "table.csv").read_text() == (tmp_path / "full" / "table.csv").read_text()
 
 
 def test_dataset_sigterm_leaves_no_staging_folder(tmp_path):

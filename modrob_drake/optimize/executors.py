@@ -149,6 +149,14 @@ class RayExecutor:
         self._ray = ray
         self.workers = int(workers)
         self._owns = False
+        import signal
+        import threading
+
+        # ray.init installs its own SIGTERM handler (it logs a stack dump and
+        # aborts): keep the command's one-line, exit-143 handling.
+        main_thread = threading.current_thread() is threading.main_thread()
+        handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)} \
+            if main_thread else {}
         if not ray.is_initialized():
             if address:
                 ray.init(address=address, include_dashboard=False, log_to_driver=False)
@@ -156,6 +164,9 @@ class RayExecutor:
                 ray.init(num_cpus=self.workers, include_dashboard=False, log_to_driver=False,
                          object_store_memory=100 * 1024 * 1024)
                 self._owns = True
+        for sig, handler in handlers.items():
+            if handler is not None:
+                signal.signal(sig, handler)
         actor = ray.remote(num_cpus=1)(_RayWorker)
         self._actors = [actor.remote(scenario_yaml, config) for _ in range(self.workers)]
 
@@ -179,8 +190,11 @@ class RayExecutor:
                     idle.append(a)
                     yield i, ray.get(ref)
         finally:
-            for ref in pending:
-                ray.cancel(ref, force=True)
+            for ref in pending:  # actor tasks cannot be force-cancelled: close() kills the actors
+                try:
+                    ray.cancel(ref)
+                except Exception:  # pragma: no cover - best effort while stopping
+                    pass
 
     def close(self) -> None:
         """Kill the actors; shut Ray down if this executor started it."""

@@ -153,3 +153,14 @@ def test_dataset_sigterm_leaves_no_staging_folder(tmp_path):
     assert p.returncode == 143 and len(err.strip().splitlines()) == 1, err
     assert not out.exists()  # created for the run, removed again: nothing half-written
     assert os.listdir(tmp_path) == []
+
+
+def test_optimize_ray_sigterm_stops_the_actors(tmp_path):
+    pytest.importorskip("ray")
+    out = tmp_path / "ray"
+    p = _start(OPT + ["--executor", "ray", "--workers", "2", "--out", str(out)])
+    seen = _wait_for(p, lambda: _evaluations(out) >= 2)
+    err = _stop(p, signal.SIGTERM, seen)
+    assert p.returncode == 143, err
+    ours = [ln for ln in err.strip().splitlines() if "Started a local Ray instance" not in ln]
+    assert ours == ["modrob: terminated (SIGTERM); workers stopped"], err

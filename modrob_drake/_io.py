@@ -69,4 +69,54 @@ def read_yaml_file(path: str | os.PathLike, what: str = "file") -> Any:
     try:
         return yaml.safe_load(path.read_text(encoding="utf-8"))
     except yaml.YAMLError as e:
-        raise ValueError(f"{path}: not valid YAML: {e}") from None
+        raise ValueError(f"{path}: not valid YAML: {yaml_error_line(e)}") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not a text (UTF-8) file") from None
+
+
+def yaml_error_line(e: Exception) -> str:
+    """A PyYAML error on one line: the problem and where (line, column)."""
+    mark = getattr(e, "problem_mark", None)
+    problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    context = getattr(e, "context", None)
+    return f"{problem}{where}" + (f" ({context})" if context else "")
+
+
+def read_json_file(path: str | os.PathLike, what: str = "file") -> Any:
+    """JSON data of a file; ``ValueError`` naming ``what`` and the path if it is missing,
+    not UTF-8 text, or not valid JSON (truncated, corrupted)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{what} not found: {path}")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, ValueError) as e:
+        raise ValueError(f"{path}: not a valid {what} (invalid JSON: {e})") from None
+
+
+def load_weights_file(path: str | os.PathLike, what: str = "modrob weights file") -> dict:
+    """``torch.load(path, weights_only=True)`` of a modrob weights file (a dict).
+
+    Random bytes, a truncated file, or a pickle of code (which ``weights_only``
+    refuses, with a multi-line message) all become one ``ValueError``:
+    "PATH is not a modrob weights file".
+    """
+    import pickle
+    import warnings
+
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{what} not found: {path}")
+    try:
+        with warnings.catch_warnings():  # torch warns (multi-line) about foreign pickles
+            warnings.simplefilter("ignore")
+            blob = torch.load(path, map_location="cpu", weights_only=True)
+    except (OSError, RuntimeError, EOFError, ValueError, pickle.UnpicklingError,
+            AttributeError, TypeError, KeyError, IndexError):
+        blob = None
+    if not isinstance(blob, dict):
+        raise ValueError(f"{path} is not a {what}")
+    return blob

@@ -13,42 +13,12 @@ import importlib.util
 import sys
 from pathlib import Path
 
+from .cli_common import (EXIT_BAD_INPUT, EXIT_FAILED, CliError, repo_root,  # noqa: F401
+                         resolve_scenario_file, systems_dir)
+
 #: Modules adding subcommands with ``register(subparsers)``.
 _EXTENSIONS = ("modrob_drake.perception.cli", "modrob_drake.kinematics.cli",
                "modrob_drake.optimize.cli", "modrob_drake.study.cli")
-
-EXIT_BAD_INPUT = 2
-EXIT_FAILED = 1
-
-
-class CliError(Exception):
-    """A user-facing error: printed as one line, exit code ``code``."""
-
-    def __init__(self, message: str, code: int = EXIT_BAD_INPUT):
-        super().__init__(message)
-        self.code = code
-
-
-def repo_root() -> Path:
-    """The project folder holding ``systems/`` and ``models/`` (editable installs)."""
-    return Path(__file__).resolve().parents[1]
-
-
-def systems_dir() -> Path:
-    """Folder of the scenario files: ``./systems`` if present, else the project's."""
-    local = Path.cwd() / "systems"
-    return local if local.is_dir() else repo_root() / "systems"
-
-
-def resolve_scenario_file(arg: str) -> Path:
-    """A scenario file path, or the stem of a file in ``systems/``."""
-    path = Path(arg)
-    if path.is_file():
-        return path
-    for candidate in (systems_dir() / arg, systems_dir() / f"{arg}.yaml"):
-        if candidate.is_file():
-            return candidate
-    raise CliError(f"scenario file not found: {arg} (nor in {systems_dir()})")
 
 
 # ---------------------------------------------------------------- run
@@ -78,8 +48,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
             raise CliError(f"--realtime-rate must be positive; got {args.realtime_rate}")
     except ValueError as e:
         raise CliError(str(e)) from None
+    for w in sc.joint_limit_warnings(scenario):
+        print(f"modrob: warning: {w}", file=sys.stderr)
     from .builder import build
-    from .simulate import SimulationDiverged, simulate, write_outputs
+    from .outdir import check_dir
+    from .simulate import RUN_OUTPUTS, SimulationDiverged, simulate, write_outputs
+
+    try:  # before the simulation: never simulate for a folder that will be refused
+        check_dir(args.out, own=RUN_OUTPUTS, force=args.force)
+    except ValueError as e:
+        raise CliError(str(e)) from None
 
     record = scenario.visualization.recording and not args.no_recording
     meshcat = None
@@ -99,8 +77,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise CliError(str(e)) from None
     out = Path(args.out)
-    written = write_outputs(result, out, extra={"scenario": label,
-                                                "formation": built.formation.name})
+    try:
+        written = write_outputs(result, out, extra={"scenario": label,
+                                                    "formation": built.formation.name},
+                                force=args.force)
+    except OSError as e:
+        raise CliError(f"--out {out}: cannot write ({e.strerror or e})") from None
+    except ValueError as e:
+        raise CliError(str(e)) from None
     s = result.summary()
     print(f"{label}: {built.formation.name}, {s['sim_time']:.1f} s simulated in "
           f"{s['wall_time']:.1f} s ({s['realtime_factor']:.1f}x realtime)")
@@ -133,29 +117,38 @@ def _live_simulator(built, realtime_rate: float):
 
 # ---------------------------------------------------------------- models
 def _cmd_models(args: argparse.Namespace) -> int:
+    from ._io import atomic_write_text
     from .formation import DEFAULT_PRESETS, from_name
+    from .outdir import check_dir, staged_dir
 
     out = Path(args.out)
-    stale = []
-    for name in DEFAULT_PRESETS:
-        path = out / name / "model.sdf"
-        text = from_name(name).to_sdf()
-        if args.check:
-            if not path.is_file() or path.read_text(encoding="utf-8") != text:
+    own = tuple(f"{name}/" for name in DEFAULT_PRESETS)
+    if args.check:
+        stale = []
+        for name in DEFAULT_PRESETS:
+            path = out / name / "model.sdf"
+            if not path.is_file() or path.read_text(encoding="utf-8") != from_name(name).to_sdf():
                 stale.append(str(path))
-            continue
-        from ._io import atomic_write_text
-
-        atomic_write_text(path, text)
-        print(f"wrote {path}")
-    if stale:
-        raise CliError("out of date (run `modrob models`): " + ", ".join(stale), EXIT_FAILED)
+        if stale:
+            raise CliError("out of date (run `modrob models`): " + ", ".join(stale), EXIT_FAILED)
+        return 0
+    try:
+        check_dir(out, own=own, force=args.force)
+        with staged_dir(out, own=own, force=args.force, command="models") as tmp:
+            for name in DEFAULT_PRESETS:
+                atomic_write_text(tmp / name / "model.sdf", from_name(name).to_sdf())
+    except OSError as e:
+        raise CliError(f"--out {out}: cannot write ({e.strerror or e})") from None
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    for name in DEFAULT_PRESETS:
+        print(f"wrote {out / name / 'model.sdf'}")
     return 0
 
 
 # ---------------------------------------------------------------- terrain
 def _cmd_terrain(args: argparse.Namespace) -> int:
-    from .terrain import PRESETS, preset, preview_png
+    from .terrain import PRESETS, preset
     from .terrain.ladders import LADDERS, is_ladder_name, ladder_levels
     from .terrain.spec import load_course_spec
 
@@ -170,19 +163,26 @@ def _cmd_terrain(args: argparse.Namespace) -> int:
         return 0
     if not args.source or not args.out:
         raise CliError("modrob terrain needs PRESET|LADDER@LEVEL|FILE and --out DIR (or --list)")
+    from .outdir import check_dir
+    from .terrain.course import COURSE_OUTPUTS
+
     try:
+        check_dir(args.out, own=COURSE_OUTPUTS, force=args.force)
         if args.source in PRESETS or is_ladder_name(args.source):
             course = preset(args.source, seed=args.seed)
+        elif not Path(args.source).is_file():
+            raise CliError(f"{args.source}: neither a terrain preset (see `modrob terrain "
+                           "--list`) nor a course spec file")
         else:
             course = load_course_spec(args.source)
+        sdf = course.write(args.out, force=args.force, preview=args.preview)
+    except OSError as e:
+        raise CliError(f"--out {args.out}: cannot write ({e.strerror or e})") from None
     except ValueError as e:
         raise CliError(str(e)) from None
-    sdf = course.write(args.out)
     print(f"wrote {sdf} ({len(course.patches)} patches; sidecar {sdf.with_name('course.json')})")
     if args.preview:
-        png = Path(args.out) / "preview.png"
-        preview_png(course, png)
-        print(f"wrote {png}")
+        print(f"wrote {sdf.with_name('preview.png')}")
     return 0
 
 
@@ -205,6 +205,7 @@ def make_parser() -> argparse.ArgumentParser:
                      help="with --meshcat: simulated seconds per wall-clock second (default 1)")
     run.add_argument("--list", action="store_true", help="list the scenarios in systems/")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--force", action="store_true", help="write into a folder that holds files modrob did not write (they are kept)")
     run.set_defaults(func=_cmd_run)
 
     models = sub.add_parser("models", help="write every formation preset as SDFormat")
@@ -212,6 +213,7 @@ def make_parser() -> argparse.ArgumentParser:
                         help="folder (default: the project's models/sdf)")
     models.add_argument("--check", action="store_true",
                         help="only check that the files equal the generator's output")
+    models.add_argument("--force", action="store_true", help="write into a folder that holds files modrob did not write (they are kept)")
     models.set_defaults(func=_cmd_models)
 
     terrain = sub.add_parser("terrain", help="generate a terrain course (SDFormat + meshes)")
@@ -223,6 +225,7 @@ def make_parser() -> argparse.ArgumentParser:
     terrain.add_argument("--preview", action="store_true", help="also write preview.png")
     terrain.add_argument("--list", action="store_true",
                          help="list the presets and the difficulty ladders")
+    terrain.add_argument("--force", action="store_true", help="write into a folder that holds files modrob did not write (they are kept)")
     terrain.set_defaults(func=_cmd_terrain)
 
     for module in _EXTENSIONS:
@@ -237,17 +240,36 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``modrob`` console script."""
+    """Entry point of the ``modrob`` console script.
+
+    A :class:`CliError` prints one line ``modrob: error: ...`` and returns its
+    code; an I/O error a user can cause (a read-only or missing path) one line
+    naming the file (exit 2); Ctrl-C returns 130 and SIGTERM 143, each after one
+    line, the workers stopped and the journals closed by the commands'
+    ``finally`` blocks.
+    """
+    from .cli_common import EXIT_SIGINT, EXIT_SIGTERM, Terminated, sigterm_raises
+
     parser = make_parser()
     args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except CliError as e:
-        print(f"modrob: error: {e}", file=sys.stderr)
-        return e.code
-    except KeyboardInterrupt:
-        print("modrob: interrupted", file=sys.stderr)
-        return 130
+    with sigterm_raises():
+        try:
+            return int(args.func(args) or 0)
+        except CliError as e:  # one line, whatever the message held
+            print("modrob: error: " + "; ".join(ln.strip() for ln in str(e).splitlines()
+                                                if ln.strip()), file=sys.stderr)
+            return e.code
+        except KeyboardInterrupt:
+            print("modrob: interrupted (SIGINT); workers stopped", file=sys.stderr)
+            return EXIT_SIGINT
+        except Terminated:
+            print("modrob: terminated (SIGTERM); workers stopped", file=sys.stderr)
+            return EXIT_SIGTERM
+        except OSError as e:
+            if e.filename is None:
+                raise
+            print(f"modrob: error: {e.filename}: {e.strerror or e}", file=sys.stderr)
+            return EXIT_BAD_INPUT
 
 
 if __name__ == "__main__":  # pragma: no cover

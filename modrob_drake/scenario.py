@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Union
 
+import numpy as np
+
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
@@ -285,6 +287,17 @@ class VisualizationSpec:
     fps: float = 30.0
 
 
+#: Largest plant time step [s]. Measured on the default scenario (4 s, SAP): progress
+#: 0.269 m at 0.004 s (the default), 0.268 m at 0.01 s, 0.231 m at 0.02 s, 0.171 m at
+#: 0.05 s; at 0.5 s the robot fell through the ground (z = -26 m) and still "progressed".
+MAX_TIME_STEP = 0.01
+#: Most modules a formation may have. Measured (caterpillar-N, 0.5 s simulated, this
+#: 2-core machine): 6 modules 0.18 s, 32 modules 4.7 s, 64 modules 5.9 s of wall time.
+MAX_MODULES = 64
+#: MultibodyPlantConfig.contact_model values Drake accepts.
+CONTACT_MODELS = ("point", "hydroelastic", "hydroelastic_with_fallback")
+
+
 def _default_plant_config() -> MultibodyPlantConfig:
     """SAP at 4 ms, hydroelastic with point-contact fallback, live output ports.
 
@@ -334,6 +347,36 @@ class Scenario:
         return self
 
 
+# ----------------------------------------------------------------- warnings
+def joint_limit_warnings(s: "Scenario") -> list[str]:
+    """Commanded joint angles beyond ``formation.module.joint_limit_deg`` (the joint
+    limit stops the joint there: the gait is clipped). One line per controller key.
+
+    Ijspeert: ``|offset| + amplitude`` per joint (eq. of the CPG's output
+    ``offset + r cos θ`` with r → amplitude); gait table: the keyframes.
+    """
+    limit = math.radians(s.formation.module.joint_limit_deg)
+    c = s.controller
+    out = []
+
+    def report(key: str, peak: float) -> None:
+        out.append(f"{key} reaches {math.degrees(peak):.1f}° beyond the joint limit "
+                   f"±{s.formation.module.joint_limit_deg:g}° (formation.module.joint_limit_deg):"
+                   " the limit clips the motion")
+
+    if isinstance(c, IjspeertCpg):
+        amp, off = list(c.amplitude), list(c.offset)
+        n = max(len(amp), len(off))
+        peak = max(abs(off[i % len(off)]) + amp[i % len(amp)] for i in range(n))
+        if peak > limit + 1e-9:
+            report("controller.amplitude + |controller.offset|", peak)
+    elif isinstance(c, GaitTable):
+        peak = max((abs(v) for row in c.keyframes for v in row), default=0.0)
+        if peak > limit + 1e-9:
+            report("controller.keyframes", peak)
+    return out
+
+
 # ----------------------------------------------------------------- validation
 def _fail(key: str, value: Any, allowed: str) -> None:
     raise ValueError(f"scenario key '{key}': {allowed}; got {value!r}")
@@ -368,6 +411,10 @@ def _validate(s: Scenario) -> None:
         formation = from_name(f.preset)
     except ValueError as e:
         raise ValueError(f"scenario key 'formation.preset': {e}") from None
+    if formation.num_modules > MAX_MODULES:
+        _fail("formation.preset", f.preset,
+              f"must have at most {MAX_MODULES} modules (the simulation slows with the count: "
+              "64 modules simulate 0.5 s in about 6 s on 2 cores)")
     m = f.module
     for key in ("size", "mass", "effort_limit", "joint_limit_deg"):
         _positive(f"formation.module.{key}", getattr(m, key))
@@ -437,6 +484,13 @@ def _validate(s: Scenario) -> None:
         if not any(c.normal):
             _fail("controller.normal", c.normal, "must be a non-zero vector")
         _non_negative("controller.radius", c.radius)
+        reach = formation.num_modules * m.size  # > the straight chain's (n - 1/2) × size
+        far = float(np.linalg.norm(c.center)) + c.radius
+        if far > reach:
+            _fail("controller.center", c.center,
+                  f"with controller.radius {c.radius:g} the target circle reaches {far:.3f} m "
+                  f"from the base, beyond the chain's reach ({formation.num_modules} modules × "
+                  f"{m.size:g} m = {reach:.3f} m): unreachable")
         if c.velocity not in ("zero", "finite_difference"):
             _fail("controller.velocity", c.velocity, "must be 'zero' or 'finite_difference'")
         _positive("controller.period", c.period)
@@ -461,6 +515,17 @@ def _validate(s: Scenario) -> None:
         _fail("terrain.route", t.route, "must be 'course' or 'scenario'")
     pc = s.plant_config
     _positive("plant_config.time_step", pc.time_step)
+    if pc.time_step > MAX_TIME_STEP:
+        _fail("plant_config.time_step", pc.time_step,
+              f"must be <= {MAX_TIME_STEP} s (contact: larger steps change the motion, and at "
+              "0.5 s the formation falls through the ground)")
+    control_period = getattr(c, "update_period", None)
+    if control_period is not None and pc.time_step > control_period:
+        _fail("plant_config.time_step", pc.time_step,
+              f"must be <= the control period controller.update_period = {control_period:g} s")
+    if pc.contact_model not in CONTACT_MODELS:
+        _fail("plant_config.contact_model", pc.contact_model,
+              "must be one of " + ", ".join(repr(m) for m in CONTACT_MODELS))
     if pc.discrete_contact_approximation not in ("sap", "similar", "lagged"):
         _fail("plant_config.discrete_contact_approximation", pc.discrete_contact_approximation,
               "must be 'sap', 'similar' or 'lagged' (joint PD gains need a SAP-family solver; "
@@ -477,6 +542,9 @@ def _validate(s: Scenario) -> None:
     if r.frame not in ("start", "world"):
         _fail("route.frame", r.frame, "must be 'start' or 'world'")
     _non_negative("route.target_speed", r.target_speed)
+    if r.target_speed == 0 and not formation.fixed_base:
+        _fail("route.target_speed", r.target_speed, "must be positive for a formation that "
+              "travels (Val's time to the route's end is extrapolated at it)")
 
     sc = s.score
     for key in ("d_max", "piece_duration", "sample_period"):
@@ -530,12 +598,74 @@ def _load(filename: str | Path | None, data: str | None, name: str | None) -> Sc
         raise ValueError(f"invalid scenario: {e}") from None
 
 
+def _read_text(path: Path) -> str:
+    if not path.is_file():
+        raise ValueError(f"scenario file not found: {path}")
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not a text (UTF-8) scenario file") from None
+
+
 def scenario_names(filename: str | Path) -> list[str]:
     """Names of the scenarios in a YAML file (its top-level keys)."""
     path = Path(filename)
-    if not path.is_file():
-        raise ValueError(f"scenario file not found: {path}")
-    return _top_level_keys(path.read_text(encoding="utf-8"), str(path))
+    return _top_level_keys(_read_text(path), str(path))
+
+
+def _check_tree(text: str, where: str, name: str) -> None:
+    """Errors Drake's loader reports without the key: duplicate keys anywhere in the
+    document, and non-numbers where scenario ``name``'s schema wants a number."""
+    import yaml
+
+    root = yaml.compose(text)
+
+    def walk(node, path):
+        if isinstance(node, yaml.MappingNode):
+            seen = set()
+            for k, v in node.value:
+                key = f"{path}.{k.value}" if path else str(k.value)
+                if k.value in seen:
+                    raise ValueError(f"{where}: duplicate key '{key}' (line {k.start_mark.line + 1})")
+                seen.add(k.value)
+                walk(v, key)
+        elif isinstance(node, yaml.SequenceNode):
+            for i, v in enumerate(node.value):
+                walk(v, f"{path}[{i}]")
+
+    walk(root, "")
+    for k, v in root.value:
+        if k.value == name:
+            _check_numbers(v, Scenario, "")
+
+
+def _check_numbers(node, tp, key: str) -> None:
+    import typing
+
+    import yaml
+
+    origin = typing.get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if isinstance(node, yaml.MappingNode):
+            types = {f.name: f.type for f in dataclasses.fields(tp)}
+            for k, v in node.value:
+                if k.value in types:
+                    _check_numbers(v, types[k.value], f"{key}.{k.value}" if key else k.value)
+    elif origin is Union:
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        tagged = [a for a in args if f"!{getattr(a, '__name__', '')}" == node.tag]
+        if tagged or len(args) == 1:
+            _check_numbers(node, (tagged or args)[0], key)
+    elif origin is list and isinstance(node, yaml.SequenceNode):
+        (arg,) = typing.get_args(tp) or (Any,)
+        for i, v in enumerate(node.value):
+            _check_numbers(v, arg, f"{key}[{i}]")
+    elif tp in (float, int) and isinstance(node, yaml.ScalarNode):
+        value = yaml.safe_load(node.value) if node.style is None else node.value
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if not ok or (tp is int and isinstance(value, float)):
+            kind = "an integer" if tp is int else "a number"
+            raise ValueError(f"scenario key '{key}': must be {kind}; got {node.value!r}")
 
 
 def _top_level_keys(text: str, where: str) -> list[str]:
@@ -545,7 +675,9 @@ def _top_level_keys(text: str, where: str) -> list[str]:
     try:
         node = yaml.compose(text)
     except yaml.YAMLError as e:
-        raise ValueError(f"{where}: not valid YAML: {e}") from None
+        from ._io import yaml_error_line
+
+        raise ValueError(f"{where}: not valid YAML: {yaml_error_line(e)}") from None
     if not isinstance(node, yaml.MappingNode) or not node.value:
         raise ValueError(f"{where}: expected a mapping of scenario names to scenarios")
     return [str(k.value) for k, _ in node.value]
@@ -567,9 +699,10 @@ def load_scenario(filename: str | Path | None = None, *, data: str | None = None
     if (filename is None) == (data is None):
         raise ValueError("load_scenario needs exactly one of filename or data")
     if filename is not None:
-        names = scenario_names(filename)
+        text, where = _read_text(Path(filename)), str(filename)
     else:
-        names = _top_level_keys(data, "scenario data")
+        text, where = data, "scenario data"
+    names = _top_level_keys(text, where)
     if name is None:
         if len(names) != 1:
             raise ValueError(f"the scenario file holds {len(names)} scenarios {names}; "
@@ -577,6 +710,7 @@ def load_scenario(filename: str | Path | None = None, *, data: str | None = None
         name = names[0]
     elif name not in names:
         raise ValueError(f"no scenario named {name!r}; available: {names}")
+    _check_tree(text, where, name)
     scenario = _load(filename, data, name)
     if overrides:
         try:

@@ -4,7 +4,7 @@
 follow simulated time and a diverged state is caught close to where it
 happened), then scores the motion with the report's Val (SPEC §5, eq. 21).
 ``write_outputs`` writes ``recording.html``, ``score.json`` and
-``trajectory.csv`` only after a successful run, each file whole.
+``trajectory.csv`` only after a successful run, all together or none.
 """
 
 from __future__ import annotations
@@ -29,6 +29,52 @@ from .summary_plot import plot_summary
 
 class SimulationDiverged(RuntimeError):
     """The simulation produced a non-finite state or the solver failed."""
+
+
+class LeftWorld(SimulationDiverged):
+    """A body of the formation left the world: below the terrain or beyond its edge."""
+
+
+#: A body this far below the lowest terrain surface has fallen through it [m].
+WORLD_Z_MARGIN = 0.5
+#: Half-width of the flat ground slab (``builder._add_flat_ground``: 200 m × 200 m) [m].
+FLAT_GROUND_HALF_WIDTH = 100.0
+#: How far beyond a course's bounds (its ground margin included) a body may be [m].
+COURSE_XY_MARGIN = 5.0
+
+
+def world_bounds(built: BuiltDiagram) -> tuple[float, np.ndarray, np.ndarray]:
+    """(z_min, xy_lo, xy_hi) of the world a formation must stay in.
+
+    z_min is :data:`WORLD_Z_MARGIN` below the lowest terrain surface (the flat
+    ground's top z = 0, or a course's lowest bound); xy the flat ground's
+    slab or the course's bounds grown by :data:`COURSE_XY_MARGIN`.
+    """
+    if built.course_sidecar is None:
+        h = FLAT_GROUND_HALF_WIDTH
+        return -WORLD_Z_MARGIN, np.array([-h, -h]), np.array([h, h])
+    b = np.asarray(built.course_sidecar["bounds"], dtype=float)
+    z0 = min(0.0, float(b[0, 2]))
+    return (z0 - WORLD_Z_MARGIN, b[0, :2] - COURSE_XY_MARGIN, b[1, :2] + COURSE_XY_MARGIN)
+
+
+def check_in_world(plant, plant_context, bodies, bounds: tuple[float, np.ndarray, np.ndarray],
+                   t: float) -> None:
+    """Raise :class:`LeftWorld` if a body's origin is outside ``bounds`` (:func:`world_bounds`).
+
+    Cheap (one pose per body): call it after every simulated chunk. The
+    message names the body, where it is and the simulated time ``t``.
+    """
+    z_min, lo, hi = bounds
+    for body in bodies:
+        p = plant.EvalBodyPoseInWorld(plant_context, body).translation()
+        if p[2] < z_min:
+            raise LeftWorld(f"simulation failed at t = {t:.3f} s: body {body.name()} fell below "
+                            f"the terrain (z = {p[2]:.3f} m < {z_min:.3f} m)")
+        if np.any(p[:2] < lo) or np.any(p[:2] > hi):
+            raise LeftWorld(f"simulation failed at t = {t:.3f} s: body {body.name()} left the "
+                            f"terrain at (x, y) = ({p[0]:.2f}, {p[1]:.2f}) m (the world spans "
+                            f"x {lo[0]:.1f}..{hi[0]:.1f}, y {lo[1]:.1f}..{hi[1]:.1f} m)")
 
 
 @dataclass
@@ -105,6 +151,9 @@ class RunResult:
             "progress": self.progress(), "displacement": self.displacement(),
             "route_completed": self.route_completed, "completion_time": self.completion_time,
             "val_to_route_end": self.val_to_route_end(),
+            **({} if math.isfinite(self.val_to_route_end()) else {
+                "val_to_route_end_note": "not finite (route.target_speed is 0 or no route); "
+                                         "written as null"}),
             "sim_time": self.sim_time, "wall_time": self.wall_time,
             "realtime_factor": self.realtime_factor,
             "cpu_time": self.cpu_time,
@@ -151,7 +200,8 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
 
     Raises:
         SimulationDiverged: a non-finite state or a solver failure, with the
-            simulated time and what diverged.
+            simulated time and what diverged; :class:`LeftWorld` (a subclass)
+            when a body fell below the terrain or left it.
     """
     duration = built.scenario.duration if duration is None else float(duration)
     if not (math.isfinite(duration) and duration > 0):
@@ -193,6 +243,8 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     cpu = prepare_cpu
     t = 0.0
     covered = -1.0
+    bounds = world_bounds(built)
+    bodies = [built.plant.get_body(i) for i in built.plant.GetBodyIndices(built.model_instance)]
     try:
         while t < duration - 1e-12:
             t_next = min(duration, t + chunk)
@@ -218,6 +270,7 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
                 raise SimulationDiverged(
                     f"simulation diverged between t = {t:.3f} s and t = {t_next:.3f} s: "
                     f"non-finite {_describe_nonfinite(built, x)}")
+            check_in_world(built.plant, plant_context, bodies, bounds, t_next)
             bar.update(t_next - t)
             t = t_next
             if stop_at_route_end:
@@ -448,25 +501,53 @@ def plot_timeline(result: RunResult, path: Path) -> Path:
     return path
 
 
-def write_outputs(result: RunResult, out_dir: str | Path, *, extra: dict | None = None
-                  ) -> list[Path]:
-    """Write ``score.json``, ``trajectory.csv`` and (if recorded) ``recording.html`` whole.
+#: Names a run's output folder holds (its own outputs; see :func:`write_outputs`).
+RUN_OUTPUTS = ("score.json", "trajectory.csv", "recording.html", "timeline.csv", "timeline.png",
+               "summary.png")
+
+
+def write_outputs(result: RunResult, out_dir: str | Path, *, extra: dict | None = None,
+                  force: bool = False) -> list[Path]:
+    """Write ``score.json``, ``trajectory.csv`` and (if recorded) ``recording.html``.
 
     Also ``summary.png`` (:func:`~modrob_drake.summary_plot.plot_summary`); with
-    a camera ``timeline.csv`` and ``timeline.png`` (class seen, gait used, speed).
+    a camera ``timeline.csv`` and ``timeline.png`` (class seen, gait used,
+    speed). All or nothing (:func:`modrob_drake.outdir.staged_dir`): the files
+    appear together, and a previous run's outputs this run does not write
+    (e.g. ``recording.html`` after a run without recording) are removed. A
+    folder holding files modrob did not write is refused unless ``force``.
     """
+    from .outdir import staged_dir
+
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    if result.timeline and "surface" in result.timeline:
-        written.append(atomic_write_text(out / "timeline.csv", timeline_csv(result)))
-        written.append(plot_timeline(result, out / "timeline.png"))
-    summary = result.summary()
-    if extra:
-        summary.update(extra)
-    written.append(atomic_write_text(out / "trajectory.csv", trajectory_csv(result)))
-    written.append(plot_summary(result, out / "summary.png"))
-    if result.recording_html is not None:
-        written.append(atomic_write_text(out / "recording.html", result.recording_html))
-    written.append(atomic_write_json(out / "score.json", summary))
-    return written
+    names = []
+    with staged_dir(out, own=RUN_OUTPUTS, force=force, command="run") as tmp:
+        if result.timeline and "surface" in result.timeline:
+            atomic_write_text(tmp / "timeline.csv", timeline_csv(result))
+            plot_timeline(result, tmp / "timeline.png")
+            names += ["timeline.csv", "timeline.png"]
+        summary = result.summary()
+        if extra:
+            summary.update(extra)
+        atomic_write_text(tmp / "trajectory.csv", trajectory_csv(result))
+        names.append("trajectory.csv")
+        plot_summary(result, tmp / "summary.png")
+        names.append("summary.png")
+        if result.recording_html is not None:
+            atomic_write_text(tmp / "recording.html", result.recording_html)
+            names.append("recording.html")
+        atomic_write_json(tmp / "score.json", json_safe(summary))
+        names.append("score.json")
+    return [out / n for n in names]
+
+
+def json_safe(obj: Any) -> Any:
+    """``obj`` with every non-finite float replaced by ``None`` (strict JSON has no
+    ``Infinity`` / ``NaN``)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    return obj

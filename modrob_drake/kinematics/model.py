@@ -24,7 +24,6 @@ training figures (CV curve, chosen epochs, training MAE, times).
 from __future__ import annotations
 
 import os
-import pickle
 from pathlib import Path
 from typing import Any
 
@@ -107,15 +106,17 @@ def model_layers(model: nn.Module) -> list[tuple[np.ndarray, np.ndarray]]:
 
 def load_model_file(path: str | os.PathLike) -> tuple[IkMlp, dict[str, Any]]:
     """Read a weights file safely (``weights_only=True``); return the network (eval mode) and metadata."""
-    try:
-        blob = torch.load(path, map_location="cpu", weights_only=True)
-    except (OSError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:
-        raise ValueError(f"{path}: cannot read a learned-IK weights file ({exc})") from exc
-    if not isinstance(blob, dict) or blob.get("format") != MODEL_FORMAT:
+    from .._io import load_weights_file
+
+    blob = load_weights_file(path, "modrob weights file (learned IK)")
+    if blob.get("format") != MODEL_FORMAT:
         raise ValueError(f"{path}: not a learned-IK weights file (format tag "
                          f"{blob.get('format') if isinstance(blob, dict) else None!r}, "
                          f"expected {MODEL_FORMAT!r})")
-    meta = check_meta(blob["meta"], path)
+    meta = blob.get("meta")
+    if meta is None:
+        raise ValueError(f"{path}: weights file lacks its metadata 'meta'")
+    meta = check_meta(meta, path)
     model = IkMlp(len(meta["joint_names"]), tuple(meta["hidden"]), float(meta["dropout"]),
                   meta["activation"])
     try:

@@ -3,7 +3,7 @@
 ``register(subparsers)`` adds the subcommand to ``modrob``'s parser
 (:mod:`modrob_drake.cli` registers every area's subcommands).
 
-Every user error is a :class:`modrob_drake.cli.CliError` (one line, exit
+Every user error is a :class:`modrob_drake.cli_common.CliError` (one line, exit
 code 2) raised before anything is written: bad bounds or parameter names,
 budget < 1, an objective the scenario cannot compute, an existing journal
 without ``--resume``, or a journal of another scenario / other settings.
@@ -18,9 +18,9 @@ __all__ = ["register", "main"]
 
 
 def _cli():
-    from .. import cli  # lazy: modrob_drake.cli imports this module
+    from .. import cli_common
 
-    return cli
+    return cli_common
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -69,6 +69,8 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--list-params", action="store_true",
                    help="list the scenario's parameter names and default bounds, then exit")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--force", action="store_true", help="write into a folder that holds files "
+                   "modrob did not write (they are kept)")
     p.set_defaults(func=cmd_optimize)
     return p
 
@@ -133,7 +135,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
             resume=args.resume, duration=args.duration, instances=args.instances,
             progress=not args.quiet, params=params, bounds=bounds, address=args.address,
             popsize=args.popsize, gait_space=args.space, holdout_instances=args.holdout,
-            record=not args.no_recording, label=f"{label}_optimized")
+            record=not args.no_recording, label=f"{label}_optimized", force=args.force)
     except ValueError as e:
         raise cli.CliError(str(e)) from None
     unit = " m/s" if result.objective == "speed" else ""

@@ -375,7 +375,7 @@ def _check_resolution(resolution: Any) -> tuple[int, int]:
 
 def make_dataset(out_dir: str | os.PathLike, *, surfaces: int, seed: int,
                  resolution: Sequence[int] = (424, 240), progress: bool = True,
-                 start: int = 0) -> dict[str, Any]:
+                 start: int = 0, force: bool = False) -> dict[str, Any]:
     """Render a seeded dataset of ``surfaces`` surfaces into ``out_dir`` (SPEC §2).
 
     Per surface ``surface_XXXXX.npz`` with ``depth`` (exact z-depth, float32,
@@ -389,9 +389,11 @@ def make_dataset(out_dir: str | os.PathLike, *, surfaces: int, seed: int,
     start + i)``. ``manifest.json`` lists the surfaces, the configuration
     and the measured rendering times.
 
-    All files are written into a temporary sibling folder that replaces
-    ``out_dir`` only when every surface is done, so an exception (or Ctrl-C)
-    leaves ``out_dir`` as it was and no half-written dataset behind.
+    All files are written into a staging folder whose files replace
+    ``out_dir``'s only when every surface is done
+    (:func:`modrob_drake.outdir.staged_dir`), so an exception (or Ctrl-C)
+    leaves ``out_dir`` as it was and no half-written dataset behind; a folder
+    holding files modrob did not write is refused unless ``force``.
     Returns the manifest.
     """
     if isinstance(surfaces, bool) or not isinstance(surfaces, (int, np.integer)) or surfaces < 1:
@@ -402,10 +404,10 @@ def make_dataset(out_dir: str | os.PathLike, *, surfaces: int, seed: int,
         raise ValueError(f"start: {start!r} must be an int ≥ 0")
     w, h = _check_resolution(resolution)
     config = D435Config(width=w, height=h, seed=int(seed))
-    out_dir = Path(out_dir)
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=out_dir.parent))
-    os.chmod(tmp, 0o755)
+    from ..outdir import staged_dir
+
+    stage = staged_dir(out_dir, own=DATASET_OUTPUTS, force=force, command="perception dataset")
+    tmp = stage.__enter__()
     from tqdm.auto import tqdm
 
     entries, times = [], []
@@ -455,31 +457,15 @@ def make_dataset(out_dir: str | os.PathLike, *, surfaces: int, seed: int,
             "surfaces": entries,
         }
         atomic_write_json(tmp / "manifest.json", manifest)
-        _replace_dir(tmp, out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+    except BaseException as e:
+        stage.__exit__(type(e), e, e.__traceback__)
         raise
+    stage.__exit__(None, None, None)
     return manifest
 
 
-def _replace_dir(tmp: Path, target: Path) -> None:
-    """Move ``tmp`` to ``target``; an existing ``target`` is moved aside first
-    and deleted after the swap (put back if the swap fails)."""
-    try:
-        os.replace(tmp, target)
-        return
-    except OSError:
-        if not target.exists():
-            raise
-    trash = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.parent))
-    os.replace(target, trash / "old")
-    try:
-        os.replace(tmp, target)
-    except BaseException:
-        os.replace(trash / "old", target)
-        shutil.rmtree(trash, ignore_errors=True)
-        raise
-    shutil.rmtree(trash, ignore_errors=True)
+#: Names a dataset folder holds (its own outputs).
+DATASET_OUTPUTS = ("surface_*.npz", "manifest.json")
 
 
 # --------------------------------------------------------------------------
@@ -492,7 +478,12 @@ def load_manifest(data_dir: str | os.PathLike) -> dict[str, Any]:
     if not path.is_file():
         raise ValueError(f"data_dir: {str(data_dir)!r} holds no manifest.json (not a dataset "
                          "written by make_dataset)")
-    return json.loads(path.read_text(encoding="utf-8"))
+    from modrob_drake._io import read_json_file
+
+    m = read_json_file(path, "dataset manifest")
+    if not isinstance(m, dict) or not isinstance(m.get("surfaces"), list):
+        raise ValueError(f"{path}: not a dataset manifest (no 'surfaces' list)")
+    return m
 
 
 def list_samples(data_dir: str | os.PathLike) -> list[Path]:
@@ -506,9 +497,17 @@ def load_sample(path: str | os.PathLike) -> dict[str, Any]:
     ``X_WC`` (4×4)."""
     from pydrake.systems.sensors import CameraInfo
 
-    with np.load(path, allow_pickle=False) as z:
-        out = {k: z[k] for k in z.files}
-    out["truth"] = json.loads(str(out["truth"]))
+    import zipfile
+
+    if not Path(path).is_file():
+        raise ValueError(f"{path}: surface file of the dataset is missing")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            out = {k: z[k] for k in z.files}
+        out["truth"] = json.loads(str(out["truth"]))
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+        raise ValueError(f"{path}: not a readable surface file ({type(e).__name__}: "
+                         f"{str(e).splitlines()[0] if str(e) else ''})") from None
     w, h, fx, fy, cx, cy = out["intrinsics"]
     out["camera_info"] = CameraInfo(int(w), int(h), fx, fy, cx, cy)
     out["target_label"] = int(out["target_label"])

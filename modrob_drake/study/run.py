@@ -194,7 +194,10 @@ def _validate(st: StudySettings) -> None:
     if not st.formations:
         raise ValueError("--formations: give at least one formation")
     for f in st.formations:
-        preset_gait(f)  # unknown formation → ValueError
+        try:
+            preset_gait(f)  # unknown formation → ValueError
+        except ValueError as e:
+            raise ValueError(f"--formations: {e}") from None
         if from_name(f).fixed_base:
             raise ValueError(f"--formations: {f!r} has a fixed base and cannot travel")
     if not st.terrains:
@@ -206,6 +209,8 @@ def _validate(st: StudySettings) -> None:
         raise ValueError(f"--budget must be >= 1; got {st.budget}")
     if st.instances < 1:
         raise ValueError(f"--instances must be >= 1; got {st.instances}")
+    if st.train_instances < 1:
+        raise ValueError(f"--train-instances must be >= 1; got {st.train_instances}")
     if st.warm_start is not None and st.warm_start not in st.terrains:
         raise ValueError(f"--warm-start: {st.warm_start!r} is not one of --terrains {list(st.terrains)}")
     if st.cross_instances is not None and st.cross_instances < 0:
@@ -268,6 +273,9 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
     cell["note"] = "" if cell["can_cross"] else \
         f"cannot cross: {cell['success']:.0%} of unseen instances succeeded ({'; '.join(reasons)})"
     atomic_write_json(done, cell)
+    from ..outdir import record_outputs
+
+    record_outputs(cell_dir, ["cell.json"], command="study")  # ours: a rerun may replace it
     return cell
 
 
@@ -335,12 +343,8 @@ def _cross_scenario(cell: dict, terrain: str, cell_dir: Path, duration: float, s
 
 
 def _init_cross_worker() -> None:
-    """Pool initializer: load Drake, then cap OpenMP at one thread (as the optimiser's pool does)."""
+    """Pool initializer: load Drake (the pool then caps its OpenMP at one thread)."""
     import pydrake.multibody.plant  # noqa: F401  (maps Drake's libgomp into the process)
-
-    from ..optimize.executors import limit_openmp_threads
-
-    limit_openmp_threads(1)
 
 
 def _cross_job(job: tuple[dict, str, Path, float, int, list[int]]) -> list[dict]:
@@ -396,17 +400,17 @@ def cross_evaluate(cells: list[dict], st: StudySettings, out: str | Path, *,
         results[key] = rec
 
     if workers and workers > 1 and len(todo) > 1:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
+        from ..workers import spawned_pool, stop_pool
 
-        # Like the optimiser's process executor: spawned workers (no forked Drake
-        # state), one OpenMP thread each (two workers on two cores otherwise
-        # oversubscribe them).
-        with ProcessPoolExecutor(max_workers=min(workers, len(todo)),
-                                 mp_context=multiprocessing.get_context("spawn"),
-                                 initializer=_init_cross_worker) as pool:
+        # The optimiser's pool: spawned workers (no forked Drake state), one OpenMP
+        # thread each (two workers on two cores otherwise oversubscribe them),
+        # stopped at once on Ctrl-C / SIGTERM.
+        pool = spawned_pool(min(workers, len(todo)), _init_cross_worker)
+        try:
             for item, rows in zip(todo, pool.map(_cross_job, [j[3] for j in todo])):
                 store(item, rows)
+        finally:
+            stop_pool(pool)
     else:
         for i, item in enumerate(todo):
             if progress:
@@ -595,23 +599,46 @@ def record_best(cells: list[dict], terrain: str, out: Path, duration: float) -> 
     return atomic_write_text(out / "recordings" / f"{terrain}.html", r.recording_html)
 
 
+#: Names a study folder holds (its own outputs).
+STUDY_OUTPUTS = ("study.json", "table.csv", "table.md", "cross.csv", "cross.md", "policy.yaml",
+                 "heatmap.png", "cells/", "cross/", "recordings/")
+
+
 def study(settings: StudySettings, out: str | Path, *, workers: int | None = None,
           executor: str = "process", address: str | None = None, resume: bool = False,
-          progress: bool = True, record: bool = True) -> dict:
-    """Run the whole study (SPEC §6) and write its outputs; returns a summary dict."""
+          progress: bool = True, record: bool = True, force: bool = False) -> dict:
+    """Run the whole study (SPEC §6) and write its outputs; returns a summary dict.
+
+    Every input is validated before anything is written: the settings, and an
+    existing ``out`` (a ``study.json`` of other settings is refused, resume or
+    not; a folder holding files modrob did not write is refused unless
+    ``force``, see :mod:`modrob_drake.outdir`).
+    """
+    from ..outdir import check_dir, claim_dir
+
     _validate(settings)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise ValueError(f"--workers must be an integer >= 1; got {workers!r}")
     out = Path(out)
-    if out.exists() and any(out.iterdir()) and not resume \
-            and not (out / "study.json").is_file():
-        raise ValueError(f"{out} exists and is not empty; use --resume or another --out")
-    out.mkdir(parents=True, exist_ok=True)
+    check_dir(out, own=STUDY_OUTPUTS, force=force)
     meta = {"settings": settings.key(), "formations": list(settings.formations),
             "terrains": list(settings.terrains)}
     prev = out / "study.json"
-    if prev.is_file():
-        old = json.loads(prev.read_text())
-        if old.get("settings") != meta["settings"] and not resume:
-            raise ValueError(f"{out} holds a study with other settings; use another --out")
+    if prev.is_file():  # validated before anything is written
+        try:
+            old = json.loads(prev.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, ValueError) as e:
+            raise ValueError(f"{prev}: not a study file ({e})") from None
+        old_key = old.get("settings") if isinstance(old, dict) else None
+        if old_key != meta["settings"]:
+            diff = sorted(k for k in meta["settings"]
+                          if not isinstance(old_key, dict) or old_key.get(k) != meta["settings"][k])
+            raise ValueError(f"{out} holds a study with other settings ({', '.join(diff)} "
+                             "differ); run it with its own settings or use another --out")
+    elif resume and out.is_dir() and any((out / "cells").glob("*")):
+        raise ValueError(f"--resume: {out} has cells but no study.json; use another --out")
+    claim_dir(out, own=STUDY_OUTPUTS, force=force, command="study")
     atomic_write_json(prev, meta)
     first = [settings.warm_start] if settings.warm_start else []
     order = first + [t for t in settings.terrains if t not in first]

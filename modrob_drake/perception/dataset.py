@@ -679,6 +679,6 @@ def calibrate(data_dir: str | os.PathLike, out_rules: str | os.PathLike | None =
     if out_rules is None:
         out_rules = Path(__file__).with_name("rules_default.json")
     save_rules(rules, out_rules)
-    from modrob_drake.perception import surface as _surface
-    _surface._default_rules_text.cache_clear()     # load_rules(None) sees the new file
+    from modrob_drake.perception import rules as _rules
+    _rules._default_rules_text.cache_clear()     # load_rules(None) sees the new file
     return rules

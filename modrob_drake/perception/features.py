@@ -1,0 +1,409 @@
+"""Stage-3 features of a surface patch (SPEC §2, report eq. 3–9).
+
+:func:`surface_features` fits the plane (:mod:`.plane`), takes the edge
+points, centre and profiles (:mod:`.edges`) and reduces the plane residuals
+to the features the rules of :mod:`.rules` read. See
+:func:`surface_features` for the list.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from modrob_drake.perception.edges import _center, _patch_axes, edge_points, profiles
+from modrob_drake.perception.plane import _orient, fit_plane_l1
+from modrob_drake.perception.rules import MIN_POINTS, load_rules
+
+__all__ = ["SurfaceGeometry", "surface_features", "MAX_PLANE_SLOPE_DEG"]
+
+#: A fitted plane steeper than this is a wall, not a surface to walk on.
+MAX_PLANE_SLOPE_DEG = 85.0
+
+
+@dataclass(frozen=True, eq=False)
+class SurfaceGeometry:
+    """Stage-2 geometry of a patch (report eq. 3–9).
+
+    plane: (A, B, C, D) with unit normal and C ≥ 0; edge_points: (4, 3)
+    P1..P4; center: (3,) P_c on the plane; profiles: (4, K) signed d_jk [m]
+    (NaN for an empty part); axes_xy: (2, 2) rows a, b = the horizontal frame
+    the edge points were taken in; num_points: points used.
+    """
+
+    plane: np.ndarray
+    edge_points: np.ndarray
+    center: np.ndarray
+    profiles: np.ndarray
+    axes_xy: np.ndarray
+    num_points: int
+
+
+def _clean_points(points_W: Any, max_points: int) -> np.ndarray:
+    P = np.asarray(points_W, dtype=np.float64)
+    if P.ndim != 2 or P.shape[1] != 3:
+        raise ValueError(f"points_W: expected an (N, 3) array, got shape {P.shape}")
+    finite = np.isfinite(P @ np.ones(3))         # NaN/inf in any coordinate
+    if not finite.all():
+        P = P[finite]
+    n = P.shape[0]
+    if n < MIN_POINTS:
+        raise ValueError(f"points_W: {n} finite points, at least {MIN_POINTS} are needed")
+    if n > max_points:
+        # Deterministic stride: indices floor(i·n/m), i = 0..m−1 (evenly spread
+        # over the input order, e.g. the image's row-major pixel order).
+        P = P[(np.arange(max_points, dtype=np.int64) * n) // max_points]
+    Q = P - (np.ones(len(P)) @ P) / len(P)
+    M = Q.T @ Q / len(P)
+    ev = np.linalg.eigvalsh(M)                    # ascending variances
+    if ev[2] <= 1e-24 or ev[1] <= 1e-8 * ev[2]:
+        raise ValueError("points_W: the points are (nearly) all equal or collinear; "
+                         "a surface needs a 2-D spread")
+    exy = np.linalg.eigvalsh(M[:2, :2])
+    if exy[1] <= 1e-24 or exy[0] <= 1e-8 * exy[1]:
+        raise ValueError("points_W: the points are collinear in the horizontal plane "
+                         "(a vertical surface?); a surface needs a horizontal extent")
+    return P
+
+# --------------------------------------------------------------------------
+
+def _cell_means(cell: np.ndarray, vals: np.ndarray, n_cells: int, clip_sigmas: float,
+                clip_min: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """Trimmed per-cell means of ``vals``: a first pass of plain means, a
+    robust noise scale σ̂ = 1.4826·MAD of the deviations from them, then means
+    again over the points within max(``clip_sigmas``·σ̂, ``clip_min``) of
+    their cell mean (drops gross outliers and flying pixels; the floor keeps
+    noise-free data, whose σ̂ is ~0, from losing every cell with relief).
+    Returns (means, counts, σ̂)."""
+    cnt = np.bincount(cell, minlength=n_cells).astype(np.float64)
+    mean = np.bincount(cell, weights=vals, minlength=n_cells) / np.maximum(cnt, 1)
+    dev = vals - mean[cell]
+    sigma = 1.4826 * float(np.median(np.abs(dev)))
+    keep = np.abs(dev) <= max(clip_sigmas * sigma, clip_min)
+    if not keep.all():
+        cnt = np.bincount(cell[keep], minlength=n_cells).astype(np.float64)
+        mean = np.bincount(cell[keep], weights=vals[keep], minlength=n_cells) / np.maximum(cnt, 1)
+    dk = vals[keep] - mean[cell[keep]]
+    var = np.bincount(cell[keep], weights=dk * dk, minlength=n_cells) / np.maximum(cnt - 1, 1)
+    return mean, cnt, sigma, var
+
+
+def _height_levels(z: np.ndarray, sigma_v: float, fp: Mapping[str, float]
+                   ) -> tuple[float, int, tuple[np.ndarray, float] | None]:
+    """Step height between horizontal levels: (level_step_m, number of levels
+    in the run, (the run's level heights, window half-width w) or None).
+
+    Stairs seen from above (going down) show only strips of their treads —
+    horizontal, at heights a step apart, with nothing in between (the risers
+    face away) — so the residual about the inclined plane is a sawtooth much
+    smaller than the step. The step is then read directly from the world
+    heights z: levels are found greedily, on a histogram of z with bins of
+    w/5, as the densest windows [z_l − w, z_l + w] (w = max(
+    ``level_halfwidth_m``, 3·σ̂_vertical); windows of found levels are
+    removed before the next one) holding
+    at least ``level_min_fraction`` of the points (at most 8); two
+    height-adjacent levels are *separated* when the gap between their windows
+    is at least ``level_min_gap_m`` long and holds at most
+    ``level_max_gap_fraction`` of the points. The run of separated adjacent
+    levels with the largest cover, if it covers at least ``level_min_cover``
+    of the points, gives level_step_m = the median spacing of its levels;
+    otherwise 0 (a
+    continuous surface: planes, arcs, bumps, stairs whose risers are
+    visible — those show their steps in the residuals instead).
+    """
+    z = np.asarray(z, dtype=np.float64)
+    n = z.size
+    w = max(float(fp["level_halfwidth_m"]), 3.0 * float(sigma_v))
+    min_count = max(1, int(math.ceil(fp["level_min_fraction"] * n)))
+    # Histogram with bins of w/5: a window [z_l − w, z_l + w] is 11 bins.
+    b = w / 5.0
+    z0 = float(z.min())
+    nb = int((float(z.max()) - z0) / b) + 1
+    if nb > 200_000:             # a tall point set: levels make no sense at this scale
+        return 0.0, 0, None
+    counts = np.bincount(((z - z0) / b).astype(np.int64), minlength=nb).astype(np.int64)
+    cum = np.concatenate(([0], np.cumsum(counts)))
+
+    def in_bins(lo_bin: np.ndarray, hi_bin: np.ndarray) -> np.ndarray:   # [lo, hi] inclusive
+        lo_bin = np.clip(lo_bin, 0, nb)
+        hi_bin = np.clip(hi_bin + 1, 0, nb)
+        return np.maximum(cum[hi_bin] - cum[lo_bin], 0)
+
+    free = counts.copy()
+    levels: list[float] = []
+    for _ in range(8):
+        fc = np.concatenate(([0], np.cumsum(free)))
+        idx = np.arange(nb)
+        win = fc[np.minimum(idx + 6, nb)] - fc[np.maximum(idx - 5, 0)]
+        k = int(np.argmax(win))
+        if win[k] < min_count:
+            break
+        levels.append(z0 + (k + 0.5) * b)
+        free[max(k - 5, 0):k + 6] = 0
+    if len(levels) < 2:
+        return 0.0, len(levels), None
+    levels.sort()
+    lv = np.array(levels)
+    kb = ((lv - z0) / b).astype(np.int64)
+    cnt = in_bins(kb - 5, kb + 5)
+    gap_lo, gap_hi = lv[:-1] + w, lv[1:] - w
+    gap_cnt = in_bins(kb[:-1] + 6, kb[1:] - 6)
+    sep = (gap_hi - gap_lo >= fp["level_min_gap_m"]) & (gap_cnt <= fp["level_max_gap_fraction"] * n)
+    best, best_cover = None, 0.0
+    i = 0
+    while i < len(sep):
+        if not sep[i]:
+            i += 1
+            continue
+        j = i
+        while j < len(sep) and sep[j]:
+            j += 1
+        cover = float(cnt[i:j + 1].sum()) / n         # levels i..j
+        if cover > best_cover:
+            best, best_cover = (i, j), cover
+        i = j
+    if best is None or best_cover < fp["level_min_cover"]:
+        return 0.0, len(levels), None
+    i, j = best
+    return float(np.median(np.diff(lv[i:j + 1]))), j - i + 1, (lv[i:j + 1], w)
+
+
+_Z_CACHE: dict[float, float] = {}
+
+
+def _normal_quantile_span(p: float) -> float:
+    """z_{1−p/100} − z_{p/100} of a standard normal (p in percent)."""
+    if p not in _Z_CACHE:
+        from scipy.special import ndtri
+        _Z_CACHE[p] = float(2.0 * ndtri(1.0 - p / 100.0))
+    return _Z_CACHE[p]
+
+
+def surface_features(points_W: Any, K: int = 10, *, rules: Any = None
+                     ) -> tuple[dict[str, float], SurfaceGeometry]:
+    """Stage 2 geometry and the stage-3 features of a patch (report eq. 3–9).
+
+    Returns ``(features, geometry)``; ``rules`` supplies ``feature_params``
+    (see ``rules_default.json``). ``features`` (plain floats; heights are
+    vertical, in metres):
+
+    - ``slope_deg``: angle between the L1 plane's normal and the vertical;
+    - ``mean_abs_distance_m``: the eq. (4) objective at the fit;
+    - ``noise_sigma_m``: 1.4826·MAD of the residuals about their cell mean
+      (sensor noise + sub-cell roughness);
+    - ``tangent_change_deg``: change of the tangent angle of the quadratic
+      trend across the patch along its principal-curvature direction;
+    - ``curvature_max_inv_m``: the trend's largest |principal curvature|;
+    - ``trend_r2``: share of the cell-mean variance the trend explains
+      (0 when the cell means have no variance, < (0.1 mm)²);
+    - ``trend_rise_m``: max − min over the cells of the quadratic part of
+      the trend after removing its best linear fit (an arc's rise);
+    - ``step_amplitude_raw_m``: (100 − p)th − p-th percentile of the cell
+      means after removing the trend, p = ``amplitude_percentile``;
+    - ``step_amplitude_m``: the same with the expected noise-only spread
+      removed in quadrature, sqrt(max(raw² − span_p² · mean_c(σ̂_c²/n_c), 0))
+      with σ̂_c² the trimmed variance within cell c (depth noise grows with
+      distance: far cells are noisier as well as sparser) (stair steps,
+      bumps);
+    - ``trend_range_m``: vertical range of the smooth fit (plane + trend) over
+      the cells (an arc's rise even when one flank is hidden);
+    - ``level_step_m``, ``num_levels``: step between separated horizontal
+      levels (:func:`_height_levels`; 0 when there are none) and their number;
+      ``staircase_plane``: 1 when the plane is the levels' one
+      (:func:`_staircase_plane`), else 0 (the L1 plane);
+    - ``height_m`` = max(trend_rise_m, step_amplitude_m, level_step_m);
+    - ``profile_range_m``, ``profile_max_jump_m``: max − min of the signed
+      d_jk and the largest |d_j,k+1 − d_jk| (vertical; NaN if no part is
+      filled);
+    - ``extent_m`` (longest side of the enclosing rectangle), ``area_m2``
+      (horizontal hull area), ``cell_size_m``, ``num_cells``, ``num_points``.
+
+    Cells: a grid in the plane frame spanning the points exactly, with side
+    ≈ sqrt(area · cell_target_points / N) clipped to [cell_min_m,
+    cell_max_m] and to at most extent / cell_min_per_axis (on a plane
+    inclined by ≥ cell_aspect_min_slope_deg the cells are sqrt(cell_aspect)
+    times shorter along the uphill direction and as much longer across it,
+    so steps are less smeared); cells with fewer
+    than cell_min_points points are ignored (all non-empty cells are used if
+    fewer than 12 qualify). Raises ValueError for degenerate input (see
+    :func:`estimate_surface`).
+    """
+    return _surface_features(points_W, K, load_rules(rules))
+
+
+def _surface_features(points_W: Any, K: int, r: dict) -> tuple[dict[str, float], SurfaceGeometry]:
+    if isinstance(K, bool) or not isinstance(K, (int, np.integer)) or K < 1:
+        raise ValueError(f"K: {K!r} must be an integer ≥ 1")
+    K = int(K)
+    fp = r["feature_params"]
+    P = _clean_points(points_W, int(fp["max_points"]))
+    feats, geom, chain = _features_with_plane(P, K, fp,
+                                              fit_plane_l1(P, rel_tol=fp["l1_rel_tol"]))
+    if chain is not None:
+        # Separated horizontal levels: a staircase seen from above. Its slope is
+        # that of the plane through the levels' centroids (the L1 plane of eq.
+        # 3-4 lies on the tread that holds most points); recompute on it.
+        stair = _staircase_plane(P, *chain)
+        if stair is not None:
+            f2, g2, chain2 = _features_with_plane(P, K, fp, stair)
+            if chain2 is not None:
+                f2["staircase_plane"] = 1.0
+                return f2, g2
+    return feats, geom
+
+
+def _staircase_plane(P: np.ndarray, levels: np.ndarray, w: float) -> np.ndarray | None:
+    """Plane (A, B, C, D) through the centroids of the height levels: uphill
+    horizontal direction u from the centroids' xy (first principal axis,
+    oriented to rising z), slope = least-squares dz/dρ of the centroids along
+    u; None if the centroids do not spread horizontally."""
+    cents = []
+    for lv in levels:
+        sel = np.abs(P[:, 2] - lv) <= w
+        if sel.any():
+            cents.append(P[sel].mean(axis=0))
+    if len(cents) < 2:
+        return None
+    c = np.array(cents)
+    xy = c[:, :2] - c[:, :2].mean(axis=0)
+    if len(c) == 2:
+        u = xy[1] - xy[0]
+    else:
+        u = np.linalg.svd(xy, full_matrices=False)[2][0]
+    if np.linalg.norm(u) < 1e-6:
+        return None
+    u = u / np.linalg.norm(u)
+    rho = xy @ u
+    if float(np.ptp(rho)) < 1e-3:
+        return None
+    g = float(np.polyfit(rho, c[:, 2], 1)[0])
+    n = np.array([-g * u[0], -g * u[1], 1.0])
+    n /= np.linalg.norm(n)
+    return _orient(n, -float(n @ c.mean(axis=0)))
+
+
+def _features_with_plane(P: np.ndarray, K: int, fp: Mapping[str, float], plane: np.ndarray
+                         ) -> tuple[dict[str, float], SurfaceGeometry, tuple | None]:
+    N = len(P)
+    n, D = plane[:3], plane[3]
+    slope_deg = math.degrees(math.acos(min(1.0, float(n[2]))))
+    if slope_deg > MAX_PLANE_SLOPE_DEG:
+        raise ValueError(f"points_W: fitted plane slope {slope_deg:.1f}° exceeds "
+                         f"{MAX_PLANE_SLOPE_DEG}° (a wall, not a surface)")
+    C = float(n[2])
+    axes, hull_area = _patch_axes(P[:, :2])
+    edge, _ = edge_points(P, axes)
+    center = _center(edge, plane)
+    prof = profiles(P, plane, center, edge, K, fp["profile_strip_halfwidth"])
+
+    # Plane frame (s, t, n): on an inclined plane s is the in-plane uphill
+    # direction (stairs and ramps vary along it); on a horizontal one s is the
+    # patch axis a; t = n × s. Both are rotation-equivariant.
+    inclined = slope_deg >= fp["cell_aspect_min_slope_deg"]
+    up = np.array([0.0, 0.0, 1.0]) if inclined else np.array([axes[0, 0], axes[0, 1], 0.0])
+    e_s = up - (up @ n) * n
+    e_s /= np.linalg.norm(e_s)
+    e_t = np.cross(n, e_s)
+    rel = P - (np.ones(N) @ P) / N
+    s, t = rel @ e_s, rel @ e_t
+    h = P @ n + D                                    # perpendicular residual
+
+    # Cell grid spanning [min, max] exactly in s and t; on an inclined plane
+    # the cells are cell_aspect times shorter along s than along t (same area)
+    # so that steps are less smeared.
+    s_min, t_min = float(s.min()), float(t.min())
+    ext_s, ext_t = float(s.max()) - s_min, float(t.max()) - t_min
+    size = math.sqrt(hull_area / C * fp["cell_target_points"] / N)
+    size = min(max(size, fp["cell_min_m"]), fp["cell_max_m"],
+               max(ext_s, ext_t) / fp["cell_min_per_axis"])
+    root = math.sqrt(fp["cell_aspect"]) if inclined else 1.0
+    ns = max(1, math.ceil(ext_s / (size / root)))
+    nt = max(1, math.ceil(ext_t / (size * root)))
+    i_s = np.minimum(((s - s_min) * (ns / max(ext_s, 1e-12))).astype(np.int64), ns - 1)
+    i_t = np.minimum(((t - t_min) * (nt / max(ext_t, 1e-12))).astype(np.int64), nt - 1)
+    cell = i_s * nt + i_t
+    mean, counts, noise_sigma, cell_var = _cell_means(cell, h, ns * nt, 3.0,
+                                                      fp["cell_trim_min_m"])
+    use = counts >= fp["cell_min_points"]
+    if use.sum() < 12:
+        use = counts > 0
+    cnt_all = np.bincount(cell, minlength=ns * nt)[use]
+    cs = np.bincount(cell, weights=s, minlength=ns * nt)[use] / cnt_all
+    ct = np.bincount(cell, weights=t, minlength=ns * nt)[use] / cnt_all
+    m, nc = mean[use], counts[use]
+
+    # Quadratic trend on the cell means.
+    u, v = cs - cs.mean(), ct - ct.mean()
+    X = np.column_stack((u * u, u * v, v * v, u, v, np.ones_like(u)))
+    if len(m) >= 6:
+        beta, *_ = np.linalg.lstsq(X, m, rcond=None)
+    else:
+        beta = np.zeros(6)
+        beta[5] = float(np.mean(m))
+    q = X @ beta
+    ss_tot = float(np.sum((m - m.mean()) ** 2))
+    ss_res = float(np.sum((m - q) ** 2))
+    trend_r2 = 0.0 if ss_tot < len(m) * 1e-8 else max(0.0, 1.0 - ss_res / ss_tot)
+    kap, vec = np.linalg.eigh(np.array([[2 * beta[0], beta[1]], [beta[1], 2 * beta[2]]]))
+    i_max = int(np.argmax(np.abs(kap)))
+    k1, u1 = float(kap[i_max]), vec[:, i_max]
+    w = u * u1[0] + v * u1[1]
+    g0 = float(beta[3] * u1[0] + beta[4] * u1[1])
+    tangent_change = abs(math.degrees(math.atan(g0 + k1 * w.max()) - math.atan(g0 + k1 * w.min())))
+    q_quad = X[:, :3] @ beta[:3]
+    lin, *_ = np.linalg.lstsq(X[:, 3:], q_quad, rcond=None)
+    trend_rise = float(np.ptp(q_quad - X[:, 3:] @ lin)) / C
+    # World height of the smooth fit (plane + trend) at the cell centres: its
+    # vertical range is the rise of a variable-slope surface even when only
+    # one flank of a hump is visible (the sagitta of a half arc is ~1/4 of it).
+    trend_range = float(np.ptp(cs * e_s[2] + ct * e_t[2] + q * C))
+    e = m - q
+    p = fp["amplitude_percentile"]
+    lo, hi = np.percentile(e, [p, 100 - p])
+    step_raw = float(hi - lo) / C
+    # Noise of the cell means: per-cell variance / count (the depth noise grows
+    # with distance, so far cells are noisier as well as sparser); cells with
+    # a single point take the global σ̂².
+    var_c = np.where(nc > 1, cell_var[use], noise_sigma * noise_sigma)
+    noise_amp = _normal_quantile_span(p) * math.sqrt(float(np.mean(var_c / nc))) / C
+    step_amp = math.sqrt(max(step_raw * step_raw - noise_amp * noise_amp, 0.0))
+
+    level_step, n_levels, chain = _height_levels(P[:, 2], noise_sigma / C, fp)
+
+    pv = prof / C
+    if np.isfinite(pv).any():
+        profile_range = float(np.nanmax(pv) - np.nanmin(pv))
+        jumps = np.abs(np.diff(pv, axis=1))
+        profile_jump = float(np.nanmax(jumps)) if np.isfinite(jumps).any() else float("nan")
+    else:
+        profile_range = profile_jump = float("nan")
+    pa, pb = P[:, :2] @ axes[0], P[:, :2] @ axes[1]
+    features = {
+        "slope_deg": slope_deg,
+        "mean_abs_distance_m": float(np.mean(np.abs(h))),
+        "noise_sigma_m": noise_sigma / C,
+        "tangent_change_deg": tangent_change,
+        "curvature_max_inv_m": abs(k1),
+        "trend_r2": trend_r2,
+        "trend_rise_m": trend_rise,
+        "step_amplitude_raw_m": step_raw,
+        "step_amplitude_m": step_amp,
+        "trend_range_m": trend_range,
+        "level_step_m": level_step,
+        "num_levels": float(n_levels),
+        "staircase_plane": 0.0,
+        "height_m": max(trend_rise, step_amp, level_step),
+        "profile_range_m": profile_range,
+        "profile_max_jump_m": profile_jump,
+        "extent_m": float(max(np.ptp(pa), np.ptp(pb))),
+        "area_m2": hull_area,
+        "cell_size_m": float(size),
+        "num_cells": float(len(m)),
+        "num_points": float(N),
+    }
+    geom = SurfaceGeometry(plane=plane, edge_points=edge, center=center, profiles=prof,
+                           axes_xy=axes, num_points=N)
+    return features, geom, chain

@@ -55,13 +55,19 @@ def _dataset_dir(path: str) -> Path:
 
 def _cmd_dataset(args: argparse.Namespace) -> int:
     from modrob_drake.perception.dataset import make_dataset
+    from modrob_drake.perception.family import make_family_dataset
 
+    make = make_dataset if args.family == "dataset" else make_family_dataset
     try:
-        m = make_dataset(args.out, surfaces=args.surfaces, seed=args.seed,
-                         resolution=(args.width, args.height), progress=not args.quiet)
+        m = make(args.out, surfaces=args.surfaces, seed=args.seed,
+                 resolution=(args.width, args.height), progress=not args.quiet)
     except ValueError as e:
         raise _cli_error()(str(e)) from None
     t = m["timing"]
+    if args.family != "dataset":
+        print(f"wrote {m['n_surfaces']} surfaces of the {args.family} family to {args.out} "
+              f"in {t['total_s']:.1f} s")
+        return 0
     print(f"wrote {m['n_surfaces']} surfaces to {args.out} in {t['total_s']:.1f} s "
           f"({t['per_surface_mean_s']:.3f} s per surface: course {t['write_course_mean_s']:.3f}"
           f" + diagram {t['build_diagram_mean_s']:.3f} + render {t['render_first_frame_mean_s']:.3f})")
@@ -73,17 +79,18 @@ def _pct(v: float | None) -> str:
 
 
 def _cmd_eval(args: argparse.Namespace) -> int:
-    from modrob_drake.perception.dataset import evaluate_dataset
+    from modrob_drake.perception.dataset_eval import evaluate_dataset
 
     data = _dataset_dir(args.data)
     try:
         res = evaluate_dataset(data, model=args.model, mask=args.mask, noisy=not args.exact,
                                rules=args.rules, json_out=args.json, plots_dir=args.plots,
-                               segnet=args.segnet, progress=not args.quiet)
+                               segnet=args.segnet, progress=not args.quiet,
+                               method=args.method)
     except ValueError as e:
         raise _cli_error()(str(e)) from None
     s, h, e = res["slope"], res["height"], res["slope_error_deg"]
-    print(f"{res['n_surfaces']} surfaces ({args.model}, mask {args.mask}, "
+    print(f"{res['n_surfaces']} surfaces ({args.model}, mask {args.mask}, method {args.method}, "
           f"{'exact' if args.exact else 'noisy'} depth; {res['n_failed']} failed frames)")
     print(f"  both correct {_pct(res['both_correct'])}, slope only {_pct(res['slope_only'])}, "
           f"height only {_pct(res['height_only'])}, neither {_pct(res['neither'])}")
@@ -91,6 +98,11 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     print(f"  height (A, R, Pr) = ({h['accuracy']:.3f}, {h['recall']:.3f}, {h['precision']:.3f})")
     if e and e["median"] is not None:
         print(f"  slope error median {e['median']:.2f}°, p95 {e['p95']:.2f}°")
+    for name, b in res["by_range"].items():
+        if b["n"]:
+            med = b["slope_error_deg"]["median"] if b["slope_error_deg"] else None
+            print(f"  range {name} m: n = {b['n']}, both correct {_pct(b['both_correct'])}"
+                  + (f", slope error median {med:.2f}°" if med is not None else ""))
     if "segnet_iou" in res:
         print(f"  seg-net IoU mean {res['segnet_iou']['mean']:.3f}")
     print(f"  wrote {args.json}" + (f" and plots in {args.plots}" if args.plots else ""))
@@ -98,11 +110,11 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
-    from modrob_drake.perception.dataset import calibrate
+    from modrob_drake.perception.dataset_eval import calibrate
 
     data = _dataset_dir(args.data)
     try:
-        rules = calibrate(data, args.out, progress=not args.quiet)
+        rules = calibrate(data, args.out, progress=not args.quiet, method=args.method)
     except ValueError as e:
         raise _cli_error()(str(e)) from None
     c = rules["calibration"]
@@ -141,6 +153,10 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="perception_command", required=True)
 
     d = sub.add_parser("dataset", help="render a seeded dataset of random surfaces")
+    d.add_argument("--family", choices=("dataset", "independent"), default="dataset",
+                   help="the generator's own surfaces rendered by Drake (default) or the "
+                        "independent evaluation family (analytic height fields ray-cast in "
+                        "numpy; modrob_drake.perception.family)")
     d.add_argument("--surfaces", type=_positive_int, required=True, help="number of surfaces")
     d.add_argument("--seed", type=_non_negative_int, required=True, help="random seed")
     d.add_argument("--out", required=True, help="output folder (replaced when complete)")
@@ -157,6 +173,9 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     e.add_argument("--mask", choices=("label", "net"), default="label",
                    help="surface pixels from the label image (default) or the seg-net")
     e.add_argument("--plots", help="folder for the PNG plots")
+    e.add_argument("--method", choices=("robust", "baseline"), default="robust",
+                   help="plane fit: support plane by consensus (default) or the report's "
+                        "eq. 4-9 L1 plane of all points")
     e.add_argument("--exact", action="store_true", help="use the noise-free depth")
     e.add_argument("--rules", help="rules JSON (default: the package's rules_default.json)")
     e.add_argument("--segnet", help="seg-net weights for --mask net "
@@ -169,6 +188,8 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
                                                  "than the evaluation set's)")
     c.add_argument("--out", help="rules JSON to write (default: the package's "
                                  "rules_default.json)")
+    c.add_argument("--method", choices=("robust", "baseline"), default="robust",
+                   help="plane fit whose features are calibrated (default robust)")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=_cmd_calibrate)
 

@@ -15,10 +15,11 @@ from typing import Any, Mapping
 import numpy as np
 
 from modrob_drake.perception.edges import _center, _patch_axes, edge_points, profiles
-from modrob_drake.perception.plane import _orient, fit_plane_l1
-from modrob_drake.perception.rules import MIN_POINTS, load_rules
+from modrob_drake.perception.geometry import d435_depth_sigma
+from modrob_drake.perception.plane import _orient, fit_plane_l1, fit_support_plane
+from modrob_drake.perception.rules import METHODS, MIN_POINTS, load_rules
 
-__all__ = ["SurfaceGeometry", "surface_features", "MAX_PLANE_SLOPE_DEG"]
+__all__ = ["SurfaceGeometry", "surface_features", "point_sigma", "MAX_PLANE_SLOPE_DEG"]
 
 #: A fitted plane steeper than this is a wall, not a surface to walk on.
 MAX_PLANE_SLOPE_DEG = 85.0
@@ -182,15 +183,21 @@ def _normal_quantile_span(p: float) -> float:
     return _Z_CACHE[p]
 
 
-def surface_features(points_W: Any, K: int = 10, *, rules: Any = None
+def surface_features(points_W: Any, K: int = 10, *, rules: Any = None, method: str = "robust",
+                     camera_position_W: Any = None
                      ) -> tuple[dict[str, float], SurfaceGeometry]:
     """Stage 2 geometry and the stage-3 features of a patch (report eq. 3–9).
 
     Returns ``(features, geometry)``; ``rules`` supplies ``feature_params``
-    (see ``rules_default.json``). ``features`` (plain floats; heights are
-    vertical, in metres):
+    (see ``rules_default.json``); ``method`` and ``camera_position_W`` as in
+    :func:`~.surface.estimate_surface`. ``features`` (plain floats; heights
+    are vertical, in metres):
 
-    - ``slope_deg``: angle between the L1 plane's normal and the vertical;
+    - ``slope_deg``: angle between the fitted plane's normal and the vertical
+      (the support plane where one was found, else the L1 plane of eq. 4);
+    - ``support_plane``: 1 when the plane is a dominant support plane
+      (:func:`~.plane.fit_support_plane`, method "robust"), else 0;
+      ``support_fraction``: the share of cells on it (0 without one);
     - ``mean_abs_distance_m``: the eq. (4) objective at the fit;
     - ``noise_sigma_m``: 1.4826·MAD of the residuals about their cell mean
       (sensor noise + sub-cell roughness);
@@ -205,16 +212,27 @@ def surface_features(points_W: Any, K: int = 10, *, rules: Any = None
       means after removing the trend, p = ``amplitude_percentile``;
     - ``step_amplitude_m``: the same with the expected noise-only spread
       removed in quadrature, sqrt(max(raw² − span_p² · mean_c(σ̂_c²/n_c), 0))
-      with σ̂_c² the trimmed variance within cell c (depth noise grows with
-      distance: far cells are noisier as well as sparser) (stair steps,
-      bumps);
+      with σ̂_c² the expected noise variance of cell c: the camera model's
+      mean σ(z)² over its points for method "robust" (range-aware: far cells
+      are noisier as well as sparser), the trimmed variance within the cell
+      for "baseline" (stair steps, bumps);
     - ``trend_range_m``: vertical range of the smooth fit (plane + trend) over
       the cells (an arc's rise even when one flank is hidden);
     - ``level_step_m``, ``num_levels``: step between separated horizontal
       levels (:func:`_height_levels`; 0 when there are none) and their number;
       ``staircase_plane``: 1 when the plane is the levels' one
       (:func:`_staircase_plane`), else 0 (the L1 plane);
-    - ``height_m`` = max(trend_rise_m, step_amplitude_m, level_step_m);
+    - ``offset_peak_m``: peak |offset| from the support plane, SPEC §2's H:
+      the (100 − p)th percentile over the cells of max(|m_c| − z·σ_c, 0), m_c
+      the cell mean offset, σ_c its expected noise from the camera model
+      (σ(z) at the range of the cell's points, across the plane, / √n_c) and
+      z = the one-sided normal quantile of p (0 without a support plane);
+      ``inlier_span_m``: the step h of a sawtooth with the excess variance
+      of the cells lying on the support plane, sqrt(12·max(mean m_c² −
+      mean σ_c², 0)) (a staircase whose steps are within the noise band);
+      ``relief_m`` = max of the two;
+    - ``height_m`` = max(relief_m, level_step_m) on a support plane, else
+      max(trend_rise_m, step_amplitude_m, level_step_m);
     - ``profile_range_m``, ``profile_max_jump_m``: max − min of the signed
       d_jk and the largest |d_j,k+1 − d_jk| (vertical; NaN if no part is
       filled);
@@ -231,28 +249,98 @@ def surface_features(points_W: Any, K: int = 10, *, rules: Any = None
     fewer than 12 qualify). Raises ValueError for degenerate input (see
     :func:`estimate_surface`).
     """
-    return _surface_features(points_W, K, load_rules(rules))
+    return _surface_features(points_W, K, load_rules(rules), method=method,
+                             camera_position_W=camera_position_W)
 
 
-def _surface_features(points_W: Any, K: int, r: dict) -> tuple[dict[str, float], SurfaceGeometry]:
+def point_sigma(points_W: np.ndarray, camera_position_W: Any = None, *,
+                camera_height_m: float = 0.25, sigma_scale: float = 1.0
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Expected depth noise of each point: (σ_i [m], unit ray û_i (N, 3)).
+
+    σ_i is the D435 model σ(z) (:func:`~.geometry.d435_depth_sigma`) at the
+    point's range from the camera (an upper bound of its z-depth, so σ is not
+    underestimated); the noise displaces the point along its ray û_i, so its
+    component across a plane of normal n is σ_i·|û_i·n| (small on a floor
+    seen at a grazing angle, large on a ramp facing the camera).
+
+    ``camera_position_W``: (3,) camera position in the world; default None =
+    a camera ``camera_height_m`` (0.25 m, the robot camera's height) above
+    the points' centroid — the nearest a camera could plausibly be, so a
+    points-only call assumes the least noise (it never hides relief; pass
+    the camera position to judge far points fairly)."""
+    P = np.asarray(points_W, dtype=np.float64)
+    if camera_position_W is None:
+        c = P.mean(axis=0) + np.array([0.0, 0.0, camera_height_m])
+    else:
+        c = np.asarray(camera_position_W, dtype=np.float64).reshape(-1)
+        if c.shape != (3,) or not np.all(np.isfinite(c)):
+            raise ValueError(f"camera_position_W: {camera_position_W!r} must be 3 finite numbers")
+    ray = P - c
+    r = np.linalg.norm(ray, axis=1)
+    ray /= np.maximum(r, 1e-9)[:, None]
+    return d435_depth_sigma(r, sigma_scale=sigma_scale), ray
+
+
+def _surface_features(points_W: Any, K: int, r: dict, *, method: str = "robust",
+                      camera_position_W: Any = None
+                      ) -> tuple[dict[str, float], SurfaceGeometry]:
     if isinstance(K, bool) or not isinstance(K, (int, np.integer)) or K < 1:
         raise ValueError(f"K: {K!r} must be an integer ≥ 1")
+    if method not in METHODS:
+        raise ValueError(f"method: {method!r} is not one of {METHODS}")
     K = int(K)
     fp = r["feature_params"]
     P = _clean_points(points_W, int(fp["max_points"]))
-    feats, geom, chain = _features_with_plane(P, K, fp,
-                                              fit_plane_l1(P, rel_tol=fp["l1_rel_tol"]))
-    if chain is not None:
+    axes, hull_area = _patch_axes(P[:, :2])
+    sigma = rays = support = None
+    if method == "robust":
+        sigma, rays = point_sigma(P, camera_position_W, camera_height_m=fp["camera_height_m"],
+                                  sigma_scale=fp["noise_sigma_scale"])
+        support = fit_support_plane(
+            P, sigma, rays, cell_m=_cell_side(hull_area, 1.0, len(P), np.inf, fp),
+            tau_min_m=fp["support_tau_min_m"], tau_sigmas=fp["support_tau_sigmas"],
+            min_fraction=fp["support_min_fraction"],
+            hypotheses=int(fp["support_hypotheses"]), rel_tol=fp["l1_rel_tol"])
+    plane = support[0] if support is not None else fit_plane_l1(P, rel_tol=fp["l1_rel_tol"])
+    geo = _Geo(P, axes, hull_area, sigma, rays, support is not None)
+    feats, geom, chain = _features_with_plane(geo, K, fp, plane)
+    feats["support_fraction"] = 0.0 if support is None else support[1]
+    if chain is not None and support is None:
         # Separated horizontal levels: a staircase seen from above. Its slope is
         # that of the plane through the levels' centroids (the L1 plane of eq.
         # 3-4 lies on the tread that holds most points); recompute on it.
         stair = _staircase_plane(P, *chain)
         if stair is not None:
-            f2, g2, chain2 = _features_with_plane(P, K, fp, stair)
+            f2, g2, chain2 = _features_with_plane(geo, K, fp, stair)
             if chain2 is not None:
                 f2["staircase_plane"] = 1.0
+                f2["support_fraction"] = 0.0
                 return f2, g2
     return feats, geom
+
+
+@dataclass(frozen=True)
+class _Geo:
+    """What the features of one patch share across plane candidates: the
+    points, their horizontal frame and hull area, the per-point depth noise
+    σ_i and unit rays (None for the baseline method; :func:`point_sigma`)
+    and whether the plane is a support plane."""
+
+    P: np.ndarray
+    axes: np.ndarray
+    hull_area: float
+    sigma: np.ndarray | None
+    rays: np.ndarray | None
+    support: bool
+
+
+def _cell_side(hull_area: float, C: float, N: int, max_extent: float,
+               fp: Mapping[str, float]) -> float:
+    """Cell side ≈ sqrt(area/C · cell_target_points / N) clipped to
+    [cell_min_m, cell_max_m] and to max_extent / cell_min_per_axis."""
+    size = math.sqrt(hull_area / C * fp["cell_target_points"] / N)
+    return min(max(size, fp["cell_min_m"]), fp["cell_max_m"], max_extent / fp["cell_min_per_axis"])
 
 
 def _staircase_plane(P: np.ndarray, levels: np.ndarray, w: float) -> np.ndarray | None:
@@ -285,57 +373,25 @@ def _staircase_plane(P: np.ndarray, levels: np.ndarray, w: float) -> np.ndarray 
     return _orient(n, -float(n @ c.mean(axis=0)))
 
 
-def _features_with_plane(P: np.ndarray, K: int, fp: Mapping[str, float], plane: np.ndarray
-                         ) -> tuple[dict[str, float], SurfaceGeometry, tuple | None]:
-    N = len(P)
-    n, D = plane[:3], plane[3]
-    slope_deg = math.degrees(math.acos(min(1.0, float(n[2]))))
-    if slope_deg > MAX_PLANE_SLOPE_DEG:
-        raise ValueError(f"points_W: fitted plane slope {slope_deg:.1f}° exceeds "
-                         f"{MAX_PLANE_SLOPE_DEG}° (a wall, not a surface)")
-    C = float(n[2])
-    axes, hull_area = _patch_axes(P[:, :2])
-    edge, _ = edge_points(P, axes)
-    center = _center(edge, plane)
-    prof = profiles(P, plane, center, edge, K, fp["profile_strip_halfwidth"])
-
-    # Plane frame (s, t, n): on an inclined plane s is the in-plane uphill
-    # direction (stairs and ramps vary along it); on a horizontal one s is the
-    # patch axis a; t = n × s. Both are rotation-equivariant.
-    inclined = slope_deg >= fp["cell_aspect_min_slope_deg"]
+def _plane_frame(P: np.ndarray, plane: np.ndarray, axes: np.ndarray, inclined: bool
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """In-plane axes (e_s, e_t) and coordinates (s, t) of the points: on an
+    inclined plane s is the uphill direction (stairs and ramps vary along it),
+    on a horizontal one the patch axis a; t = n × s (rotation-equivariant)."""
+    n = plane[:3]
     up = np.array([0.0, 0.0, 1.0]) if inclined else np.array([axes[0, 0], axes[0, 1], 0.0])
     e_s = up - (up @ n) * n
     e_s /= np.linalg.norm(e_s)
     e_t = np.cross(n, e_s)
-    rel = P - (np.ones(N) @ P) / N
-    s, t = rel @ e_s, rel @ e_t
-    h = P @ n + D                                    # perpendicular residual
+    rel = P - (np.ones(len(P)) @ P) / len(P)
+    return e_s, e_t, rel @ e_s, rel @ e_t
 
-    # Cell grid spanning [min, max] exactly in s and t; on an inclined plane
-    # the cells are cell_aspect times shorter along s than along t (same area)
-    # so that steps are less smeared.
-    s_min, t_min = float(s.min()), float(t.min())
-    ext_s, ext_t = float(s.max()) - s_min, float(t.max()) - t_min
-    size = math.sqrt(hull_area / C * fp["cell_target_points"] / N)
-    size = min(max(size, fp["cell_min_m"]), fp["cell_max_m"],
-               max(ext_s, ext_t) / fp["cell_min_per_axis"])
-    root = math.sqrt(fp["cell_aspect"]) if inclined else 1.0
-    ns = max(1, math.ceil(ext_s / (size / root)))
-    nt = max(1, math.ceil(ext_t / (size * root)))
-    i_s = np.minimum(((s - s_min) * (ns / max(ext_s, 1e-12))).astype(np.int64), ns - 1)
-    i_t = np.minimum(((t - t_min) * (nt / max(ext_t, 1e-12))).astype(np.int64), nt - 1)
-    cell = i_s * nt + i_t
-    mean, counts, noise_sigma, cell_var = _cell_means(cell, h, ns * nt, 3.0,
-                                                      fp["cell_trim_min_m"])
-    use = counts >= fp["cell_min_points"]
-    if use.sum() < 12:
-        use = counts > 0
-    cnt_all = np.bincount(cell, minlength=ns * nt)[use]
-    cs = np.bincount(cell, weights=s, minlength=ns * nt)[use] / cnt_all
-    ct = np.bincount(cell, weights=t, minlength=ns * nt)[use] / cnt_all
-    m, nc = mean[use], counts[use]
 
-    # Quadratic trend on the cell means.
+def _quadratic_trend(cs: np.ndarray, ct: np.ndarray, m: np.ndarray, C: float
+                     ) -> tuple[np.ndarray, dict[str, float]]:
+    """Quadratic trend h(s, t) = β·(s², st, t², s, t, 1) of the cell means:
+    its values at the cells and the features read from it (trend_r2,
+    tangent_change_deg, curvature_max_inv_m, trend_rise_m)."""
     u, v = cs - cs.mean(), ct - ct.mean()
     X = np.column_stack((u * u, u * v, v * v, u, v, np.ones_like(u)))
     if len(m) >= 6:
@@ -355,7 +411,79 @@ def _features_with_plane(P: np.ndarray, K: int, fp: Mapping[str, float], plane: 
     tangent_change = abs(math.degrees(math.atan(g0 + k1 * w.max()) - math.atan(g0 + k1 * w.min())))
     q_quad = X[:, :3] @ beta[:3]
     lin, *_ = np.linalg.lstsq(X[:, 3:], q_quad, rcond=None)
-    trend_rise = float(np.ptp(q_quad - X[:, 3:] @ lin)) / C
+    return q, {"tangent_change_deg": tangent_change, "curvature_max_inv_m": abs(k1),
+               "trend_r2": trend_r2,
+               "trend_rise_m": float(np.ptp(q_quad - X[:, 3:] @ lin)) / C}
+
+
+def _relief(m: np.ndarray, sig_c: np.ndarray, C: float, fp: Mapping[str, float]
+            ) -> dict[str, float]:
+    """Offsets of the cells from a support plane (SPEC §2's H, peak |offset|)
+    judged against their expected noise ``sig_c`` (see :func:`surface_features`:
+    offset_peak_m, inlier_span_m, relief_m)."""
+    p = fp["amplitude_percentile"]
+    z = 0.5 * _normal_quantile_span(p)
+    peak = float(np.percentile(np.maximum(np.abs(m) - z * sig_c, 0.0), 100 - p)) / C
+    inl = np.abs(m) <= np.maximum(fp["support_tau_min_m"], fp["support_tau_sigmas"] * sig_c)
+    span = 0.0
+    if int(inl.sum()) >= 2:
+        excess = float(np.mean(m[inl] ** 2) - np.mean(sig_c[inl] ** 2))
+        span = math.sqrt(12.0 * max(excess, 0.0)) / C
+    return {"offset_peak_m": peak, "inlier_span_m": span, "relief_m": max(peak, span)}
+
+
+def _profile_stats(prof: np.ndarray, C: float) -> tuple[float, float]:
+    """max − min of the vertical profiles d_jk / C and their largest jump (NaN if empty)."""
+    pv = prof / C
+    if not np.isfinite(pv).any():
+        return float("nan"), float("nan")
+    jumps = np.abs(np.diff(pv, axis=1))
+    return (float(np.nanmax(pv) - np.nanmin(pv)),
+            float(np.nanmax(jumps)) if np.isfinite(jumps).any() else float("nan"))
+
+
+def _features_with_plane(geo: _Geo, K: int, fp: Mapping[str, float], plane: np.ndarray
+                         ) -> tuple[dict[str, float], SurfaceGeometry, tuple | None]:
+    """Features of :func:`surface_features` for the points of ``geo`` about
+    ``plane``, the geometry, and the height-level chain (or None)."""
+    P, axes = geo.P, geo.axes
+    N = len(P)
+    n, D = plane[:3], plane[3]
+    slope_deg = math.degrees(math.acos(min(1.0, float(n[2]))))
+    if slope_deg > MAX_PLANE_SLOPE_DEG:
+        raise ValueError(f"points_W: fitted plane slope {slope_deg:.1f}° exceeds "
+                         f"{MAX_PLANE_SLOPE_DEG}° (a wall, not a surface)")
+    C = float(n[2])
+    edge, _ = edge_points(P, axes)
+    center = _center(edge, plane)
+    prof = profiles(P, plane, center, edge, K, fp["profile_strip_halfwidth"])
+    inclined = slope_deg >= fp["cell_aspect_min_slope_deg"]
+    e_s, e_t, s, t = _plane_frame(P, plane, axes, inclined)
+    h = P @ n + D                                    # perpendicular residual
+
+    # Cell grid spanning [min, max] exactly in s and t; on an inclined plane
+    # the cells are cell_aspect times shorter along s than along t (same area)
+    # so that steps are less smeared.
+    s_min, t_min = float(s.min()), float(t.min())
+    ext_s, ext_t = float(s.max()) - s_min, float(t.max()) - t_min
+    size = _cell_side(geo.hull_area, C, N, max(ext_s, ext_t), fp)
+    root = math.sqrt(fp["cell_aspect"]) if inclined else 1.0
+    ns = max(1, math.ceil(ext_s / (size / root)))
+    nt = max(1, math.ceil(ext_t / (size * root)))
+    i_s = np.minimum(((s - s_min) * (ns / max(ext_s, 1e-12))).astype(np.int64), ns - 1)
+    i_t = np.minimum(((t - t_min) * (nt / max(ext_t, 1e-12))).astype(np.int64), nt - 1)
+    cell = i_s * nt + i_t
+    mean, counts, noise_sigma, cell_var = _cell_means(cell, h, ns * nt, 3.0,
+                                                      fp["cell_trim_min_m"])
+    use = counts >= fp["cell_min_points"]
+    if use.sum() < 12:
+        use = counts > 0
+    cnt_all = np.bincount(cell, minlength=ns * nt)[use]
+    cs = np.bincount(cell, weights=s, minlength=ns * nt)[use] / cnt_all
+    ct = np.bincount(cell, weights=t, minlength=ns * nt)[use] / cnt_all
+    m, nc = mean[use], counts[use]
+
+    q, trend = _quadratic_trend(cs, ct, m, C)
     # World height of the smooth fit (plane + trend) at the cell centres: its
     # vertical range is the rise of a variable-slope surface even when only
     # one flank of a hump is visible (the sagitta of a half arc is ~1/4 of it).
@@ -364,42 +492,42 @@ def _features_with_plane(P: np.ndarray, K: int, fp: Mapping[str, float], plane: 
     p = fp["amplitude_percentile"]
     lo, hi = np.percentile(e, [p, 100 - p])
     step_raw = float(hi - lo) / C
-    # Noise of the cell means: per-cell variance / count (the depth noise grows
-    # with distance, so far cells are noisier as well as sparser); cells with
-    # a single point take the global σ̂².
-    var_c = np.where(nc > 1, cell_var[use], noise_sigma * noise_sigma)
+    # Noise variance of the cell means: robust method = the camera model's
+    # σ(z)² at the cell's points / count (range-aware); baseline = per-cell
+    # variance / count (cells with a single point take the global σ̂²).
+    if geo.sigma is not None:
+        s_perp = geo.sigma * np.abs(geo.rays @ n)          # noise across the plane
+        var_c = (np.bincount(cell, weights=s_perp ** 2, minlength=ns * nt)[use] / cnt_all)
+    else:
+        var_c = np.where(nc > 1, cell_var[use], noise_sigma * noise_sigma)
     noise_amp = _normal_quantile_span(p) * math.sqrt(float(np.mean(var_c / nc))) / C
     step_amp = math.sqrt(max(step_raw * step_raw - noise_amp * noise_amp, 0.0))
 
     level_step, n_levels, chain = _height_levels(P[:, 2], noise_sigma / C, fp)
-
-    pv = prof / C
-    if np.isfinite(pv).any():
-        profile_range = float(np.nanmax(pv) - np.nanmin(pv))
-        jumps = np.abs(np.diff(pv, axis=1))
-        profile_jump = float(np.nanmax(jumps)) if np.isfinite(jumps).any() else float("nan")
-    else:
-        profile_range = profile_jump = float("nan")
+    relief = (_relief(m, np.sqrt(var_c / nc), C, fp) if geo.support
+              else {"offset_peak_m": 0.0, "inlier_span_m": 0.0, "relief_m": 0.0})
+    height = (max(relief["relief_m"], level_step) if geo.support
+              else max(trend["trend_rise_m"], step_amp, level_step))
+    profile_range, profile_jump = _profile_stats(prof, C)
     pa, pb = P[:, :2] @ axes[0], P[:, :2] @ axes[1]
     features = {
         "slope_deg": slope_deg,
         "mean_abs_distance_m": float(np.mean(np.abs(h))),
         "noise_sigma_m": noise_sigma / C,
-        "tangent_change_deg": tangent_change,
-        "curvature_max_inv_m": abs(k1),
-        "trend_r2": trend_r2,
-        "trend_rise_m": trend_rise,
+        **trend,
         "step_amplitude_raw_m": step_raw,
         "step_amplitude_m": step_amp,
         "trend_range_m": trend_range,
         "level_step_m": level_step,
         "num_levels": float(n_levels),
         "staircase_plane": 0.0,
-        "height_m": max(trend_rise, step_amp, level_step),
+        "support_plane": float(geo.support),
+        **relief,
+        "height_m": height,
         "profile_range_m": profile_range,
         "profile_max_jump_m": profile_jump,
         "extent_m": float(max(np.ptp(pa), np.ptp(pb))),
-        "area_m2": hull_area,
+        "area_m2": geo.hull_area,
         "cell_size_m": float(size),
         "num_cells": float(len(m)),
         "num_points": float(N),

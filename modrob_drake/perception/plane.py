@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["fit_plane_lsq", "fit_plane_l1"]
+__all__ = ["fit_plane_lsq", "fit_plane_l1", "fit_support_plane"]
 
 # --------------------------------------------------------------------------
 
@@ -84,3 +84,85 @@ def fit_plane_l1(points: np.ndarray, *, max_iter: int = 50, rel_tol: float = 1e-
             if done:
                 break
     return plane
+
+
+def _grid_cells(xy: np.ndarray, size: float) -> tuple[np.ndarray, int]:
+    """Cell index of each xy point on a square grid of side ``size`` [m]
+    spanning the points (cells numbered 0..n−1, row-major), and n."""
+    lo = xy.min(axis=0)
+    ij = ((xy - lo) / size).astype(np.int64)
+    n_j = int(ij[:, 1].max()) + 1
+    return ij[:, 0] * n_j + ij[:, 1], (int(ij[:, 0].max()) + 1) * n_j
+
+
+def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *, cell_m: float,
+                      tau_min_m: float = 0.003, tau_sigmas: float = 3.0,
+                      min_fraction: float = 0.5, min_cell_points: int = 3,
+                      hypotheses: int = 256, rel_tol: float = 1e-4, seed: int = 0
+                      ) -> tuple[np.ndarray, float] | None:
+    """The plane the robot walks on, found by consensus (SPEC §2 stage 2,
+    issue 15): MSAC on cell centroids, then the eq. (4) L1 fit on the inliers.
+
+    The points are binned into a horizontal grid of ``cell_m`` squares (equal
+    areas: the near field, which holds most pixels, does not outvote the far
+    field). A cell with at least ``min_cell_points`` points is represented by
+    its centroid, whose expected noise across a plane of normal n is
+    σ_c = rms(σ_i)·|ū_c·n|/√n_c, with ``sigma`` the per-point depth noise of
+    the camera model (σ(z) of :func:`~.geometry.d435_depth_sigma` at each
+    point's range) and ū_c the cell's mean unit ray (``rays``: the noise
+    moves a point along its ray). A cell is an inlier of a plane when its
+    centroid lies within τ_c = max(``tau_min_m``, ``tau_sigmas``·σ_c) of it. ``hypotheses`` planes through three random
+    cells (``numpy.random.default_rng(seed)``: deterministic) are scored by
+    the MSAC cost Σ_c min((r_c/τ_c)², 1) (Torr & Zisserman 2000); the best
+    one's inlier cells give the points that the L1 plane of eq. (3)–(4)
+    (:func:`fit_plane_l1`) is fitted to, and that plane's inlier cells are
+    counted again.
+
+    Returns (plane (A, B, C, D), inlier fraction of the cells) when the
+    inliers cover at least ``min_fraction`` of the cells — a dominant support
+    plane, such as a floor carrying blocks — else None (stairs, arcs, a
+    surface without one dominant plane: the caller keeps the L1 plane of all
+    points).
+    """
+    P = np.asarray(points, dtype=np.float64)
+    cell, n_cells = _grid_cells(P[:, :2], cell_m)
+    cnt = np.bincount(cell, minlength=n_cells).astype(np.float64)
+    use = cnt >= min_cell_points
+    if int(use.sum()) < 6:
+        return None
+    safe = np.maximum(cnt, 1.0)
+    cent = np.column_stack([np.bincount(cell, weights=P[:, k], minlength=n_cells) / safe
+                            for k in range(3)])[use]
+    var = np.bincount(cell, weights=np.asarray(sigma, dtype=np.float64) ** 2,
+                      minlength=n_cells)[use] / cnt[use]
+    ray = np.column_stack([np.bincount(cell, weights=rays[:, k], minlength=n_cells)
+                           for k in range(3)])[use]
+    ray /= np.maximum(np.linalg.norm(ray, axis=1), 1e-12)[:, None]
+    sig_c = np.sqrt(var / cnt[use])
+    M = len(cent)
+    rng = np.random.default_rng(seed)
+    idx = np.array([rng.choice(M, 3, replace=False) for _ in range(hypotheses)])
+    a, b, c = cent[idx[:, 0]], cent[idx[:, 1]], cent[idx[:, 2]]
+    nrm = np.cross(b - a, c - a)
+    length = np.linalg.norm(nrm, axis=1)
+    ok = length > 1e-12
+    if not ok.any():
+        return None
+    nrm = nrm[ok] / length[ok, None]
+    d = -np.einsum("ij,ij->i", nrm, a[ok])
+    res = np.abs(nrm @ cent.T + d[:, None])                  # (H, M)
+    tau = np.maximum(tau_min_m, tau_sigmas * sig_c * np.abs(nrm @ ray.T))
+    cost = np.minimum((res / tau) ** 2, 1.0).sum(axis=1)
+    best = int(np.argmin(cost))
+    inl = res[best] <= tau[best]
+    in_cell = np.zeros(n_cells, dtype=bool)
+    in_cell[np.flatnonzero(use)[inl]] = True
+    sel = in_cell[cell]
+    if int(sel.sum()) < 3:
+        return None
+    plane = fit_plane_l1(P[sel], rel_tol=rel_tol)
+    tau = np.maximum(tau_min_m, tau_sigmas * sig_c * np.abs(ray @ plane[:3]))
+    frac = float(np.mean(np.abs(cent @ plane[:3] + plane[3]) <= tau))
+    if frac < min_fraction:
+        return None
+    return plane, frac

@@ -66,6 +66,12 @@ _PARAM_DEFAULTS = {
     "level_max_gap_fraction": 0.01,
     "level_min_cover": 0.8,
     "l1_rel_tol": 1e-4,
+    "support_tau_min_m": 0.003,
+    "support_tau_sigmas": 3.0,
+    "support_min_fraction": 0.5,
+    "support_hypotheses": 256,
+    "camera_height_m": 0.25,
+    "noise_sigma_scale": 1.0,
 }
 
 

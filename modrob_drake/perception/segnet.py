@@ -193,7 +193,7 @@ def segment(model: Any, rgb: np.ndarray, depth: np.ndarray) -> np.ndarray:
 
 
 def _load_arrays(files: Sequence[Path], input_size, noisy: bool):
-    from modrob_drake.perception.dataset import load_sample
+    from modrob_drake.perception.samples import load_sample
 
     X, Y, full = [], [], []
     for f in files:
@@ -210,7 +210,7 @@ def evaluate_segnet(model: Any, data_dir: str | os.PathLike, *, noisy: bool = Tr
     """IoU of the net on the renders of a dataset, at full resolution:
     ``mean``, ``median``, ``p10`` over the images and ``pooled`` (summed
     intersections over summed unions)."""
-    from modrob_drake.perception.dataset import list_samples, load_sample
+    from modrob_drake.perception.samples import list_samples, load_sample
 
     files = list_samples(data_dir) if files is None else files
     ious, inter, union = [], 0, 0
@@ -244,7 +244,7 @@ def train_segnet(data_dir: str | os.PathLike, out: str | os.PathLike | None, *,
     Returns the trained net (eval mode).
     """
     torch = _torch()
-    from modrob_drake.perception.dataset import list_samples, load_manifest
+    from modrob_drake.perception.samples import list_samples, load_manifest
 
     for name, v, lo in (("epochs", epochs, 1), ("batch_size", batch_size, 1),
                         ("val_every", val_every, 2), ("base_channels", base_channels, 4)):
@@ -306,7 +306,7 @@ def train_segnet(data_dir: str | os.PathLike, out: str | os.PathLike | None, *,
     net.eval()
     train_s = time.perf_counter() - t0
     held = evaluate_segnet(net, data_dir, noisy=noisy, files=val_files)
-    from modrob_drake.perception.dataset import load_sample
+    from modrob_drake.perception.samples import load_sample
     bg = float(np.mean([iou(np.zeros_like(s["label"], dtype=bool),
                             s["label"] == s["target_label"])
                         for s in (load_sample(f) for f in val_files)]))

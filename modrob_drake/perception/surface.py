@@ -2,8 +2,15 @@
 
 Pipeline for a patch Surf = {P_i} of world points (z up):
 
-1. plane fit, eq. (3)–(4): A x + B y + C z + D = 0 minimising the *mean
-   absolute* point–plane distance (:func:`fit_plane_l1`);
+1. plane fit (:mod:`.plane`). Method "robust" (default): the support plane
+   the robot walks on, by an MSAC consensus on equal-area cells whose
+   tolerance is the camera model's noise at their range, then the L1 fit of
+   eq. (4) on its inliers (:func:`~.plane.fit_support_plane`) — relief
+   (blocks on a floor) does not tilt it; where no plane holds half the cells
+   (stairs, arcs) the L1 plane of all points. Method "baseline": the
+   report's eq. (3)–(4) as they stand, A x + B y + C z + D = 0 minimising the
+   *mean absolute* point–plane distance of all points (:func:`fit_plane_l1`),
+   with today's (range-blind) noise correction;
 2. edge points, eq. (5)–(8), in a horizontal frame aligned with the patch
    (:func:`edge_points`), centre P_c = intersection of the diagonals P1P4 and
    P2P3 lifted onto the plane, and the profiles d_jk of eq. (9) along the four
@@ -30,14 +37,20 @@ fitted to the cell means.
 - otherwise **horizontal** if the plane's slope (angle of its normal to the
   vertical) is ≤ ``horizontal_max_deg``, else **inclined** (stairs included,
   as the ground truth has it);
-- height feature ``height_m`` = max(rise of the quadratic trend, robust
+- height feature ``height_m``: on a support plane, SPEC §2's peak |offset|
+  H from it (cells judged against the noise expected at their range: a far
+  plane stays flat; raised plus lowered blocks of 2 cm are 2 cm, not their
+  4 cm peak-to-peak), or the spread of its own inlier cells if larger (low
+  stairs inside the noise band); otherwise max(rise of the quadratic trend, robust
   amplitude of the cell means after removing the trend, less the expected
   noise-only spread, the step between separated levels), in vertical metres
   (stair step height, arc rise, bump amplitude — the larger feature wins as
   in the ground truth); for a surface classed variable the rules read the
   vertical range of the smooth fit instead of the trend's sagitta (an arc
   whose far flank is hidden); **flat** if < ``small_min_m``, **small** if
-  < ``significant_min_m``, else **significant**.
+  < ``significant_min_m``, else **significant**. The modules: :mod:`.plane`
+  (fits), :mod:`.edges` (eq. 5–9), :mod:`.features`, :mod:`.rules` (the
+  thresholds and their calibration).
 
 Stairs seen from above (SPEC §2 is silent; found on rendered stairs going
 down, whose risers face away): only strips of the treads are visible, at
@@ -56,20 +69,6 @@ that command; the rendered evaluation frames take a few ms each.
 """
 
 from __future__ import annotations
-
-import copy
-import functools
-import json
-import math
-import os
-from dataclasses import dataclass, field
-from importlib import resources
-from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
-
-import numpy as np
-from scipy.spatial import ConvexHull
-
 
 from dataclasses import dataclass, field
 from typing import Any
@@ -125,13 +124,28 @@ class SurfaceEstimate:
             object.__setattr__(self, name, arr)
 
 
-def estimate_surface(points_W: Any, *, K: int = 10, rules: Any = None) -> SurfaceEstimate:
+def _check_magnitude(points_W: Any) -> None:
+    """ValueError when a finite coordinate exceeds 1e6 m (a unit error, not a surface)."""
+    P = np.asarray(points_W, dtype=np.float64)
+    if P.size and float(np.max(np.abs(P), initial=0.0, where=np.isfinite(P))) > 1e6:
+        raise ValueError("points_W: coordinates beyond 1e6 m (wrong units?)")
+
+
+def estimate_surface(points_W: Any, *, K: int = 10, rules: Any = None, method: str = "robust",
+                     camera_position_W: Any = None) -> SurfaceEstimate:
     """Classify a surface patch and estimate its parameters (SPEC §2, report eq. 3–9).
 
     ``points_W``: (N, 3) world points (z up) of the patch; non-finite rows are
     dropped and at most ``rules.feature_params.max_points`` (default 8192)
     are kept by a deterministic stride. ``K``: parts per profile segment.
-    ``rules``: None (package defaults), a dict or a JSON path.
+    ``rules``: None (package defaults), a dict or a JSON path. ``method``:
+    "robust" (support plane by consensus, range-aware residuals; default) or
+    "baseline" (the report's eq. 4–9 L1 plane of all points) — module
+    docstring. ``camera_position_W``: (3,) world position of the camera the
+    points were seen from, for the noise expected at each point's range
+    (σ(z) of the D435 model); default None = a camera
+    ``feature_params.camera_height_m`` (0.25 m) above the points' centroid
+    (:func:`~.features.point_sigma`).
 
     Raises ValueError, never returns a silent class, when fewer than
     ``MIN_POINTS`` (50) finite points remain, the points are (nearly)
@@ -139,8 +153,10 @@ def estimate_surface(points_W: Any, *, K: int = 10, rules: Any = None) -> Surfac
     deviation < 1e-4 × the first) or the fitted plane is steeper than 85°.
     The arrays of the result are read-only.
     """
+    _check_magnitude(points_W)
     r = load_rules(rules)
-    feats, g = _surface_features(points_W, K, r)
+    feats, g = _surface_features(points_W, K, r, method=method,
+                                 camera_position_W=camera_position_W)
     slope, height = _classify(feats, r)
     return SurfaceEstimate(
         slope_type=slope, height_type=height, group=group_of(slope, height),

@@ -270,10 +270,14 @@ def _add_perception(builder: DiagramBuilder, plant: MultibodyPlant, scene_graph,
         builder, plant, scene_graph, parent_body=plant.GetBodyByName(f"m{module}_b", instance),
         X_BC=X_BC_horizontal(cam.xyz, math.radians(cam.yaw_deg)), config=config,
         classifier_kwargs={"period": cam.period, "model": cam.model, "mask_source": cam.mask,
+                           "fusion": cam.fusion,
                            **({"meshcat": meshcat} if meshcat is not None else {})})
     out = {"camera": handles}
     period = min(cam.period, 0.1)
-    out["timeline_loggers"] = {"surface": LogVectorOutput(handles["vector_port"], builder, period)}
+    out["timeline_loggers"] = {
+        "surface": LogVectorOutput(handles["vector_port"], builder, period),
+        "extent": LogVectorOutput(handles["classifier"].get_extent_output_port(), builder,
+                                  period)}
     if scenario.supervisor.policy:
         from .policy import GaitPolicy
         from .systems.supervisor import GaitSupervisor

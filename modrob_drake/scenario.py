@@ -215,6 +215,9 @@ class CameraSpec:
     period: float = 0.2
     model: str = "pinhole"
     mask: str = "label"
+    # Estimates of the same patch voted over for the group the classifier
+    # outputs (10 = the last 2 s at 5 Hz; 1 = no fusion, the latest frame's).
+    fusion: int = 10
 
 
 @dataclass
@@ -500,6 +503,8 @@ def _validate(s: Scenario) -> None:
             _fail("camera.model", cam.model, "must be 'pinhole' or 'report'")
         if cam.mask not in ("label", "none"):
             _fail("camera.mask", cam.mask, "must be 'label' or 'none'")
+        if isinstance(cam.fusion, bool) or not isinstance(cam.fusion, int) or cam.fusion < 1:
+            _fail("camera.fusion", cam.fusion, "must be an integer >= 1")
     sup = s.supervisor
     if sup.policy:
         if not cam.enabled:

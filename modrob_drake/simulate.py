@@ -298,8 +298,12 @@ def timeline_csv(result: RunResult) -> str:
     """CSV of the perception/supervisor timeline: time, class seen, active gait, CoM speed.
 
     With a supervisor that switches where the surface is reached, also the
-    group remembered at the robot's position (0 for none).
+    group remembered at the robot's position (0 for none); last, when logged,
+    the world xy box of the estimate's edge points (``x_min_seen`` ..
+    ``y_max_seen``: where the classified surface lies).
     """
+    from .systems.surface_classifier import SLOPE_DEG, U, V
+
     tl = result.timeline or {}
     t, surf = tl["surface"]
     buf = io.StringIO()
@@ -309,10 +313,13 @@ def timeline_csv(result: RunResult) -> str:
         cols += ["U_active", "V_active", "frequency"]
     if "reached_group" in tl:
         cols += ["U_reached", "V_reached"]
-    w.writerow(cols + ["speed"])
+    extent = tl.get("extent")
+    w.writerow(cols + ["speed"] + (["x_min_seen", "y_min_seen", "x_max_seen", "y_max_seen"]
+                                   if extent is not None else []))
     speed = np.linalg.norm(result.com_v[:, :2], axis=1)
     for k, tk in enumerate(t):
-        row = [f"{tk:.4g}", f"{surf[k, 0]:.4g}", f"{surf[k, 1]:.0f}", f"{surf[k, 2]:.0f}"]
+        row = [f"{tk:.4g}", f"{surf[k, SLOPE_DEG]:.4g}", f"{surf[k, U]:.0f}",
+               f"{surf[k, V]:.0f}"]
         if "active_group" in tl:
             g = tl["active_group"][1][k]
             row += [f"{g[0]:.0f}", f"{g[1]:.0f}", f"{tl['parameters'][1][k, 0]:.4g}"]
@@ -320,7 +327,8 @@ def timeline_csv(result: RunResult) -> str:
             h = tl["reached_group"][1][k]
             row += [f"{h[0]:.0f}", f"{h[1]:.0f}"]
         j = min(int(np.searchsorted(result.com_t, tk)), len(speed) - 1)
-        w.writerow(row + [f"{speed[j]:.4g}"])
+        w.writerow(row + [f"{speed[j]:.4g}"]
+                   + ([f"{v:.4g}" for v in extent[1][k]] if extent is not None else []))
     return buf.getvalue()
 
 
@@ -337,7 +345,8 @@ def plot_timeline(result: RunResult, path: Path) -> Path:
     t, surf = tl["surface"]
     rows = 3 if "active_group" in tl else 2
     fig, axes = plt.subplots(rows, 1, figsize=(8, 2 * rows), sharex=True)
-    seen = np.where(np.isfinite(surf[:, 1]), 10 * surf[:, 1] + surf[:, 2], np.nan)
+    from .systems.surface_classifier import U, V
+    seen = np.where(np.isfinite(surf[:, U]), 10 * surf[:, U] + surf[:, V], np.nan)
     axes[0].step(t, seen, where="post", label="seen (10·U + V)")
     if "active_group" in tl:
         g = tl["active_group"][1]

@@ -65,7 +65,7 @@ from modrob_drake.perception.geometry import d435_depth_noise
 from modrob_drake.perception.samples import FORMAT
 
 __all__ = ["FAMILY_CATEGORIES", "FAMILIES", "FamilySurface", "draw_family_surface",
-           "cast_depth", "view_ok", "make_family_dataset"]
+           "cast_depth", "view_ok", "make_family_dataset", "issue_cases"]
 
 #: ``modrob perception dataset --family NAME``: the generator's own family
 #: (:func:`~.dataset.make_dataset`) or this module's.
@@ -128,16 +128,23 @@ def _blocks(rng, base: Callable, tilt_deg: float, H: float, length: float, width
     signs = np.resize([1.0, -1.0], k)
     rng.shuffle(signs)
     amps = signs * np.concatenate(([1.0], rng.uniform(0.6, 1.0, k - 1)))
-    vert = H / math.cos(math.radians(tilt_deg))            # vertical step for a normal offset H
+    return (_block_field(base, rects, amps * H, tilt_deg),
+            {"blocks": [list(r) for r in rects], "amplitudes": (amps * H).tolist()})
+
+
+def _block_field(base: Callable, rects, offsets, tilt_deg: float) -> Callable:
+    """base + rectangular blocks (a0, a1, b0, b1) offset by ``offsets`` [m]
+    along the normal of a plane tilted by ``tilt_deg`` (overlaps: the larger)."""
+    vert = 1.0 / math.cos(math.radians(tilt_deg))
 
     def f(a, b):
         z = base(a, b)
         off = np.zeros_like(z)
-        for (a0, a1, b0, b1), s in zip(rects, amps):
+        for (a0, a1, b0, b1), o in zip(rects, offsets):
             inside = (a >= a0) & (a < a1) & (b >= b0) & (b < b1)
-            off = np.where(inside & (np.abs(s) > np.abs(off)), s, off)   # overlaps: the larger
+            off = np.where(inside & (abs(o) > np.abs(off)), o, off)
         return z + off * vert
-    return f, {"blocks": [list(r) for r in rects], "amplitudes": (amps * H).tolist()}
+    return f
 
 
 def _bumps(rng, base: Callable, tilt_deg: float, H: float, length: float, width: float):
@@ -159,8 +166,8 @@ def _bumps(rng, base: Callable, tilt_deg: float, H: float, length: float, width:
 
 def _stairs(rng, height_class: str):
     h = _u(rng, SMALL if height_class == "small" else (0.055, 0.10))
-    d_lo = max(0.12, h / math.tan(math.radians(35.0)))
     d_hi = min(0.35, h / math.tan(math.radians(6.0)))
+    d_lo = min(max(0.08, h / math.tan(math.radians(35.0))), d_hi)
     D = _u(rng, (d_lo, d_hi))
     n = int(rng.integers(3, 7))
     f = (lambda a, b: h * np.minimum(np.floor(a / D), n - 1))
@@ -270,6 +277,50 @@ def draw_family_surface(seed: int, index: int, *, view_attempt: int = 0) -> Fami
                          truth=truth, relief=relief)
 
 
+def issue_cases(yaws_deg=(-15.0, 0.0, 15.0)) -> list[tuple[str, FamilySurface]]:
+    """The 24 surfaces of issue 15 (8 surfaces × 3 view yaws), exact geometry:
+    a 1 × 1 m floor; ramps of 14° and of 25° (the latter 1.2 m long and seen
+    from 1.8 m: its points lie 1.2–2.4 m from the camera); stairs of 2 cm and
+    12 cm; an arc hump of 12 cm; floors with raised and lowered blocks of
+    ±2 cm and ±8 cm. Camera 0.25 m high, level, on the surface's axis."""
+    rects = [(0.15, 0.40, -0.35, -0.10), (0.55, 0.80, -0.30, -0.05),
+             (0.20, 0.45, 0.10, 0.35), (0.60, 0.85, 0.05, 0.30)]
+    flat = _plane(0.0)
+    specs = {
+        "floor": (flat, 1.0, 1.0, 1.0, ("horizontal", "flat"), 0.0, (0.0, 0.0), {}),
+        "ramp_14": (_plane(14.0), 1.0, 1.0, 1.2, ("inclined", "flat"), 14.0,
+                    (0.0, math.tan(math.radians(14.0))), {}),
+        "ramp_25_far": (_plane(25.0), 1.2, 1.0, 1.8, ("inclined", "flat"), 25.0,
+                        (0.0, 1.2 * math.tan(math.radians(25.0))), {}),
+        "stairs_2cm": (lambda a, b: 0.02 * np.minimum(np.floor(a / 0.2), 4), 1.0, 1.0, 1.0,
+                       ("inclined", "small"), math.degrees(math.atan2(0.02, 0.2)), (0.0, 0.08),
+                       {"step_height": 0.02}),
+        "stairs_12cm": (lambda a, b: 0.12 * np.minimum(np.floor(a / 0.3), 3), 1.2, 1.0, 1.3,
+                        ("inclined", "significant"), math.degrees(math.atan2(0.12, 0.3)),
+                        (0.0, 0.36), {"step_height": 0.12}),
+        "arc_12cm": (lambda a, b: np.sqrt(np.maximum(0.7267 ** 2 - (a - 0.4) ** 2, 0)) - 0.6067,
+                     0.8, 1.0, 1.0, ("variable", "significant"), float("nan"), (0.0, 0.12),
+                     {"rise": 0.12}),
+        "blocks_2cm": (_block_field(flat, rects, [0.02, -0.02, -0.02, 0.02], 0.0), 1.0, 1.0, 1.0,
+                       ("horizontal", "small"), 0.0, (-0.02, 0.02), {"height_amplitude": 0.02}),
+        "blocks_8cm": (_block_field(flat, rects, [0.08, -0.08, -0.08, 0.08], 0.0), 1.0, 1.0, 1.0,
+                       ("horizontal", "significant"), 0.0, (-0.08, 0.08),
+                       {"height_amplitude": 0.08}),
+    }
+    out = []
+    for name, (f, length, width, dist, (sl, he), slope, zr, params) in specs.items():
+        for yaw in yaws_deg:
+            centre = np.array([0.5 * length, 0.0])
+            X_WC = _camera(centre, 0.0, dist, 0.0, math.radians(yaw), 0.25, 0.0, 0.0)
+            truth = {"category": name, "slope_type": sl, "height_type": he,
+                     "slope_deg": None if math.isnan(slope) else slope, "params": params,
+                     "camera": {"yaw_deg": yaw, "distance": dist}}
+            out.append((f"{name}@{yaw:+.0f}", FamilySurface(
+                f=f, length=length, width=width, origin=np.zeros(2), heading=0.0,
+                z_range=zr, post=None, X_WC=X_WC, truth=truth)))
+    return out
+
+
 def _slab(o: np.ndarray, d: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
     """Ray parameters [t0, t1] where o + t d lies in [lo, hi] (per ray)."""
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -364,8 +415,9 @@ def view_ok(surface: FamilySurface, depth: np.ndarray, label: np.ndarray, config
             ) -> bool:
     """Whether a view shows what its ground truth describes: at least
     MIN_VISIBLE patch pixels spanning ≥ 60 % of the footprint's length (an
-    arc's turn, the steps of a staircase) and, for relief, ≥ 30 pixels within
-    90 % of its peak |offset| (the block or bump that decides the class)."""
+    arc's turn, the steps of a staircase) and, for relief, ≥ 3 % of them (and
+    ≥ 30) within 90 % of its peak |offset| (the block or bump that decides
+    the class)."""
     from modrob_drake.perception.geometry import points_from_depth
 
     mask = label == TARGET_LABEL
@@ -381,7 +433,7 @@ def view_ok(surface: FamilySurface, depth: np.ndarray, label: np.ndarray, config
         H = float(surface.truth["params"]["height_amplitude"])
         tilt = math.radians(surface.truth["params"]["tilt_deg"])
         peak = np.abs(surface.relief(a, b)) * math.cos(tilt) >= 0.9 * H
-        return int(peak.sum()) >= 30
+        return int(peak.sum()) >= max(30, 0.03 * len(P))
     return True
 
 

@@ -212,10 +212,10 @@ def surface_features(points_W: Any, K: int = 10, *, rules: Any = None, method: s
       means after removing the trend, p = ``amplitude_percentile``;
     - ``step_amplitude_m``: the same with the expected noise-only spread
       removed in quadrature, sqrt(max(raw² − span_p² · mean_c(σ̂_c²/n_c), 0))
-      with σ̂_c² the expected noise variance of cell c: the camera model's
-      mean σ(z)² over its points for method "robust" (range-aware: far cells
-      are noisier as well as sparser), the trimmed variance within the cell
-      for "baseline" (stair steps, bumps);
+      with σ̂_c² the trimmed variance within cell c, for method "robust" at
+      least the camera model's mean σ(z)² across the plane over its points
+      (range-aware: far cells are noisier as well as sparser) (stair steps,
+      bumps);
     - ``trend_range_m``: vertical range of the smooth fit (plane + trend) over
       the cells (an arc's rise even when one flank is hidden);
     - ``level_step_m``, ``num_levels``: step between separated horizontal
@@ -224,8 +224,9 @@ def surface_features(points_W: Any, K: int = 10, *, rules: Any = None, method: s
       (:func:`_staircase_plane`), else 0 (the L1 plane);
     - ``offset_peak_m``: peak |offset| from the support plane, SPEC §2's H:
       the (100 − p)th percentile over the cells of max(|m_c| − z·σ_c, 0), m_c
-      the cell mean offset, σ_c its expected noise from the camera model
-      (σ(z) at the range of the cell's points, across the plane, / √n_c) and
+      the cell mean offset, σ_c its expected noise (the larger of the camera
+      model's σ(z) at the cell's points across the plane and the spread
+      within the cell, / √n_c) and
       z = the one-sided normal quantile of p (0 without a support plane);
       ``inlier_span_m``: the step h of a sawtooth with the excess variance
       of the cells lying on the support plane, sqrt(12·max(mean m_c² −
@@ -300,7 +301,8 @@ def _surface_features(points_W: Any, K: int, r: dict, *, method: str = "robust",
         support = fit_support_plane(
             P, sigma, rays, cell_m=_cell_side(hull_area, 1.0, len(P), np.inf, fp),
             tau_min_m=fp["support_tau_min_m"], tau_sigmas=fp["support_tau_sigmas"],
-            min_fraction=fp["support_min_fraction"],
+            min_fraction=fp["support_min_fraction"], max_trend_r2=fp["support_max_trend_r2"],
+            max_profile_r2=fp["support_max_profile_r2"],
             hypotheses=int(fp["support_hypotheses"]), rel_tol=fp["l1_rel_tol"])
     plane = support[0] if support is not None else fit_plane_l1(P, rel_tol=fp["l1_rel_tol"])
     geo = _Geo(P, axes, hull_area, sigma, rays, support is not None)
@@ -492,14 +494,16 @@ def _features_with_plane(geo: _Geo, K: int, fp: Mapping[str, float], plane: np.n
     p = fp["amplitude_percentile"]
     lo, hi = np.percentile(e, [p, 100 - p])
     step_raw = float(hi - lo) / C
-    # Noise variance of the cell means: robust method = the camera model's
-    # σ(z)² at the cell's points / count (range-aware); baseline = per-cell
-    # variance / count (cells with a single point take the global σ̂²).
+    # Noise variance of the cell means: per-cell variance / count (cells with
+    # a single point take the global σ̂²); robust method: never less than the
+    # camera model's σ(z)² across the plane at the cell's points (range-aware)...
+    var_c = np.where(nc > 1, cell_var[use], noise_sigma * noise_sigma)
     if geo.sigma is not None:
+        # ... never below the model's (the empirical variance of a few points
+        # scatters; the model covers a cell of one point too).
         s_perp = geo.sigma * np.abs(geo.rays @ n)          # noise across the plane
-        var_c = (np.bincount(cell, weights=s_perp ** 2, minlength=ns * nt)[use] / cnt_all)
-    else:
-        var_c = np.where(nc > 1, cell_var[use], noise_sigma * noise_sigma)
+        var_c = np.maximum(var_c, np.bincount(cell, weights=s_perp ** 2,
+                                              minlength=ns * nt)[use] / cnt_all)
     noise_amp = _normal_quantile_span(p) * math.sqrt(float(np.mean(var_c / nc))) / C
     step_amp = math.sqrt(max(step_raw * step_raw - noise_amp * noise_amp, 0.0))
 

@@ -97,7 +97,9 @@ def _grid_cells(xy: np.ndarray, size: float) -> tuple[np.ndarray, int]:
 
 def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *, cell_m: float,
                       tau_min_m: float = 0.003, tau_sigmas: float = 3.0,
-                      min_fraction: float = 0.5, min_cell_points: int = 3,
+                      min_fraction: float = 0.5, max_trend_r2: float = 0.7,
+                      max_profile_r2: float = 0.65, profile_min_slope_deg: float = 3.0,
+                      min_cell_points: int = 3,
                       hypotheses: int = 256, rel_tol: float = 1e-4, seed: int = 0
                       ) -> tuple[np.ndarray, float] | None:
     """The plane the robot walks on, found by consensus (SPEC §2 stage 2,
@@ -120,9 +122,17 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
 
     Returns (plane (A, B, C, D), inlier fraction of the cells) when the
     inliers cover at least ``min_fraction`` of the cells — a dominant support
-    plane, such as a floor carrying blocks — else None (stairs, arcs, a
-    surface without one dominant plane: the caller keeps the L1 plane of all
-    points).
+    plane, such as a floor carrying blocks — and a linear trend in x, y
+    explains less than ``max_trend_r2`` of the variance of the cells'
+    offsets from it (offsets growing steadily along one direction are the
+    treads of a staircase seen from one tread: its slope is the stairs' mean
+    incline, SPEC §2), and — on a plane inclined by at least
+    ``profile_min_slope_deg`` — the means of the offsets in strips across the
+    uphill direction (strips ``cell_m`` wide) explain less than
+    ``max_profile_r2`` of their variance (a sawtooth that depends on the
+    uphill coordinate alone: treads and risers about the stairs' mid-plane);
+    else None (stairs, arcs, a surface without one dominant plane: the
+    caller keeps the L1 plane of all points).
     """
     P = np.asarray(points, dtype=np.float64)
     cell, n_cells = _grid_cells(P[:, :2], cell_m)
@@ -165,4 +175,22 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
     frac = float(np.mean(np.abs(cent @ plane[:3] + plane[3]) <= tau))
     if frac < min_fraction:
         return None
+    # Offsets that a tilt explains (treads of a staircase: k·h growing along
+    # the stairs) mean a staircase or ramp, whose plane is its mean incline.
+    off = cent @ plane[:3] + plane[3]
+    X = np.column_stack((cent[:, 0] - cent[:, 0].mean(), cent[:, 1] - cent[:, 1].mean(),
+                         np.ones(M)))
+    beta, *_ = np.linalg.lstsq(X, off, rcond=None)
+    ss = float(np.sum((off - off.mean()) ** 2))
+    if ss > 0 and 1.0 - float(np.sum((off - X @ beta) ** 2)) / ss >= max_trend_r2:
+        return None
+    # Offsets that depend on the uphill coordinate alone (a sawtooth about an
+    # inclined plane: the treads and risers of stairs) mean a staircase too.
+    g = np.hypot(plane[0], plane[1])
+    if ss > 0 and np.degrees(np.arctan2(g, plane[2])) >= profile_min_slope_deg:
+        s_up = cent[:, :2] @ (-plane[:2] / g)
+        b = ((s_up - s_up.min()) / cell_m).astype(np.int64)
+        mean_b = np.bincount(b, weights=off) / np.maximum(np.bincount(b), 1)
+        if float(np.sum((mean_b[b] - off.mean()) ** 2)) / ss >= max_profile_r2:
+            return None
     return plane, frac

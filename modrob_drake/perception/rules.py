@@ -69,6 +69,8 @@ _PARAM_DEFAULTS = {
     "support_tau_min_m": 0.003,
     "support_tau_sigmas": 3.0,
     "support_min_fraction": 0.5,
+    "support_max_trend_r2": 0.7,
+    "support_max_profile_r2": 0.65,
     "support_hypotheses": 256,
     "camera_height_m": 0.25,
     "noise_sigma_scale": 1.0,

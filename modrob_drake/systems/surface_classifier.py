@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections import Counter
 from typing import Any, Mapping
 
 import numpy as np
@@ -29,7 +30,8 @@ from modrob_drake.perception.surface import (HEIGHT_TYPES, SLOPE_TYPES, SurfaceE
                                              estimate_surface, load_rules)
 
 __all__ = ["SurfaceClassifier", "ClassifierState", "add_camera_and_classifier",
-           "draw_estimate", "select_target_label", "MASK_SOURCES", "GROUND_LABEL"]
+           "draw_estimate", "select_target_label", "fuse_group", "MASK_SOURCES", "GROUND_LABEL",
+           "SLOPE_DEG", "U", "V", "PLANE"]
 
 MASK_SOURCES = ("label", "net", "none")
 #: Render label of the course's ground (``Course.label_base``); patch i has 1001 + i.
@@ -46,19 +48,24 @@ class ClassifierState:
     (degenerate frames: too few points, no target, a wall, ...), the
     ``last_error`` text and ``time`` of the latest valid estimate."""
 
-    __slots__ = ("estimate", "updates", "failures", "last_error", "time")
+    __slots__ = ("estimate", "updates", "failures", "last_error", "time", "history", "fused")
 
     def __init__(self, estimate: SurfaceEstimate | None = None, updates: int = 0,
-                 failures: int = 0, last_error: str = "", time: float = float("nan")) -> None:
+                 failures: int = 0, last_error: str = "", time: float = float("nan"),
+                 history: tuple = (), fused: tuple[int, int] | None = None) -> None:
         self.estimate = estimate
         self.updates = updates
         self.failures = failures
         self.last_error = last_error
         self.time = time
+        #: the latest estimates' (xy box of P1..P4, group), oldest first
+        self.history = history
+        #: the group fused over the estimates of the same patch (:func:`fuse_group`)
+        self.fused = fused
 
-    def __deepcopy__(self, memo):   # estimates are immutable: share them
+    def __deepcopy__(self, memo):   # estimates and history tuples are immutable: share them
         return ClassifierState(self.estimate, self.updates, self.failures, self.last_error,
-                               self.time)
+                               self.time, self.history, self.fused)
 
     def __repr__(self) -> str:
         cls = None if self.estimate is None else self.estimate.group
@@ -90,10 +97,55 @@ def select_target_label(label: np.ndarray, *, ground_label: int = GROUND_LABEL,
     return int(values[k]) if counts[k] >= min_pixels else None
 
 
-def _estimate_vector(est: SurfaceEstimate | None) -> np.ndarray:
+#: Named entries of the ``surface`` output vector.
+SLOPE_DEG, U, V, PLANE = 0, 1, 2, slice(3, 7)
+
+
+def _estimate_vector(est: SurfaceEstimate | None,
+                     group: tuple[int, int] | None = None) -> np.ndarray:
     if est is None:
         return np.full(VECTOR_SIZE, np.nan)
-    return np.concatenate(([est.slope_deg, est.group[0], est.group[1]], est.plane))
+    g = est.group if group is None else group
+    out = np.empty(VECTOR_SIZE)
+    out[SLOPE_DEG], out[U], out[V], out[PLANE] = est.slope_deg, g[0], g[1], est.plane
+    return out
+
+
+def _box(est: SurfaceEstimate) -> np.ndarray:
+    xy = np.asarray(est.edge_points)[:, :2]
+    return np.concatenate([xy.min(axis=0), xy.max(axis=0)])
+
+
+def fuse_group(history: Any, previous: tuple[int, int] | None = None, *,
+               min_overlap: float = 0.5) -> tuple[int, int]:
+    """The group of the patch seen now, fused over successive estimates (issue 15).
+
+    ``history``: (box, group) pairs, oldest first, box = the world xy box
+    (x_min, y_min, x_max, y_max) of an estimate's edge points P1..P4. The
+    estimates of the *same patch* are those whose box overlaps the latest
+    one by at least ``min_overlap`` of the smaller box's area (the camera
+    moves: where each estimate lies tells which ones saw the same ground).
+    Their plurality vote is the group; a tie keeps ``previous`` (the fused
+    group of the last update) if it is among the tied, else the latest
+    estimate's group. A new patch (no overlap with the older boxes) is
+    reported at once; flicker between frames of one patch is voted away."""
+    boxes = np.array([b for b, _ in history], dtype=float).reshape(-1, 4)
+    groups = [tuple(int(x) for x in g) for _, g in history]
+    if not groups:
+        raise ValueError("history: at least one (box, group) pair is needed")
+    last = boxes[-1]
+    w = np.clip(np.minimum(boxes[:, 2], last[2]) - np.maximum(boxes[:, 0], last[0]), 0, None)
+    h = np.clip(np.minimum(boxes[:, 3], last[3]) - np.maximum(boxes[:, 1], last[1]), 0, None)
+    area = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
+    small = np.maximum(np.minimum(area, area[-1]), 1e-12)
+    same = (w * h) / small >= min_overlap
+    same[-1] = True
+    votes = Counter(g for g, s in zip(groups, same) if s)
+    top = max(votes.values())
+    best = [g for g, n in votes.items() if n == top]
+    if previous is not None and tuple(previous) in best:
+        return tuple(previous)
+    return groups[-1] if groups[-1] in best else best[0]
 
 
 class SurfaceClassifier(LeafSystem):
@@ -114,7 +166,11 @@ class SurfaceClassifier(LeafSystem):
     - output ``estimate`` (abstract): the latest valid
       :class:`~modrob_drake.perception.SurfaceEstimate`, or None before the first;
     - output ``surface`` (vector 7): (slope_deg, U, V, A, B, C, D) of that
-      estimate — NaN before the first valid one;
+      estimate — NaN before the first valid one — where (U, V) is the group
+      fused over the last ``fusion`` (10: 2 s at the default period)
+      estimates of the same patch (:func:`fuse_group`; ``fusion=1``: the
+      latest estimate's own group); entries named by ``SLOPE_DEG``, ``U``,
+      ``V``, ``PLANE``;
     - output ``status`` (vector 3): (updates, failures, num_points of the
       latest estimate or 0);
     - output ``extent`` (vector 4): (x_min, y_min, x_max, y_max) of that
@@ -130,8 +186,9 @@ class SurfaceClassifier(LeafSystem):
     whose ``noise`` is True, seeded per update time as in
     :class:`~modrob_drake.perception.camera.DepthNoise`; leave None when the
     depth comes through a ``DepthNoise`` already) and runs
-    :func:`~modrob_drake.perception.estimate_surface` with ``K`` and ``rules``
-    (loaded once). A degenerate frame — no target in view, fewer than 50
+    :func:`~modrob_drake.perception.estimate_surface` with ``K``, ``rules``
+    (loaded once) and the camera's position (the noise expected at each
+    point's range). A degenerate frame — no target in view, fewer than 50
     points, a wall, sky only, an unexpected numerical error — keeps the
     previous estimate, counts a failure and never stops the simulation.
 
@@ -149,8 +206,12 @@ class SurfaceClassifier(LeafSystem):
                  model: str = "pinhole", mask_source: str = "label",
                  target_label: int | None = None, noise: D435Config | None = None,
                  segnet: Any = None, ground_label: int = GROUND_LABEL,
-                 meshcat: Any = None, meshcat_path: str = "surface_estimate") -> None:
+                 meshcat: Any = None, meshcat_path: str = "surface_estimate",
+                 fusion: int = 10) -> None:
         super().__init__()
+        if isinstance(fusion, bool) or not isinstance(fusion, (int, np.integer)) or fusion < 1:
+            raise ValueError(f"fusion: {fusion!r} must be an int ≥ 1 (1 = no fusion)")
+        self._fusion = int(fusion)
         intr = camera_intrinsics(camera_info)
         self._info = camera_info
         W, H = intr["width"], intr["height"]
@@ -284,15 +345,19 @@ class SurfaceClassifier(LeafSystem):
         mask = self._mask(context, depth)
         X_WC = self._pose_port.Eval(context)
         P = points_from_depth(depth, self._info, X_WC, model=self._model, mask=mask)
-        return estimate_surface(P, K=self._K, rules=self._rules)
+        return estimate_surface(P, K=self._K, rules=self._rules,
+                                camera_position_W=X_WC.translation())
 
     def _Update(self, context, state) -> EventStatus:
         old = context.get_abstract_state(self._state_index).get_value()
         new = ClassifierState(old.estimate, old.updates + 1, old.failures, old.last_error,
-                              old.time)
+                              old.time, old.history, old.fused)
         try:
             new.estimate = self.estimate_frame(context)
             new.time = float(context.get_time())
+            new.history = (old.history + ((_box(new.estimate), new.estimate.group),))[
+                -self._fusion:]
+            new.fused = fuse_group(new.history, old.fused)
         except Exception as exc:  # noqa: BLE001 - a bad frame must never stop the simulation
             new.failures += 1
             new.last_error = f"{type(exc).__name__}: {exc}"
@@ -308,15 +373,12 @@ class SurfaceClassifier(LeafSystem):
         output.set_value(self.get_state(context).estimate)
 
     def _CalcVector(self, context, output) -> None:
-        output.SetFromVector(_estimate_vector(self.get_state(context).estimate))
+        st = self.get_state(context)
+        output.SetFromVector(_estimate_vector(st.estimate, st.fused))
 
     def _CalcExtent(self, context, output) -> None:
         est = self.get_state(context).estimate
-        if est is None:
-            output.SetFromVector(np.full(4, np.nan))
-            return
-        xy = np.asarray(est.edge_points)[:, :2]
-        output.SetFromVector(np.concatenate([xy.min(axis=0), xy.max(axis=0)]))
+        output.SetFromVector(np.full(4, np.nan) if est is None else _box(est))
 
     def _CalcStatus(self, context, output) -> None:
         s = self.get_state(context)

@@ -1,0 +1,139 @@
+"""Issue 15: a classifier that holds on surfaces its generator never made.
+
+The clouds come from the independent ray caster (``perception.family``), the
+D435 noise model and the camera position; the rules are the package's.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from modrob_drake.perception import family as fam
+from modrob_drake.perception import surface as sf
+from modrob_drake.perception.camera import D435Config
+from modrob_drake.perception.geometry import d435_depth_noise, points_from_depth
+
+CONFIG = D435Config()
+CASES = dict(fam.issue_cases())
+YAWS = ("-15", "+0", "+15")
+
+
+def _cloud(name: str, seed: int = 0) -> tuple[np.ndarray, np.ndarray, dict]:
+    surf = CASES[name]
+    depth, label = fam.cast_depth(surf, CONFIG)
+    noisy = d435_depth_noise(depth, np.random.default_rng([15, seed]), **CONFIG.noise_kwargs())
+    P = points_from_depth(noisy, CONFIG.camera_info(), surf.X_WC, mask=label == fam.TARGET_LABEL)
+    return P, surf.X_WC[:3, 3], surf.truth
+
+
+@pytest.mark.parametrize("yaw", YAWS)
+def test_far_plane_stays_flat(yaw):
+    P, cam, truth = _cloud(f"ramp_25_far@{yaw}")
+    r = np.linalg.norm(P - cam, axis=1)
+    assert r.min() > 1.1 and r.max() > 2.2          # the issue's 1.2-2.4 m ramp
+    est = sf.estimate_surface(P, camera_position_W=cam)
+    assert (est.slope_type, est.height_type) == ("inclined", "flat")
+    assert abs(est.slope_deg - 25.0) < 0.5
+
+
+@pytest.mark.parametrize("yaw", YAWS)
+def test_two_cm_raised_and_lowered_blocks_are_small(yaw):
+    P, cam, _ = _cloud(f"blocks_2cm@{yaw}")
+    est = sf.estimate_surface(P, camera_position_W=cam)
+    assert (est.slope_type, est.height_type) == ("horizontal", "small")
+    # SPEC's H is the peak |offset| (2 cm), not the 4 cm peak-to-peak.
+    assert est.features["support_plane"] == 1.0
+    assert 0.012 < est.features["offset_peak_m"] < 0.028
+
+
+@pytest.mark.parametrize("yaw", YAWS)
+def test_eight_cm_blocks_leave_the_floor_horizontal(yaw):
+    P, cam, _ = _cloud(f"blocks_8cm@{yaw}")
+    est = sf.estimate_surface(P, camera_position_W=cam)
+    assert (est.slope_type, est.height_type) == ("horizontal", "significant")
+    assert est.slope_deg < 0.5
+    assert 0.065 < est.features["offset_peak_m"] < 0.095
+
+
+def test_tilting_relief_does_not_tilt_the_support_plane_but_tilts_the_baseline():
+    # A floor whose near half carries a large raised block: most pixels are on
+    # it, so the eq. 4 L1 plane of all points follows it; the support plane
+    # (equal-area cells) stays on the floor.
+    base = fam._plane(0.0)
+    f = fam._block_field(base, [(0.0, 0.3, -0.5, 0.5)], [0.08], 0.0)
+    X = fam._camera(np.array([0.5, 0.0]), 0.0, 0.7, 0.0, 0.0, 0.25, 0.0, math.radians(8.0))
+    surf = fam.FamilySurface(f=f, length=1.0, width=1.0, origin=np.zeros(2), heading=0.0,
+                             z_range=(0.0, 0.08), post=None, X_WC=X, truth={})
+    depth, label = fam.cast_depth(surf, CONFIG)
+    P = points_from_depth(depth, CONFIG.camera_info(), X, mask=label == fam.TARGET_LABEL)
+    robust = sf.estimate_surface(P, camera_position_W=X[:3, 3])
+    baseline = sf.estimate_surface(P, camera_position_W=X[:3, 3], method="baseline")
+    assert robust.slope_deg < 0.5 and robust.slope_type == "horizontal"
+    assert baseline.slope_deg > robust.slope_deg + 1.0
+    assert baseline.features["support_plane"] == 0.0
+
+
+def test_baseline_plane_is_the_l1_plane_of_all_points():
+    P, cam, _ = _cloud("ramp_14@+15")
+    baseline = sf.estimate_surface(P, camera_position_W=cam, method="baseline")
+    sub = P[(np.arange(8192) * len(P)) // 8192] if len(P) > 8192 else P
+    assert np.allclose(baseline.plane, sf.fit_plane_l1(sub, rel_tol=1e-4), atol=1e-12)
+
+
+def test_camera_position_decides_the_noise_allowance():
+    # The same far ramp judged as if seen from nearby (the documented default:
+    # a camera 0.25 m above the centroid) expects less noise than it carries.
+    P, cam, _ = _cloud("ramp_25_far@+0")
+    near = sf.estimate_surface(P)
+    far = sf.estimate_surface(P, camera_position_W=cam)
+    assert far.height_type == "flat"
+    assert near.features["offset_peak_m"] > far.features["offset_peak_m"]
+    with pytest.raises(ValueError, match="camera_position_W"):
+        sf.estimate_surface(P, camera_position_W=(0.0, np.nan, 0.0))
+
+
+def test_method_is_validated_and_huge_coordinates_are_a_value_error():
+    P, cam, _ = _cloud("floor@+0")
+    with pytest.raises(ValueError, match="method"):
+        sf.estimate_surface(P, method="ransac")
+    with pytest.raises(ValueError, match="points_W"):
+        sf.estimate_surface(P * 1e12)
+
+
+@pytest.mark.parametrize("name", ["stairs_2cm@+15", "stairs_12cm@-15", "arc_12cm@+0"])
+def test_stairs_and_arcs_keep_their_classes(name):
+    P, cam, truth = _cloud(name)
+    est = sf.estimate_surface(P, camera_position_W=cam)
+    assert (est.slope_type, est.height_type) == (truth["slope_type"], truth["height_type"])
+
+
+def test_family_is_seeded_and_covers_its_table(tmp_path):
+    a = fam.draw_family_surface(3, 5)
+    b = fam.draw_family_surface(3, 5)
+    assert np.array_equal(a.X_WC, b.X_WC) and a.truth == b.truth
+    truths = [fam.draw_family_surface(0, i).truth for i in range(12)]
+    assert [t["category"] for t in truths] == [c for c, _ in fam.FAMILY_CATEGORIES]
+    for t, (_, height) in zip(truths, fam.FAMILY_CATEGORIES):
+        assert t["height_type"] == height
+        amp = t["params"].get("step_height", t["params"].get("rise",
+                                                             t["params"]["height_amplitude"]))
+        # SPEC §2 table with margins: small 1.2-2.8 cm, significant >= 5.5 cm.
+        assert (amp == 0.0) if height == "flat" else (
+            0.012 <= amp <= 0.028 if height == "small" else amp >= 0.055)
+        if t["slope_type"] == "inclined" and "tilt_deg" in t["params"]:
+            assert t["params"]["tilt_deg"] >= 6.0
+        if t["slope_type"] == "variable":
+            assert t["params"]["turn_deg"] >= 12.0
+    m = fam.make_family_dataset(tmp_path / "fam", surfaces=3, seed=4, resolution=(212, 120),
+                                progress=False)
+    assert m["family"] == "independent" and len(m["surfaces"]) == 3
+    from modrob_drake.perception.dataset_eval import evaluate_dataset
+    res = evaluate_dataset(tmp_path / "fam", json_out=tmp_path / "e.json")
+    saved = json.loads((tmp_path / "e.json").read_text())
+    assert set(saved["by_range"]) == {"0.3-1", "1-2", "2-3", ">3"}
+    assert sum(b["n"] for b in res["by_range"].values()) == 3
+    assert saved["config"]["family"] == "independent" and saved["config"]["method"] == "robust"

@@ -9,6 +9,9 @@ Prints, as JSON:
   then median / p95 / max over the frames (numpy on one core: the BLAS
   thread variables are set to 1 before numpy is imported); also split into
   ``backproject_ms`` and ``estimate_ms``, and for ``model="report"``;
+  ``geometric_baseline_ms``: the same with ``method="baseline"`` (the
+  report's eq. 4–9 plane); the robust method gets the camera position, as
+  the classifier system passes it;
 * ``render_ms``: per surface, building the scene's diagram (write the course,
   parse, label) and rendering one frame (depth, RGB, labels) — the first
   frame of a diagram — and re-rendering a frame from a new pose in the same
@@ -41,14 +44,14 @@ def _stats(ms: list[float]) -> dict[str, float]:
 
 
 def bench_geometric(data: Path, frames: int, repeat: int) -> dict:
-    from modrob_drake.perception.dataset import list_samples, load_sample
     from modrob_drake.perception.geometry import points_from_depth
+    from modrob_drake.perception.samples import list_samples, load_sample
     from modrob_drake.perception.surface import estimate_surface, load_rules
 
     rules = load_rules()
     files = list_samples(data)[:frames]
     out = {}
-    for model in ("pinhole", "report"):
+    for model, method in (("pinhole", "robust"), ("report", "robust"), ("pinhole", "baseline")):
         total, back, est = [], [], []
         for f in files:
             s = load_sample(f)
@@ -60,7 +63,8 @@ def bench_geometric(data: Path, frames: int, repeat: int) -> dict:
                                       model=model, mask=mask)
                 t1 = time.perf_counter()
                 try:
-                    estimate_surface(P, rules=rules)
+                    estimate_surface(P, rules=rules, method=method,
+                                     camera_position_W=s["X_WC"][:3, 3])
                 except ValueError:
                     pass
                 t2 = time.perf_counter()
@@ -69,9 +73,10 @@ def bench_geometric(data: Path, frames: int, repeat: int) -> dict:
             total.append(1e3 * (bt + be))
             back.append(1e3 * bt)
             est.append(1e3 * be)
-        key = "geometric_ms" if model == "pinhole" else "geometric_report_model_ms"
+        key = ("geometric_report_model_ms" if model == "report" else
+               "geometric_ms" if method == "robust" else "geometric_baseline_ms")
         out[key] = _stats(total)
-        if model == "pinhole":
+        if model == "pinhole" and method == "robust":
             out["backproject_ms"] = _stats(back)
             out["estimate_ms"] = _stats(est)
     out["frame"] = list(load_sample(files[0])["depth"].shape[::-1])

@@ -48,7 +48,8 @@ def main() -> int:
         print(f"fusion {s.camera.fusion}: {r['distance_m']:.2f} m travelled; seen group changed "
               f"{r['seen_changes']} times ({r['seen_changes_per_m']:.2f}/m), true group "
               f"{r['true_changes']} times ({r['true_changes_per_m']:.2f}/m): ratio "
-              f"{r['ratio']:.2f}; agreement {100 * r['agreement']:.1f} %; delay median "
+              f"{r['ratio']:.2f}; route changes {r['route_changes']} (ratio "
+              f"{r['ratio_route']:.1f}); agreement {100 * r['agreement']:.1f} %; delay median "
               f"{r['delay_median_s']} s, never stable {r['never_stable']} of "
               f"{len(r['delays_s'])}")
     (Path(args.out) / "report.json").write_text(json.dumps(report, indent=1))

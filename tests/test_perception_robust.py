@@ -137,3 +137,47 @@ def test_family_is_seeded_and_covers_its_table(tmp_path):
     assert set(saved["by_range"]) == {"0.3-1", "1-2", "2-3", ">3"}
     assert sum(b["n"] for b in res["by_range"].values()) == 3
     assert saved["config"]["family"] == "independent" and saved["config"]["method"] == "robust"
+
+
+def test_fuse_group_votes_over_the_same_patch_and_keeps_the_nearest():
+    from modrob_drake.systems.surface_classifier import fuse_group
+
+    a, b = (1.0, -0.5, 1.6, 0.5), (3.0, -0.5, 3.6, 0.5)        # two patches
+    hist = [(a, (1, 3)), (a, (1, 1)), (a, (1, 3)), (a, (1, 2)), (a, (1, 3))]
+    assert fuse_group(hist) == (1, 3)                            # flicker voted away
+    assert fuse_group(hist[:2], previous=(1, 1)) == (1, 1)       # a tie keeps the previous
+    assert fuse_group(hist[:2]) == (1, 1)                        # ... else the anchor's
+    # A far patch seen for one frame does not replace the nearest one ...
+    far = hist + [(b, (2, 2))]
+    assert fuse_group(far, camera_xy=(0.5, 0.0)) == (1, 3)
+    # ... without a camera position the latest frame's patch is reported.
+    assert fuse_group(far) == (2, 2)
+    with pytest.raises(ValueError, match="history"):
+        fuse_group([])
+
+
+def test_flicker_report_counts_changes_against_the_surface_ahead(tmp_path):
+    from modrob_drake.perception.loop import flicker_report
+
+    course = {"patches": [{"bounds": [[0.0, -0.5, 0], [1.0, 0.5, 0]], "group": [1, 3]},
+                          {"bounds": [[1.2, -0.5, 0], [2.2, 0.5, 0]], "group": [1, 2]}]}
+    (tmp_path / "course.json").write_text(json.dumps(course))
+    t = np.arange(0, 20.01, 0.2)
+    x = 0.1 * t                                                   # 2 m in 20 s
+    (tmp_path / "trajectory.csv").write_text(
+        "t,com_x,com_y\n" + "".join(f"{a},{b},0\n" for a, b in zip(t, x)))
+    rows = ["t,slope_deg,U_seen,V_seen,speed,x_min_seen,y_min_seen,x_max_seen,y_max_seen"]
+    for tk, xk in zip(t, x):
+        ahead = xk + 0.8
+        g = (1, 3) if ahead <= 1.0 else (1, 2)
+        if ahead > 1.0 and tk < 4.0:                  # seen 1 s late
+            g = (1, 3)
+        if abs(tk - 10.0) < 1e-9:                     # one flicker
+            g = (2, 2)
+        rows.append(f"{tk},0,{g[0]},{g[1]},0.1,{xk + 0.5},-0.5,{xk + 1.0},0.5")
+    (tmp_path / "timeline.csv").write_text("\n".join(rows) + "\n")
+    r = flicker_report(tmp_path, tmp_path / "course.json")
+    assert r["true_changes"] == 1 and r["route_changes"] == 1
+    assert r["seen_changes"] == 3 and r["ratio"] == 3.0
+    assert r["delays_s"] == [pytest.approx(1.8)]
+    assert r["distance_m"] == pytest.approx(2.0)

@@ -1,14 +1,13 @@
-"""Rendered surface datasets, their evaluation and the calibration of the rules (SPEC §2).
+"""Rendered surface datasets of the generator's own family (SPEC §2).
 
 :func:`make_dataset` draws random terrain patches covering every row of the
 SPEC §2 ground-truth table and every group of report Table 4, renders each
 one with a D435-like camera through Drake's RenderEngineVtk (depth exact and
 with the D435 noise model, RGB, render labels) and writes one ``.npz`` per
-surface plus a ``manifest.json``. :func:`evaluate_dataset` runs the
-classifier on a dataset and scores it as report Tables 1–2 do
-(:func:`~.evaluation.evaluate`); :func:`calibrate` fits the decision
-thresholds on a calibration set (generated with a seed other than the
-evaluation set's, SPEC §2: never on the evaluation set).
+surface plus a ``manifest.json``. Reading them is :mod:`.samples`; the
+evaluation (report Tables 1–2) and the calibration of the rules are
+:mod:`.dataset_eval` (their names are re-exported here); the independent
+evaluation family is :mod:`.family`.
 
 Surfaces (ours; ground truth from the generator parameters, never from the
 classifier's rules). Sample ``i`` takes category ``CATEGORIES[i % 12]`` — so

@@ -5,11 +5,20 @@ world xy box, ``x_min_seen`` .. ``y_max_seen``) and the course's
 ``course.json`` and compares the group seen with the ground truth of the
 ground the classifier looked at:
 
-- the *true* group of a row is that of the course patch under the centre of
-  the estimate's box (the nearest patch along x when the centre lies in a
-  gap between patches) — the SPEC §2 label of what the camera measured;
+- the *true* group of a row is that of the surface ahead: the course patch
+  that holds the point ``lookahead_m`` ahead of the robot's centre of mass
+  along x (default 0.8 m: 0.3 m to the camera on the lead module of the
+  0.6 m caterpillar, 0.5 m to the nearest ground a level camera 0.15 m high
+  sees), or the next patch when that point lies in a gap (from the robot's
+  trajectory, interpolated at the row's time); the SPEC §2 label of that
+  patch. Also reported: agreement with the patch under the centre of the
+  latest estimate's box (what that frame measured, ``agreement_frame``);
 - flicker: changes of the seen group per metre of the robot's travel
   (``trajectory.csv``'s path length) against changes of the true group;
+  also against the *route's* changes: the group changes between
+  consecutive patches along x, over the patches the estimates reached
+  (the camera may alternate between two patches in view, which the
+  per-row truth counts as changes and the route does not);
 - delay: for each change of the true group, the time until the seen group
   equals the new true group and stays so for ``stable_s`` seconds (None
   when it never does before the truth changes again).
@@ -34,13 +43,14 @@ def _changes(groups: list) -> int:
 
 
 def flicker_report(run_dir: str | os.PathLike, course_json: str | os.PathLike, *,
-                   stable_s: float = 1.0) -> dict[str, Any]:
+                   stable_s: float = 1.0, lookahead_m: float = 0.8) -> dict[str, Any]:
     """Flicker and delay of the seen group of a run (module docstring).
 
     ``run_dir``: a ``modrob run`` output folder with ``timeline.csv`` and
     ``trajectory.csv``; ``course_json``: the course's sidecar. Returns
     ``distance_m``, ``seen_changes``, ``true_changes``, their rates per metre
-    and ratio, ``delays_s`` (one per true change; None = never stable) and
+    and ratio, ``route_changes`` and ``ratio_route``, ``agreement`` (share of
+    rows where seen = true), ``delays_s`` (one per true change; None = never stable) and
     its median over the stable ones."""
     run_dir = Path(run_dir)
     rows = list(csv.DictReader((run_dir / "timeline.csv").open(encoding="utf-8")))
@@ -51,19 +61,28 @@ def flicker_report(run_dir: str | os.PathLike, course_json: str | os.PathLike, *
     lo = np.array([p["bounds"][0][0] for p in patches])
     hi = np.array([p["bounds"][1][0] for p in patches])
     groups = [tuple(p["group"]) for p in patches]
-    t, seen, true = [], [], []
+    traj = np.loadtxt(run_dir / "trajectory.csv", delimiter=",", skiprows=1, usecols=(0, 1, 2))
+    distance = float(np.sum(np.linalg.norm(np.diff(traj[:, 1:], axis=0), axis=1)))
+    order = np.argsort(lo)
+
+    def patch_at(x: float) -> int:
+        inside = np.flatnonzero((lo <= x) & (x <= hi))
+        if inside.size:
+            return int(inside[0])
+        ahead = [i for i in order if lo[i] > x]
+        return int(ahead[0]) if ahead else int(order[-1])
+
+    t, seen, true, frame = [], [], [], []
     for r in rows:
         if r["U_seen"] == "nan" or r["x_min_seen"] == "nan":
             continue
+        tk = float(r["t"])
+        x_ahead = float(np.interp(tk, traj[:, 0], traj[:, 1])) + lookahead_m
         xc = 0.5 * (float(r["x_min_seen"]) + float(r["x_max_seen"]))
-        inside = np.flatnonzero((lo <= xc) & (xc <= hi))
-        k = int(inside[0]) if inside.size else int(np.argmin(np.minimum(abs(lo - xc),
-                                                                         abs(hi - xc))))
-        t.append(float(r["t"]))
+        t.append(tk)
         seen.append((int(float(r["U_seen"])), int(float(r["V_seen"]))))
-        true.append(groups[k])
-    traj = np.loadtxt(run_dir / "trajectory.csv", delimiter=",", skiprows=1, usecols=(1, 2))
-    distance = float(np.sum(np.linalg.norm(np.diff(traj, axis=0), axis=1)))
+        true.append(groups[patch_at(x_ahead)])
+        frame.append(groups[patch_at(xc)])
     delays: list[float | None] = []
     change_idx = [i for i in range(1, len(true)) if true[i] != true[i - 1]]
     for n, i in enumerate(change_idx):
@@ -81,10 +100,17 @@ def flicker_report(run_dir: str | os.PathLike, course_json: str | os.PathLike, *
         delays.append(found)
     sc, tc = _changes(seen), _changes(true)
     ok = [d for d in delays if d is not None]
+    reached = max((float(r["x_max_seen"]) for r in rows if r["x_max_seen"] != "nan"),
+                  default=-math.inf)
+    route = [groups[i] for i in order if lo[i] <= reached]
+    rc = _changes(route)
     return {"distance_m": distance, "seen_changes": sc, "true_changes": tc,
             "seen_changes_per_m": sc / distance if distance > 0 else math.nan,
             "true_changes_per_m": tc / distance if distance > 0 else math.nan,
             "ratio": sc / tc if tc else math.inf,
+            "route_changes": rc, "ratio_route": sc / rc if rc else math.inf,
             "agreement": float(np.mean([a == b for a, b in zip(seen, true)])),
+            "agreement_frame": float(np.mean([a == b for a, b in zip(seen, frame)])),
+            "lookahead_m": lookahead_m,
             "delays_s": delays, "delay_median_s": float(np.median(ok)) if ok else None,
             "never_stable": sum(d is None for d in delays), "stable_s": stable_s}

@@ -117,35 +117,46 @@ def _box(est: SurfaceEstimate) -> np.ndarray:
 
 
 def fuse_group(history: Any, previous: tuple[int, int] | None = None, *,
-               min_overlap: float = 0.5) -> tuple[int, int]:
+               camera_xy: Any = None, min_overlap: float = 0.5) -> tuple[int, int]:
     """The group of the patch seen now, fused over successive estimates (issue 15).
 
     ``history``: (box, group) pairs, oldest first, box = the world xy box
     (x_min, y_min, x_max, y_max) of an estimate's edge points P1..P4. The
-    estimates of the *same patch* are those whose box overlaps the latest
-    one by at least ``min_overlap`` of the smaller box's area (the camera
-    moves: where each estimate lies tells which ones saw the same ground).
-    Their plurality vote is the group; a tie keeps ``previous`` (the fused
-    group of the last update) if it is among the tied, else the latest
-    estimate's group. A new patch (no overlap with the older boxes) is
-    reported at once; flicker between frames of one patch is voted away."""
+    patch reported is the one nearest the camera: the anchor is the entry
+    whose box is closest to ``camera_xy`` (the latest one without it, or on
+    a tie) — a camera that pitches up with the robot's gait and sees a
+    farther patch for a frame does not switch the surface ahead. The
+    estimates of the *same patch* are those whose box overlaps the anchor's
+    by at least ``min_overlap`` of the smaller box's area (where each
+    estimate lies tells which ones saw the same ground). Their plurality
+    vote is the group; a tie keeps ``previous`` (the fused group of the last
+    update) if it is among the tied, else the anchor's group. Flicker
+    between frames of one patch is voted away; a patch passed leaves the
+    history after ``len(history)`` updates."""
     boxes = np.array([b for b, _ in history], dtype=float).reshape(-1, 4)
     groups = [tuple(int(x) for x in g) for _, g in history]
     if not groups:
         raise ValueError("history: at least one (box, group) pair is needed")
-    last = boxes[-1]
-    w = np.clip(np.minimum(boxes[:, 2], last[2]) - np.maximum(boxes[:, 0], last[0]), 0, None)
-    h = np.clip(np.minimum(boxes[:, 3], last[3]) - np.maximum(boxes[:, 1], last[1]), 0, None)
+    a = len(groups) - 1
+    if camera_xy is not None:
+        c = np.asarray(camera_xy, dtype=float).reshape(2)
+        dx = np.maximum(np.maximum(boxes[:, 0] - c[0], c[0] - boxes[:, 2]), 0.0)
+        dy = np.maximum(np.maximum(boxes[:, 1] - c[1], c[1] - boxes[:, 3]), 0.0)
+        d = np.hypot(dx, dy)
+        a = int(np.flatnonzero(d <= d.min() + 1e-9)[-1])
+    anchor = boxes[a]
+    w = np.clip(np.minimum(boxes[:, 2], anchor[2]) - np.maximum(boxes[:, 0], anchor[0]), 0, None)
+    h = np.clip(np.minimum(boxes[:, 3], anchor[3]) - np.maximum(boxes[:, 1], anchor[1]), 0, None)
     area = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
-    small = np.maximum(np.minimum(area, area[-1]), 1e-12)
+    small = np.maximum(np.minimum(area, area[a]), 1e-12)
     same = (w * h) / small >= min_overlap
-    same[-1] = True
+    same[a] = True
     votes = Counter(g for g, s in zip(groups, same) if s)
     top = max(votes.values())
     best = [g for g, n in votes.items() if n == top]
     if previous is not None and tuple(previous) in best:
         return tuple(previous)
-    return groups[-1] if groups[-1] in best else best[0]
+    return groups[a] if groups[a] in best else best[0]
 
 
 class SurfaceClassifier(LeafSystem):
@@ -357,7 +368,8 @@ class SurfaceClassifier(LeafSystem):
             new.time = float(context.get_time())
             new.history = (old.history + ((_box(new.estimate), new.estimate.group),))[
                 -self._fusion:]
-            new.fused = fuse_group(new.history, old.fused)
+            new.fused = fuse_group(new.history, old.fused,
+                                   camera_xy=self._pose_port.Eval(context).translation()[:2])
         except Exception as exc:  # noqa: BLE001 - a bad frame must never stop the simulation
             new.failures += 1
             new.last_error = f"{type(exc).__name__}: {exc}"

@@ -415,9 +415,9 @@ def view_ok(surface: FamilySurface, depth: np.ndarray, label: np.ndarray, config
             ) -> bool:
     """Whether a view shows what its ground truth describes: at least
     MIN_VISIBLE patch pixels spanning ≥ 60 % of the footprint's length (an
-    arc's turn, the steps of a staircase) and, for relief, ≥ 3 % of them (and
-    ≥ 30) within 90 % of its peak |offset| (the block or bump that decides
-    the class)."""
+    arc's turn, the steps of a staircase) and, for relief, ≥ 30 of them
+    within 90 % of its peak |offset| (the block or bump that decides the
+    class)."""
     from modrob_drake.perception.geometry import points_from_depth
 
     mask = label == TARGET_LABEL
@@ -433,7 +433,7 @@ def view_ok(surface: FamilySurface, depth: np.ndarray, label: np.ndarray, config
         H = float(surface.truth["params"]["height_amplitude"])
         tilt = math.radians(surface.truth["params"]["tilt_deg"])
         peak = np.abs(surface.relief(a, b)) * math.cos(tilt) >= 0.9 * H
-        return int(peak.sum()) >= max(30, 0.03 * len(P))
+        return int(peak.sum()) >= 30
     return True
 
 

@@ -100,7 +100,7 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
                       min_fraction: float = 0.5, max_trend_r2: float = 0.7,
                       max_profile_r2: float = 0.65, profile_min_slope_deg: float = 3.0,
                       min_cell_points: int = 3,
-                      hypotheses: int = 256, rel_tol: float = 1e-4, seed: int = 0
+                      hypotheses: int = 128, rel_tol: float = 1e-4, seed: int = 0
                       ) -> tuple[np.ndarray, float] | None:
     """The plane the robot walks on, found by consensus (SPEC §2 stage 2,
     issue 15): MSAC on cell centroids, then the eq. (4) L1 fit on the inliers.
@@ -113,12 +113,14 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
     the camera model (σ(z) of :func:`~.geometry.d435_depth_sigma` at each
     point's range) and ū_c the cell's mean unit ray (``rays``: the noise
     moves a point along its ray). A cell is an inlier of a plane when its
-    centroid lies within τ_c = max(``tau_min_m``, ``tau_sigmas``·σ_c) of it. ``hypotheses`` planes through three random
-    cells (``numpy.random.default_rng(seed)``: deterministic) are scored by
-    the MSAC cost Σ_c min((r_c/τ_c)², 1) (Torr & Zisserman 2000); the best
-    one's inlier cells give the points that the L1 plane of eq. (3)–(4)
-    (:func:`fit_plane_l1`) is fitted to, and that plane's inlier cells are
-    counted again.
+    centroid lies within τ_c = max(``tau_min_m``, ``tau_sigmas``·σ_c) of it.
+    ``hypotheses`` planes through three random cells (drawn with
+    replacement from ``numpy.random.default_rng(seed)``: deterministic; a
+    triple with a repeated cell is dropped) are scored by the MSAC cost
+    Σ_c min((r_c/τ_c)², 1) (Torr & Zisserman 2000); when the best one's
+    inlier cells are at least ``min_fraction`` of all, their points are what
+    the L1 plane of eq. (3)–(4) (:func:`fit_plane_l1`) is fitted to, and that
+    plane's inlier cells are counted again.
 
     Returns (plane (A, B, C, D), inlier fraction of the cells) when the
     inliers cover at least ``min_fraction`` of the cells — a dominant support
@@ -151,7 +153,7 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
     sig_c = np.sqrt(var / cnt[use])
     M = len(cent)
     rng = np.random.default_rng(seed)
-    idx = np.array([rng.choice(M, 3, replace=False) for _ in range(hypotheses)])
+    idx = rng.integers(0, M, size=(hypotheses, 3))        # repeated cells: no normal, dropped
     a, b, c = cent[idx[:, 0]], cent[idx[:, 1]], cent[idx[:, 2]]
     nrm = np.cross(b - a, c - a)
     length = np.linalg.norm(nrm, axis=1)
@@ -165,6 +167,8 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
     cost = np.minimum((res / tau) ** 2, 1.0).sum(axis=1)
     best = int(np.argmin(cost))
     inl = res[best] <= tau[best]
+    if float(np.mean(inl)) < min_fraction:      # no dominant plane: spare the L1 fit
+        return None
     in_cell = np.zeros(n_cells, dtype=bool)
     in_cell[np.flatnonzero(use)[inl]] = True
     sel = in_cell[cell]

@@ -71,7 +71,7 @@ _PARAM_DEFAULTS = {
     "support_min_fraction": 0.5,
     "support_max_trend_r2": 0.7,
     "support_max_profile_r2": 0.65,
-    "support_hypotheses": 256,
+    "support_hypotheses": 128,
     "camera_height_m": 0.25,
     "noise_sigma_scale": 1.0,
 }

@@ -1,14 +1,13 @@
-"""Rendered surface datasets, their evaluation and the calibration of the rules (SPEC §2).
+"""Rendered surface datasets of the generator's own family (SPEC §2).
 
 :func:`make_dataset` draws random terrain patches covering every row of the
 SPEC §2 ground-truth table and every group of report Table 4, renders each
 one with a D435-like camera through Drake's RenderEngineVtk (depth exact and
 with the D435 noise model, RGB, render labels) and writes one ``.npz`` per
-surface plus a ``manifest.json``. :func:`evaluate_dataset` runs the
-classifier on a dataset and scores it as report Tables 1–2 do
-(:func:`~.evaluation.evaluate`); :func:`calibrate` fits the decision
-thresholds on a calibration set (generated with a seed other than the
-evaluation set's, SPEC §2: never on the evaluation set).
+surface plus a ``manifest.json``. Reading them is :mod:`.samples`; the
+evaluation (report Tables 1–2) and the calibration of the rules are
+:mod:`.dataset_eval` (their names are re-exported here); the independent
+evaluation family is :mod:`.family`.
 
 Surfaces (ours; ground truth from the generator parameters, never from the
 classifier's rules). Sample ``i`` takes category ``CATEGORIES[i % 12]`` — so
@@ -75,26 +74,25 @@ import json
 import math
 import os
 import shutil
-import tempfile
 import time
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
 from modrob_drake._io import atomic_path, atomic_write_json
 from modrob_drake.perception.camera import (RENDERER_NAME, D435Config, R_WC_horizontal,
                                             ensure_renderer, make_render_cameras)
-from modrob_drake.perception.geometry import d435_depth_noise, points_from_depth
-from modrob_drake.perception.surface import (HEIGHT_TYPES, SLOPE_TYPES, calibrate_rules,
-                                             estimate_surface, load_rules, save_rules,
-                                             surface_features)
+from modrob_drake.perception.geometry import d435_depth_noise
+# Storage and evaluation live in their own modules; re-exported for old imports.
+from modrob_drake.perception.dataset_eval import calibrate, evaluate_dataset  # noqa: F401
+from modrob_drake.perception.samples import (FORMAT, list_samples, load_manifest,  # noqa: F401
+                                             load_sample, sample_points)
 
 __all__ = ["CATEGORIES", "FORMAT", "SurfaceSample", "sample_surface", "SceneRenderer",
            "make_dataset", "load_sample", "list_samples", "load_manifest", "sample_points",
            "evaluate_dataset", "calibrate", "GROUND_LABEL"]
 
-FORMAT = "modrob_drake.perception.dataset/1"
 #: (surface kind, height class) of sample i is CATEGORIES[i % len(CATEGORIES)].
 CATEGORIES: tuple[tuple[str, str], ...] = (
     ("horizontal", "flat"), ("horizontal", "small"), ("horizontal", "significant"),
@@ -466,218 +464,3 @@ def make_dataset(out_dir: str | os.PathLike, *, surfaces: int, seed: int,
 
 #: Names a dataset folder holds (its own outputs).
 DATASET_OUTPUTS = ("surface_*.npz", "manifest.json")
-
-
-# --------------------------------------------------------------------------
-# reading
-# --------------------------------------------------------------------------
-
-def load_manifest(data_dir: str | os.PathLike) -> dict[str, Any]:
-    """The ``manifest.json`` of a dataset (ValueError if it is missing)."""
-    path = Path(data_dir) / "manifest.json"
-    if not path.is_file():
-        raise ValueError(f"data_dir: {str(data_dir)!r} holds no manifest.json (not a dataset "
-                         "written by make_dataset)")
-    from modrob_drake._io import read_json_file
-
-    m = read_json_file(path, "dataset manifest")
-    if not isinstance(m, dict) or not isinstance(m.get("surfaces"), list):
-        raise ValueError(f"{path}: not a dataset manifest (no 'surfaces' list)")
-    return m
-
-
-def list_samples(data_dir: str | os.PathLike) -> list[Path]:
-    """The surface files of a dataset, in manifest order."""
-    m = load_manifest(data_dir)
-    return [Path(data_dir) / e["file"] for e in m["surfaces"]]
-
-
-def load_sample(path: str | os.PathLike) -> dict[str, Any]:
-    """One surface: arrays, ``truth`` (dict), ``camera_info`` (CameraInfo) and
-    ``X_WC`` (4×4)."""
-    from pydrake.systems.sensors import CameraInfo
-
-    import zipfile
-
-    if not Path(path).is_file():
-        raise ValueError(f"{path}: surface file of the dataset is missing")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            out = {k: z[k] for k in z.files}
-        out["truth"] = json.loads(str(out["truth"]))
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
-        raise ValueError(f"{path}: not a readable surface file ({type(e).__name__}: "
-                         f"{str(e).splitlines()[0] if str(e) else ''})") from None
-    w, h, fx, fy, cx, cy = out["intrinsics"]
-    out["camera_info"] = CameraInfo(int(w), int(h), fx, fy, cx, cy)
-    out["target_label"] = int(out["target_label"])
-    return out
-
-
-def sample_points(sample: Mapping[str, Any], *, model: str = "pinhole", noisy: bool = True,
-                  mask: np.ndarray | None = None) -> np.ndarray:
-    """World points of the surface under study (report eq. 1–2): the depth
-    image (noisy or exact) back-projected through ``mask`` (default: the
-    label image's target patch)."""
-    depth = sample["depth_noisy"] if noisy else sample["depth"]
-    if mask is None:
-        mask = sample["label"] == sample["target_label"]
-    return points_from_depth(depth, sample["camera_info"], sample["X_WC"], model=model,
-                             mask=mask)
-
-
-# --------------------------------------------------------------------------
-# evaluation and calibration
-# --------------------------------------------------------------------------
-
-_MODELS = ("pinhole", "report")
-_MASKS = ("label", "net")
-
-
-def _wrong(true: str, classes: Sequence[str]) -> str:
-    return classes[(classes.index(true) + 1) % len(classes)]
-
-
-def evaluate_dataset(data_dir: str | os.PathLike, *, model: str = "pinhole",
-                     mask: str = "label", noisy: bool = True, rules: Any = None,
-                     json_out: str | os.PathLike | None = None,
-                     plots_dir: str | os.PathLike | None = None,
-                     segnet: Any = None, K: int = 10, progress: bool = False) -> dict:
-    """Classify every surface of a dataset and score it (report Tables 1–2, eq. 10–12).
-
-    ``model``: back-projection, "pinhole" (exact, SPEC §2 default) or
-    "report" (eq. 1–2 angle-linear, with z-depth); ``mask``: "label" (the
-    label image's target patch) or "net" (the segmentation net, ``segnet`` =
-    a model or a weights path, default ``out/perception/segnet.pt``);
-    ``noisy``: use the D435-noise depth; ``rules``: as
-    :func:`~.surface.load_rules`.
-
-    A frame the classifier cannot handle (too few points, degenerate) is
-    scored wrong in both groupings (its prediction is the class after the
-    true one) and counted in ``n_failed``. Returns the dict of
-    :func:`~.evaluation.evaluate` (``both_correct``, ``slope_only``,
-    ``height_only``, ``neither``, ``slope``, ``height``, ``slope_error_deg``,
-    ``n_surfaces``) plus ``n_failed``, ``slope_error_by_category``,
-    ``by_category`` (both-correct share per category), ``timing_ms``
-    (geometric pipeline per frame: median, p95) and ``config``; written as
-    JSON to ``json_out`` and as PNG plots (confusion matrices, the Fig. 2-like
-    bars beside the report's) into ``plots_dir`` when given.
-    """
-    from modrob_drake.perception.evaluation import evaluate, plot_confusion, plot_table2_bars
-
-    if model not in _MODELS:
-        raise ValueError(f"model: {model!r} is not one of {_MODELS}")
-    if mask not in _MASKS:
-        raise ValueError(f"mask: {mask!r} is not one of {_MASKS}")
-    r = load_rules(rules)
-    files = list_samples(data_dir)
-    if not files:
-        raise ValueError(f"data_dir: {str(data_dir)!r} holds no surfaces")
-    net = None
-    if mask == "net":
-        from modrob_drake.perception import segnet as sn
-        net = sn.load_segnet(segnet if segnet is not None else sn.DEFAULT_WEIGHTS) \
-            if not isinstance(segnet, sn.SegNet) else segnet
-    from tqdm.auto import tqdm
-
-    ts, ps, th, ph, err, cats, times, failed, ious = [], [], [], [], [], [], [], 0, []
-    for f in tqdm(files, desc="eval", disable=not progress):
-        s = load_sample(f)
-        t = s["truth"]
-        m = None
-        if net is not None:
-            from modrob_drake.perception import segnet as sn
-            m = sn.segment(net, s["rgb"], s["depth_noisy"] if noisy else s["depth"])
-            gt = s["label"] == s["target_label"]
-            union = int(np.sum(m | gt))
-            ious.append(float(np.sum(m & gt)) / union if union else 1.0)
-        t0 = time.perf_counter()
-        try:
-            P = sample_points(s, model=model, noisy=noisy, mask=m)
-            est = estimate_surface(P, K=K, rules=r)
-            pred = (est.slope_type, est.height_type)
-            e = (est.slope_deg - t["slope_deg"]) if t["slope_deg"] is not None else float("nan")
-        except ValueError:
-            failed += 1
-            pred = (_wrong(t["slope_type"], SLOPE_TYPES), _wrong(t["height_type"], HEIGHT_TYPES))
-            e = float("nan")
-        times.append(time.perf_counter() - t0)
-        ts.append(t["slope_type"])
-        th.append(t["height_type"])
-        ps.append(pred[0])
-        ph.append(pred[1])
-        err.append(e)
-        cats.append(t["category"])
-    res = evaluate(ts, ps, th, ph, slope_err_deg=err)
-    cats_a, err_a = np.array(cats), np.abs(np.array(err, dtype=float))
-    ok = (np.array(ts) == np.array(ps)) & (np.array(th) == np.array(ph))
-    res["n_failed"] = failed
-    res["by_category"] = {c: {"n": int(np.sum(cats_a == c)),
-                              "both_correct": float(np.mean(ok[cats_a == c]))}
-                          for c in dict.fromkeys(cats)}
-    res["slope_error_by_category"] = {
-        c: ({"median": float(np.median(e)), "p95": float(np.percentile(e, 95))}
-            if (e := err_a[(cats_a == c) & np.isfinite(err_a)]).size else None)
-        for c in dict.fromkeys(cats)}
-    ms = 1e3 * np.array(times)
-    res["timing_ms"] = {"median": float(np.median(ms)), "p95": float(np.percentile(ms, 95))}
-    if ious:
-        res["segnet_iou"] = {"mean": float(np.mean(ious)), "median": float(np.median(ious))}
-    res["config"] = {"data_dir": str(data_dir), "model": model, "mask": mask, "noisy": noisy,
-                     "K": K, "rules_calibration": r.get("calibration")}
-    if json_out is not None:
-        atomic_write_json(json_out, res)
-    if plots_dir is not None:
-        plots_dir = Path(plots_dir)
-        tag = f"{model}_{mask}{'_noisy' if noisy else ''}"
-        plot_confusion(res, plots_dir / f"confusion_slope_{tag}.png", grouping="slope")
-        plot_confusion(res, plots_dir / f"confusion_height_{tag}.png", grouping="height")
-        plot_table2_bars(res, plots_dir / f"table2_{tag}.png")
-    return res
-
-
-def calibrate(data_dir: str | os.PathLike, out_rules: str | os.PathLike | None = None, *,
-              model: str = "pinhole", noisy: bool = True, base_rules: Any = None,
-              K: int = 10, progress: bool = False) -> dict:
-    """Fit the thresholds of :func:`~.surface.classify` on a calibration set
-    (SPEC §2: generated with a seed other than the evaluation set's).
-
-    Features come from the noisy depth (``noisy``) through the label masks;
-    frames the features cannot be computed for are skipped (counted).
-    The result (:func:`~.surface.calibrate_rules`) records in its
-    ``calibration`` entry the dataset's seed, size and folder name, and is
-    written to ``out_rules`` (default: the package's ``rules_default.json``).
-    """
-    if model not in _MODELS:
-        raise ValueError(f"model: {model!r} is not one of {_MODELS}")
-    base = load_rules(base_rules)
-    man = load_manifest(data_dir)
-    from tqdm.auto import tqdm
-
-    feats, labels, skipped = [], [], 0
-    for f in tqdm(list_samples(data_dir), desc="features", disable=not progress):
-        s = load_sample(f)
-        try:
-            fe, _ = surface_features(sample_points(s, model=model, noisy=noisy), K, rules=base)
-        except ValueError:
-            skipped += 1
-            continue
-        feats.append(fe)
-        labels.append((s["truth"]["slope_type"], s["truth"]["height_type"]))
-    if not feats:
-        raise ValueError(f"data_dir: no usable surface in {str(data_dir)!r}")
-    rules = calibrate_rules(feats, labels, base_rules=base)
-    rules["description"] = (
-        "Decision thresholds of modrob_drake.perception.surface.classify (SPEC section 2, "
-        "stage 3), fitted by modrob_drake.perception.dataset.calibrate on a rendered "
-        "calibration set (D435 noise model, label masks); never on an evaluation set.")
-    rules["calibration"].update({"seed": man["seed"], "set_size": man["n_surfaces"],
-                                 "skipped": skipped, "model": model, "noisy": noisy,
-                                 "resolution": man["resolution"],
-                                 "dataset": Path(data_dir).name})
-    if out_rules is None:
-        out_rules = Path(__file__).with_name("rules_default.json")
-    save_rules(rules, out_rules)
-    from modrob_drake.perception import surface as _surface
-    _surface._default_rules_text.cache_clear()     # load_rules(None) sees the new file
-    return rules

@@ -1,0 +1,200 @@
+"""Plane fits of a surface patch: the report's eq. (3)–(4) L1 plane and a
+support plane found by consensus (SPEC §2 stage 2)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["fit_plane_lsq", "fit_plane_l1", "fit_support_plane"]
+
+# --------------------------------------------------------------------------
+
+def _orient(n: np.ndarray, d: float) -> np.ndarray:
+    n = n / np.linalg.norm(n)
+    if n[2] < 0 or (n[2] == 0 and (n[1] < 0 or (n[1] == 0 and n[0] < 0))):
+        n, d = -n, -d
+    return np.array([n[0], n[1], n[2], d])
+
+
+def fit_plane_lsq(points: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """Total-least-squares plane (A, B, C, D) (unit normal, C ≥ 0): the normal is
+    the eigenvector of the (weighted) scatter matrix with the smallest
+    eigenvalue. Minimises Σ w_i · dist_i² — the start for :func:`fit_plane_l1`
+    and the comparison for its robustness."""
+    P = np.asarray(points, dtype=np.float64)
+    o = P[0]
+    Q = P - o                           # shift for conditioning
+    if weights is None:
+        W = float(len(P))
+        c = (np.ones(len(P)) @ Q) / W
+        M = Q.T @ Q
+    else:
+        w = np.asarray(weights, dtype=np.float64)
+        W = float(w.sum())
+        c = (w @ Q) / W
+        M = (Q * w[:, None]).T @ Q
+    M = M - W * np.outer(c, c)
+    _, vecs = np.linalg.eigh(M)
+    n = vecs[:, 0]
+    return _orient(n, -float(n @ (c + o)))
+
+
+def fit_plane_l1(points: np.ndarray, *, max_iter: int = 50, rel_tol: float = 1e-5,
+                 eps: float = 1e-7, warm_start_points: int = 2048,
+                 final_iter: int = 2) -> np.ndarray:
+    """Plane A x + B y + C z + D = 0 minimising the mean absolute point–plane
+    distance, report eq. (3)–(4) (an L1 fit, robust to outliers).
+
+    Start: total least squares (:func:`fit_plane_lsq`). Refinement:
+    iteratively reweighted least squares with weights 1/max(|r_i|, eps) —
+    each step is a weighted total-least-squares fit, which minimises the
+    majoriser Σ r_i²/(2·max(|r_i|, eps)) of Σ |r_i| exactly, so the mean
+    absolute distance never increases (a step that would increase it is
+    rejected). The iterations run on a deterministic stride subsample of at
+    most ``warm_start_points`` points until the relative decrease is below
+    ``rel_tol`` (or ``max_iter`` steps), then ``final_iter`` more steps on all
+    points. ``eps`` [m] regularises zero residuals. Returns (A, B, C, D) with
+    a unit normal and C ≥ 0.
+    """
+    P_all = np.asarray(points, dtype=np.float64)
+    n_all = len(P_all)
+    if n_all > warm_start_points:
+        P = P_all[(np.arange(warm_start_points, dtype=np.int64) * n_all) // warm_start_points]
+    else:
+        P = P_all
+
+    def step(Pts: np.ndarray, plane: np.ndarray, f: float) -> tuple[np.ndarray, float, bool]:
+        r = np.abs(Pts @ plane[:3] + plane[3])
+        new = fit_plane_lsq(Pts, 1.0 / np.maximum(r, eps))
+        f_new = float(np.mean(np.abs(Pts @ new[:3] + new[3])))
+        if f_new > f:
+            return plane, f, True
+        return new, f_new, f - f_new <= rel_tol * max(f, eps)
+
+    plane = fit_plane_lsq(P)
+    f = float(np.mean(np.abs(P @ plane[:3] + plane[3])))
+    for _ in range(max_iter):
+        plane, f, done = step(P, plane, f)
+        if done:
+            break
+    if P is not P_all:
+        f = float(np.mean(np.abs(P_all @ plane[:3] + plane[3])))
+        for _ in range(final_iter):
+            plane, f, done = step(P_all, plane, f)
+            if done:
+                break
+    return plane
+
+
+def _grid_cells(xy: np.ndarray, size: float) -> tuple[np.ndarray, int]:
+    """Cell index of each xy point on a square grid of side ``size`` [m]
+    spanning the points (cells numbered 0..n−1, row-major), and n."""
+    lo = xy.min(axis=0)
+    ij = ((xy - lo) / size).astype(np.int64)
+    n_j = int(ij[:, 1].max()) + 1
+    return ij[:, 0] * n_j + ij[:, 1], (int(ij[:, 0].max()) + 1) * n_j
+
+
+def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *, cell_m: float,
+                      tau_min_m: float = 0.003, tau_sigmas: float = 3.0,
+                      min_fraction: float = 0.5, max_trend_r2: float = 0.7,
+                      max_profile_r2: float = 0.65, profile_min_slope_deg: float = 3.0,
+                      min_cell_points: int = 3,
+                      hypotheses: int = 128, rel_tol: float = 1e-4, seed: int = 0
+                      ) -> tuple[np.ndarray, float] | None:
+    """The plane the robot walks on, found by consensus (SPEC §2 stage 2,
+    issue 15): MSAC on cell centroids, then the eq. (4) L1 fit on the inliers.
+
+    The points are binned into a horizontal grid of ``cell_m`` squares (equal
+    areas: the near field, which holds most pixels, does not outvote the far
+    field). A cell with at least ``min_cell_points`` points is represented by
+    its centroid, whose expected noise across a plane of normal n is
+    σ_c = rms(σ_i)·|ū_c·n|/√n_c, with ``sigma`` the per-point depth noise of
+    the camera model (σ(z) of :func:`~.geometry.d435_depth_sigma` at each
+    point's range) and ū_c the cell's mean unit ray (``rays``: the noise
+    moves a point along its ray). A cell is an inlier of a plane when its
+    centroid lies within τ_c = max(``tau_min_m``, ``tau_sigmas``·σ_c) of it.
+    ``hypotheses`` planes through three random cells (drawn with
+    replacement from ``numpy.random.default_rng(seed)``: deterministic; a
+    triple with a repeated cell is dropped) are scored by the MSAC cost
+    Σ_c min((r_c/τ_c)², 1) (Torr & Zisserman 2000); when the best one's
+    inlier cells are at least ``min_fraction`` of all, their points are what
+    the L1 plane of eq. (3)–(4) (:func:`fit_plane_l1`) is fitted to, and that
+    plane's inlier cells are counted again.
+
+    Returns (plane (A, B, C, D), inlier fraction of the cells) when the
+    inliers cover at least ``min_fraction`` of the cells — a dominant support
+    plane, such as a floor carrying blocks — and a linear trend in x, y
+    explains less than ``max_trend_r2`` of the variance of the cells'
+    offsets from it (offsets growing steadily along one direction are the
+    treads of a staircase seen from one tread: its slope is the stairs' mean
+    incline, SPEC §2), and — on a plane inclined by at least
+    ``profile_min_slope_deg`` — the means of the offsets in strips across the
+    uphill direction (strips ``cell_m`` wide) explain less than
+    ``max_profile_r2`` of their variance (a sawtooth that depends on the
+    uphill coordinate alone: treads and risers about the stairs' mid-plane);
+    else None (stairs, arcs, a surface without one dominant plane: the
+    caller keeps the L1 plane of all points).
+    """
+    P = np.asarray(points, dtype=np.float64)
+    cell, n_cells = _grid_cells(P[:, :2], cell_m)
+    cnt = np.bincount(cell, minlength=n_cells).astype(np.float64)
+    use = cnt >= min_cell_points
+    if int(use.sum()) < 6:
+        return None
+    safe = np.maximum(cnt, 1.0)
+    cent = np.column_stack([np.bincount(cell, weights=P[:, k], minlength=n_cells) / safe
+                            for k in range(3)])[use]
+    var = np.bincount(cell, weights=np.asarray(sigma, dtype=np.float64) ** 2,
+                      minlength=n_cells)[use] / cnt[use]
+    ray = np.column_stack([np.bincount(cell, weights=rays[:, k], minlength=n_cells)
+                           for k in range(3)])[use]
+    ray /= np.maximum(np.linalg.norm(ray, axis=1), 1e-12)[:, None]
+    sig_c = np.sqrt(var / cnt[use])
+    M = len(cent)
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, M, size=(hypotheses, 3))        # repeated cells: no normal, dropped
+    a, b, c = cent[idx[:, 0]], cent[idx[:, 1]], cent[idx[:, 2]]
+    nrm = np.cross(b - a, c - a)
+    length = np.linalg.norm(nrm, axis=1)
+    ok = length > 1e-12
+    if not ok.any():
+        return None
+    nrm = nrm[ok] / length[ok, None]
+    d = -np.einsum("ij,ij->i", nrm, a[ok])
+    res = np.abs(nrm @ cent.T + d[:, None])                  # (H, M)
+    tau = np.maximum(tau_min_m, tau_sigmas * sig_c * np.abs(nrm @ ray.T))
+    cost = np.minimum((res / tau) ** 2, 1.0).sum(axis=1)
+    best = int(np.argmin(cost))
+    inl = res[best] <= tau[best]
+    if float(np.mean(inl)) < min_fraction:      # no dominant plane: spare the L1 fit
+        return None
+    in_cell = np.zeros(n_cells, dtype=bool)
+    in_cell[np.flatnonzero(use)[inl]] = True
+    sel = in_cell[cell]
+    if int(sel.sum()) < 3:
+        return None
+    plane = fit_plane_l1(P[sel], rel_tol=rel_tol)
+    tau = np.maximum(tau_min_m, tau_sigmas * sig_c * np.abs(ray @ plane[:3]))
+    frac = float(np.mean(np.abs(cent @ plane[:3] + plane[3]) <= tau))
+    if frac < min_fraction:
+        return None
+    # Offsets that a tilt explains (treads of a staircase: k·h growing along
+    # the stairs) mean a staircase or ramp, whose plane is its mean incline.
+    off = cent @ plane[:3] + plane[3]
+    X = np.column_stack((cent[:, 0] - cent[:, 0].mean(), cent[:, 1] - cent[:, 1].mean(),
+                         np.ones(M)))
+    beta, *_ = np.linalg.lstsq(X, off, rcond=None)
+    ss = float(np.sum((off - off.mean()) ** 2))
+    if ss > 0 and 1.0 - float(np.sum((off - X @ beta) ** 2)) / ss >= max_trend_r2:
+        return None
+    # Offsets that depend on the uphill coordinate alone (a sawtooth about an
+    # inclined plane: the treads and risers of stairs) mean a staircase too.
+    g = np.hypot(plane[0], plane[1])
+    if ss > 0 and np.degrees(np.arctan2(g, plane[2])) >= profile_min_slope_deg:
+        s_up = cent[:, :2] @ (-plane[:2] / g)
+        b = ((s_up - s_up.min()) / cell_m).astype(np.int64)
+        mean_b = np.bincount(b, weights=off) / np.maximum(np.bincount(b), 1)
+        if float(np.sum((mean_b[b] - off.mean()) ** 2)) / ss >= max_profile_r2:
+            return None
+    return plane, frac

@@ -237,7 +237,7 @@ ROWS = [
         unchanged=("FILE",)),
     Row("terrain-out-dot-foreign", _dot, 2, "thesis.txt", exists=DIR_THESIS,
         absent=("d/model.sdf",)),
-    Row("terrain-no-args", ["terrain"], 2, "needs PRESET|FILE"),
+    Row("terrain-no-args", ["terrain"], 2, "needs PRESET|LADDER@LEVEL|FILE"),
     Row("terrain-unknown", ["terrain", "moon", "--out", "{tmp}/t"], 2,
         "moon: neither a terrain preset", absent=("t",)),
     Row("terrain-spec-seed-list", ["terrain", "{fx}/spec_seed.yaml", "--out", "{tmp}/t"], 2,

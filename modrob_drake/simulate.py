@@ -244,6 +244,7 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     t = 0.0
     covered = -1.0
     bounds = world_bounds(built)
+    next_world_check = WORLD_CHECK_PERIOD
     bodies = [built.plant.get_body(i) for i in built.plant.GetBodyIndices(built.model_instance)]
     try:
         while t < duration - 1e-12:
@@ -270,7 +271,9 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
                 raise SimulationDiverged(
                     f"simulation diverged between t = {t:.3f} s and t = {t_next:.3f} s: "
                     f"non-finite {_describe_nonfinite(built, x)}")
-            check_in_world(built.plant, plant_context, bodies, bounds, t_next)
+            if t_next >= next_world_check - 1e-12 or t_next >= duration - 1e-12:
+                check_in_world(built.plant, plant_context, bodies, bounds, t_next)
+                next_world_check += WORLD_CHECK_PERIOD
             bar.update(t_next - t)
             t = t_next
             if stop_at_route_end:
@@ -286,10 +289,18 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
                         break
     finally:
         bar.close()
+    rotations = None
     if playback is not None:
         start = time.perf_counter()
         start_cpu = time.process_time()
-        built.sink.set_log(*com_from_state_log(built, built.metric_logger.FindLog(context)))
+        from .validity import tilt_bodies
+
+        tilted = tilt_bodies(built)
+        com_log = com_from_state_log(built, built.metric_logger.FindLog(context),
+                                     bodies=tilted.values())
+        built.sink.set_log(*com_log[:3])
+        if built.metric_logger is built.state_logger:
+            rotations = dict(zip(tilted, com_log[3]))
         wall += time.perf_counter() - start
         cpu += time.process_time() - start_cpu
     html = None
@@ -316,7 +327,8 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
         desired = built.desired_logger.FindLog(context).data().T.copy()
     from .validity import measure
 
-    validity = measure(built, state_t, state, np.asarray(com_t), np.asarray(com_v), desired)
+    validity = measure(built, state_t, state, np.asarray(com_t), np.asarray(com_v), desired,
+                       rotations=rotations)
     return RunResult(score=score, sim_time=t, wall_time=wall, cpu_time=cpu,
                      tracking_error=tracking, timeline=timeline, validity=validity,
                      completion_time=None if completed_at is None else float(com_t[completed_at]),
@@ -327,6 +339,9 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
                      state_names=_state_names(built), recording_html=html,
                      route_W=built.route_W)
 
+
+#: Simulated seconds between two checks that the formation is still in the world [s].
+WORLD_CHECK_PERIOD = 1.0
 
 #: Simulated seconds of set-points an open-loop run prepares at a time [s].
 PLAYBACK_WINDOW = 1.0
@@ -342,30 +357,37 @@ def last_logged_com(built: BuiltDiagram, log) -> np.ndarray | None:
     return np.asarray(plant.CalcCenterOfMassPositionInWorld(ctx, [mi]))
 
 
-def com_from_state_log(built: BuiltDiagram, log) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(t, p_WScm, v_WScm)`` of the formation at the samples of a state log (SPEC §5).
+def com_from_state_log(built: BuiltDiagram, log, bodies=()) -> tuple:
+    """``(t, p_WScm, v_WScm, rotations)`` of the formation at the samples of a state log (SPEC §5).
 
     The robot's position is its centre of mass (SPEC §5), computed by the
     plant's ``CalcCenterOfMassPositionInWorld`` / ``…TranslationalVelocityInWorld``
     on each logged state of the formation's model instance: the same
     functions and the same states the closed-loop probe and sink use, so the
-    same numbers. A sample with a non-finite state gives NaN.
+    same numbers. ``rotations``: for each of ``bodies``, the (N, 3, 3)
+    rotation matrices R_WB at the samples, from the same pass (the tilts of
+    :mod:`modrob_drake.validity`). A sample with a non-finite state gives NaN.
     """
     plant, mi = built.plant, built.model_instance
     ctx = plant.CreateDefaultContext()
     t = log.sample_times().copy()
     x = log.data().T
+    bodies = list(bodies)
     p = np.full((len(t), 3), np.nan)
     v = np.full((len(t), 3), np.nan)
+    rot = [np.full((len(t), 3, 3), np.nan) for _ in bodies]
     instances = [mi]
     set_state = plant.SetPositionsAndVelocities
     com_p = plant.CalcCenterOfMassPositionInWorld
     com_v = plant.CalcCenterOfMassTranslationalVelocityInWorld
+    pose = plant.EvalBodyPoseInWorld
     for k in np.flatnonzero(np.all(np.isfinite(x), axis=1)):
         set_state(ctx, mi, x[k])
         p[k] = com_p(ctx, instances)
         v[k] = com_v(ctx, instances)
-    return t, p, v
+        for r, body in zip(rot, bodies):
+            r[k] = pose(ctx, body).rotation().matrix()
+    return t, p, v, rot
 
 
 #: The route counts as completed when the CoM is this close (along it) to its end [m].

@@ -70,7 +70,6 @@ The optimiser penalises an invalid rollout like a fallen one
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -214,29 +213,40 @@ def pd_torques(built, state: np.ndarray, desired: np.ndarray) -> tuple[np.ndarra
     return u, np.array([a.effort_limit() for a in acts])
 
 
+def tilt_bodies(built) -> dict[str, Any]:
+    """The bodies whose tilt is measured: ``base`` (m0_a) and ``camera`` (the camera's module)."""
+    plant, mi = built.plant, built.model_instance
+    module = built.scenario.camera.module % built.formation.num_modules
+    return {"base": plant.GetBodyByName("m0_a", mi),
+            "camera": plant.GetBodyByName(f"m{module}_b", mi)}
+
+
 def measure(built, state_t: np.ndarray, state: np.ndarray, com_t: np.ndarray,
-            com_v: np.ndarray, desired: np.ndarray | None = None) -> dict[str, Any] | None:
+            com_v: np.ndarray, desired: np.ndarray | None = None, *,
+            rotations: dict[str, np.ndarray] | None = None) -> dict[str, Any] | None:
     """Validity figures of a run of ``built`` from its logs, plus ``valid`` and ``invalid_reason``.
 
     ``state`` (N, nq + nv) the formation's logged state at ``state_t``;
     ``com_t``, ``com_v`` the metric sink's CoM log; ``desired`` the
     controller's logged set-points (same sample times) or None (then no
-    ``torque_limit_share``). ``None`` for a fixed-base formation (welded to
-    the world: it cannot flip or fly).
+    ``torque_limit_share``); ``rotations``: the :func:`tilt_bodies`' rotation
+    matrices at ``state_t`` when the caller has them already (an open-loop
+    run's centre-of-mass pass), else they are computed here. ``None`` for a
+    fixed-base formation (welded to the world: it cannot flip or fly).
     """
     if built.formation.fixed_base or len(state_t) == 0:
         return None
     plant, mi = built.plant, built.model_instance
-    ctx = plant.CreateDefaultContext()
-    nq = plant.num_positions(mi)
-    module = built.scenario.camera.module % built.formation.num_modules
-    bodies = {"base": plant.GetBodyByName("m0_a", mi),
-              "camera": plant.GetBodyByName(f"m{module}_b", mi)}
-    rot = {k: np.empty((len(state_t), 3, 3)) for k in bodies}
-    for i, x in enumerate(np.asarray(state)):
-        plant.SetPositions(ctx, mi, x[:nq])
-        for k, body in bodies.items():
-            rot[k][i] = plant.EvalBodyPoseInWorld(ctx, body).rotation().matrix()
+    rot = rotations
+    if rot is None:
+        ctx = plant.CreateDefaultContext()
+        nq = plant.num_positions(mi)
+        bodies = tilt_bodies(built)
+        rot = {k: np.empty((len(state_t), 3, 3)) for k in bodies}
+        for i, x in enumerate(np.asarray(state)):
+            plant.SetPositions(ctx, mi, x[:nq])
+            for k, body in bodies.items():
+                rot[k][i] = plant.EvalBodyPoseInWorld(ctx, body).rotation().matrix()
     u, limit = (None, None) if desired is None else pd_torques(built, state, desired)
     gravity = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
     fig = figures(tilt_t=state_t, tilts={k: tilt_deg(r) for k, r in rot.items()},

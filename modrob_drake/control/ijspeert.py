@@ -381,6 +381,29 @@ class IjspeertCpg:
         diff = phi[None, :] - phi[:, None] - bias
         return 2.0 * np.pi * nu + (weights * np.sin(diff)) @ r
 
+    @staticmethod
+    def _phase_part(params: IjspeertParams) -> tuple[np.ndarray, float]:
+        """``(coupling, ω)``: the (2n × 2n) ``[[Wc, −Ws], [Ws, Wc]]`` and 2πν (see :meth:`_compiled`)."""
+        w, bias = params.weights, params.phase_bias
+        wc, ws = w * np.cos(bias), w * np.sin(bias)
+        return np.block([[wc, -ws], [ws, wc]]), 2.0 * np.pi * params.frequency
+
+    @staticmethod
+    def _linear_part(params: IjspeertParams) -> tuple[np.ndarray, np.ndarray]:
+        """``(lin, const)`` with d/dt [r, ṙ, x, ẋ] = lin @ [r, ṙ, x, ẋ] + const (SPEC §1)."""
+        n = params.num_joints
+        lin = np.zeros((4 * n, 4 * n))
+        const = np.zeros(4 * n)
+        eye = np.eye(n)
+        for k, (a, target) in enumerate(((params.a_r, params.amplitude),
+                                         (params.a_x, params.offset))):
+            o = 2 * k * n
+            lin[o:o + n, o + n:o + 2 * n] = eye
+            lin[o + n:o + 2 * n, o:o + n] = -0.25 * a * a * eye
+            lin[o + n:o + 2 * n, o + n:o + 2 * n] = -a * eye
+            const[o + n:o + 2 * n] = 0.25 * a * a * target
+        return lin, const
+
     def _compiled(self, params: IjspeertParams):
         """``(rhs, phase_rate)`` for ``params``, built once per parameter object.
 
@@ -397,21 +420,8 @@ class IjspeertCpg:
         if cached is not None and cached[0] is params:
             return cached[1]
         n = params.num_joints
-        w, bias = params.weights, params.phase_bias
-        wc, ws = w * np.cos(bias), w * np.sin(bias)
-        coupling = np.block([[wc, -ws], [ws, wc]])
-        omega = 2.0 * np.pi * params.frequency
-        # d/dt [r, ṙ, x, ẋ] = lin @ [r, ṙ, x, ẋ] + const
-        lin = np.zeros((4 * n, 4 * n))
-        const = np.zeros(4 * n)
-        eye = np.eye(n)
-        for k, (a, target) in enumerate(((params.a_r, params.amplitude),
-                                         (params.a_x, params.offset))):
-            o = 2 * k * n
-            lin[o:o + n, o + n:o + 2 * n] = eye
-            lin[o + n:o + 2 * n, o:o + n] = -0.25 * a * a * eye
-            lin[o + n:o + 2 * n, o + n:o + 2 * n] = -a * eye
-            const[o + n:o + 2 * n] = 0.25 * a * a * target
+        coupling, omega = self._phase_part(params)
+        lin, const = self._linear_part(params)
         sin, cos, concat, matvec = np.sin, np.cos, np.concatenate, np.dot
 
         def phase_rate(phi, r):
@@ -427,6 +437,30 @@ class IjspeertCpg:
 
     def _rhs_fn(self, params: IjspeertParams) -> Callable[[np.ndarray], np.ndarray]:
         return self._compiled(params)[0]
+
+    def _rhs_into(self, params: IjspeertParams) -> Callable[[np.ndarray, np.ndarray], None]:
+        """``rhs(y, out)``: :meth:`_compiled`'s right-hand side written into ``out``.
+
+        The same operations on the same operands (so the same values bit for
+        bit), without the temporaries of ``concatenate`` — for the open-loop
+        :meth:`output_sequence`, which calls it four times per period.
+        """
+        n = params.num_joints
+        coupling, omega = self._phase_part(params)
+        lin, const = self._linear_part(params)
+        sin, cos, dot, mul = np.sin, np.cos, np.dot, np.multiply
+        rs = np.empty(2 * n)
+
+        def rhs(y, out):
+            phi, r = y[:n], y[n:2 * n]
+            s, c = sin(phi), cos(phi)
+            mul(r, s, out=rs[:n])
+            mul(r, c, out=rs[n:])
+            pq = dot(coupling, rs)
+            out[:n] = omega + c * pq[:n] - s * pq[n:]
+            out[n:] = dot(lin, y[n:]) + const
+
+        return rhs
 
     def derivatives(self, state, params: IjspeertParams) -> np.ndarray:
         """d(state)/dt of SPEC §1 (Ijspeert 2007 / Sproewitz 2008), layout as the state."""
@@ -468,23 +502,24 @@ class IjspeertCpg:
         count = int(count)
         if count < 0:
             raise ValueError(f"count must be >= 0, got {count}")
-        rhs = self._rhs_fn(params)
         n = params.num_joints
+        rhs = self._rhs_into(params)
         m = max(1, int(math.ceil(dt / MAX_SUBSTEP - 1e-9)))
         h = dt / m
         out = np.empty((count, 2 * n))
         cos, sin = np.cos, np.sin
+        k1, k2, k3, k4 = (np.empty(5 * n) for _ in range(4))
         for k in range(count):
-            k1 = rhs(y)
+            rhs(y, k1)
             phi, r, dr, x, dx = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n], y[4 * n:]
             c, si = cos(phi), sin(phi)
             out[k, :n] = x + r * c
             out[k, n:] = dx + dr * c - r * si * k1[:n]
             for sub in range(m):
                 if sub:
-                    k1 = rhs(y)
-                k2 = rhs(y + 0.5 * h * k1)
-                k3 = rhs(y + 0.5 * h * k2)
-                k4 = rhs(y + h * k3)
+                    rhs(y, k1)
+                rhs(y + 0.5 * h * k1, k2)
+                rhs(y + 0.5 * h * k2, k3)
+                rhs(y + h * k3, k4)
                 y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         return out, y

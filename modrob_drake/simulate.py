@@ -344,7 +344,7 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
 WORLD_CHECK_PERIOD = 1.0
 
 #: Simulated seconds of set-points an open-loop run prepares at a time [s].
-PLAYBACK_WINDOW = 1.0
+PLAYBACK_WINDOW = 2.0
 
 
 def last_logged_com(built: BuiltDiagram, log) -> np.ndarray | None:

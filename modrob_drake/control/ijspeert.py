@@ -355,6 +355,8 @@ class IjspeertCpg:
 
     #: ``(params, (rhs, phase_rate))`` of the last parameter object seen (see ``_compiled``).
     _cache = None
+    #: ``(params, rhs_into)`` of the last parameter object seen (see ``_rhs_into``).
+    _into_cache = None
 
     @staticmethod
     def state_size(n: int) -> int:
@@ -445,6 +447,9 @@ class IjspeertCpg:
         bit), without the temporaries of ``concatenate`` — for the open-loop
         :meth:`output_sequence`, which calls it four times per period.
         """
+        cached = self._into_cache
+        if cached is not None and cached[0] is params:
+            return cached[1]
         n = params.num_joints
         coupling, omega = self._phase_part(params)
         lin, const = self._linear_part(params)
@@ -460,6 +465,7 @@ class IjspeertCpg:
             out[:n] = omega + c * pq[:n] - s * pq[n:]
             out[n:] = dot(lin, y[n:]) + const
 
+        self._into_cache = (params, rhs)
         return rhs
 
     def derivatives(self, state, params: IjspeertParams) -> np.ndarray:

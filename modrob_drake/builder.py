@@ -22,7 +22,6 @@ The builder reads no YAML and holds no algorithm: it wires the systems of
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -214,18 +213,10 @@ def _add_flat_ground(plant: MultibodyPlant, mu: float) -> None:
                                  np.array([0.55, 0.55, 0.52, 1.0]))
 
 
-def terrain_cache_dir(spec: sc.TerrainSpec) -> Path:
-    """Folder of generated courses: the scenario's, $MODROB_CACHE, or ~/.cache/modrob_drake."""
-    if spec.cache_dir:
-        return Path(spec.cache_dir).expanduser()
-    root = os.environ.get("MODROB_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "modrob_drake")
-    return Path(root) / "terrain"
-
-
 def terrain_course(scenario: sc.Scenario) -> tuple[Path, dict] | None:
     """Generate (or reuse from the cache) the scenario's course: (model.sdf, sidecar)."""
-    from .terrain import generate_cached, load_sidecar
+    from .terrain.cache import course_from_spec_data, generate_cached, terrain_cache_dir
+    from .terrain.course import load_sidecar
 
     spec = scenario.terrain
     seed = scenario.random_seed if spec.seed < 0 else spec.seed
@@ -236,7 +227,7 @@ def terrain_course(scenario: sc.Scenario) -> tuple[Path, dict] | None:
             data = read_yaml_file(resolve_data_path(spec.spec_file), "course spec file")
             if isinstance(data, dict) and "patches" in data:
                 data = {**data, "seed": data.get("seed", int(seed))}
-            sdf = generate_cached(_course_from_spec, {"spec": data}, terrain_cache_dir(spec))
+            sdf = generate_cached(course_from_spec_data, {"spec": data}, terrain_cache_dir(spec))
         except ValueError as e:
             raise ValueError(f"scenario key 'terrain.spec_file': {e}") from None
         return sdf, load_sidecar(sdf)
@@ -244,13 +235,6 @@ def terrain_course(scenario: sc.Scenario) -> tuple[Path, dict] | None:
         return None
     sdf = generate_cached(spec.preset, {"seed": int(seed)}, terrain_cache_dir(spec))
     return sdf, load_sidecar(sdf)
-
-
-def _course_from_spec(spec: dict):
-    """Module-level (so its name keys the cache) builder of a course from a spec mapping."""
-    from .terrain.spec import course_from_spec
-
-    return course_from_spec(spec)
 
 
 def formation_start_pose(formation: Formation, spec: sc.FormationSpec,

@@ -13,20 +13,21 @@ Three panels, from a :class:`~modrob_drake.simulate.RunResult`:
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Any
 
 import numpy as np
 
 from ._io import atomic_path
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .simulate import RunResult
-
 __all__ = ["plot_summary"]
 
 
-def plot_summary(result: "RunResult", path: str | Path, *, title: str | None = None) -> Path:
-    """Write the run's summary figure (module docstring) to ``path`` (PNG, whole); return it."""
+def plot_summary(result: Any, path: str | Path, *, title: str | None = None) -> Path:
+    """Write the run's summary figure (module docstring) to ``path`` (PNG, whole); return it.
+
+    ``result``: a :class:`~modrob_drake.simulate.RunResult` (not imported: simulate
+    imports this module).
+    """
     import matplotlib
 
     matplotlib.use("Agg")

@@ -191,7 +191,8 @@ def test_stale_numpy_copy_is_not_used(m2_model, tmp_path):
     """A .npz made from another .pt is ignored: the .pt itself is read (with torch)."""
     import shutil
 
-    from modrob_drake.kinematics.weights import load_ik_weights, load_numpy_weights
+    from modrob_drake.kinematics.load import load_ik_weights
+    from modrob_drake.kinematics.weights import load_numpy_weights
 
     pt = tmp_path / "m2.pt"
     shutil.copy(m2_model.path, pt)

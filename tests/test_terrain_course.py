@@ -248,7 +248,7 @@ def test_mixed_large_descends_the_large_stairs_then_crosses_mixed():
 
 
 def test_cache_verifies_its_files_and_regenerates_corrupted_ones(tmp_path):
-    from modrob_drake.terrain.course import verify_cached
+    from modrob_drake.terrain.cache import verify_cached
 
     cache = tmp_path / "cache"
     sdf = generate_cached("rough_small", {"seed": 0}, cache)

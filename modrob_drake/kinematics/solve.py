@@ -21,7 +21,8 @@ from .branches import multistart_starts
 from .fk import DhChain, as_formation, chain_fk
 from .refine import (CONVERGED_TOL, SMALL_BATCH, IkResult, _check_iters, _check_tol,
                      check_targets, refine_ik, refine_single)
-from .weights import Layers, Normalization, check_model_matches, load_ik_weights
+from .load import load_ik_weights
+from .weights import Layers, Normalization, check_model_matches
 
 __all__ = ["LearnedIk"]
 
@@ -56,7 +57,7 @@ class LearnedIk:
     """
 
     def __init__(self, layers: Layers, meta: dict, formation: Formation) -> None:
-        """``layers``: the network's ``(W (out, in), b)`` in order (:func:`~.weights.load_ik_weights`)."""
+        """``layers``: the network's ``(W (out, in), b)`` in order (:func:`~.load.load_ik_weights`)."""
         self.formation = as_formation(formation)
         check_model_matches(meta, self.formation)
         self.layers = [(np.asarray(W, dtype=np.float32), np.asarray(b, dtype=np.float32))

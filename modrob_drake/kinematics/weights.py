@@ -3,7 +3,7 @@
 Training writes ``<name>.pt`` (``torch.save``, :mod:`.model`) and, beside it,
 ``<name>.npz``: the same layers as float32 arrays (``W0, b0, W1, b1, …`` in
 torch's ``(out, in)`` layout), the metadata as JSON, and the SHA-256 of the
-``.pt`` it was copied from. :func:`load_ik_weights` reads the ``.npz``
+``.pt`` it was copied from. :func:`~.load.load_ik_weights` reads the ``.npz``
 whenever it is the copy of the ``.pt`` asked for, so running the learned IK
 (``manipulator_reach``, ``modrob ik eval``) needs numpy only; torch (the
 ``learn`` extra) is needed to train, or to read a ``.pt`` without a current
@@ -22,13 +22,12 @@ from typing import Any
 import numpy as np
 
 from modrob_drake._io import atomic_path
-from modrob_drake._learn import import_torch
 from modrob_drake.formation import Formation
 
 from .fk import as_formation
 
 __all__ = ["MODEL_FORMAT", "NUMPY_FORMAT", "META_KEYS", "Normalization", "check_meta",
-           "check_model_matches", "load_ik_weights", "load_numpy_weights", "numpy_weights_path",
+           "check_model_matches", "load_numpy_weights", "numpy_weights_path",
            "write_numpy_weights"]
 
 MODEL_FORMAT = "modrob_drake.learned_ik/1"
@@ -122,7 +121,8 @@ def numpy_weights_path(path: str | os.PathLike) -> Path:
     return Path(path).with_suffix(".npz")
 
 
-def _sha256(path: Path) -> str:
+def sha256_file(path: Path) -> str:
+    """SHA-256 (hex) of the file at ``path``: what a numpy copy records of its ``.pt``."""
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
@@ -140,7 +140,7 @@ def write_numpy_weights(pt_path: str | os.PathLike, layers: Layers, meta: dict[s
         arrays[f"b{k}"] = np.asarray(b, dtype=np.float32)
     arrays["format"] = np.array(NUMPY_FORMAT)
     arrays["meta_json"] = np.array(json.dumps(meta))
-    arrays["source_sha256"] = np.array(_sha256(pt_path))
+    arrays["source_sha256"] = np.array(sha256_file(pt_path))
     out = numpy_weights_path(pt_path)
     with atomic_path(out) as tmp:
         with open(tmp, "wb") as fh:
@@ -163,28 +163,3 @@ def load_numpy_weights(path: str | os.PathLike) -> tuple[Layers, dict[str, Any],
     except (OSError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
         raise ValueError(f"{path}: cannot read a numpy learned-IK weights file ({exc})") from exc
     return layers, check_meta(meta, path), source
-
-
-def load_ik_weights(path: str | os.PathLike) -> tuple[Layers, dict[str, Any]]:
-    """The layers and metadata of a learned-IK weights file, without torch where possible.
-
-    ``path`` a ``.npz``: read it. Otherwise (a ``.pt``): its ``.npz`` copy
-    when that is present and was made from this very file (SHA-256), else
-    the ``.pt`` itself with torch — ``NeedsLearnExtra`` (a ``ValueError``)
-    if torch is not installed.
-    """
-    path = Path(path)
-    if path.suffix == ".npz":
-        layers, meta, _ = load_numpy_weights(path)
-        return layers, meta
-    copy = numpy_weights_path(path)
-    if copy.is_file():
-        layers, meta, source = load_numpy_weights(copy)
-        if source == _sha256(path):
-            return layers, meta
-    import_torch(f"{path}: reading a .pt without its numpy copy ({copy.name}, written by "
-                 "`modrob ik train` / `modrob ik export`)")
-    from .model import load_model_file, model_layers
-
-    model, meta = load_model_file(path)
-    return model_layers(model), meta

@@ -6,7 +6,7 @@
     Course              ground + placed patches -> SDFormat model + meshes + sidecar
     preset(name)        the courses of PRESETS, sized for a ~0.6 m modular robot, and the
                         difficulty ladders' levels LADDER@LEVEL (.ladders: ladder_levels)
-    generate_cached     write a course once per parameter set
+    generate_cached     write a course once per parameter set (.cache)
     assign_render_labels  one render label per patch after parsing (Drake)
     preview_png         top view + route profile picture
 
@@ -14,8 +14,8 @@ Ground truth (SPEC §2) and report Table 4 are in :mod:`.classes`.
 """
 
 from .classes import TABLE4, TABLE4_BY_ALGORITHM
-from .course import (Course, assign_render_labels, canonical_json, generate_cached,
-                     load_sidecar)
+from .cache import generate_cached
+from .course import Course, assign_render_labels, canonical_json, load_sidecar
 from .generators import arc_patch, arc_turn_deg, planar_patch, stairs
 from .patch import Sectors, TerrainPatch
 from .presets import PRESETS, preset

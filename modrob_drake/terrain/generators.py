@@ -26,7 +26,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from . import _polygon
+from ._polygon import (clip_to_upper_halfspace, contains, densify, self_intersection,
+                       signed_area, triangulate)
 from .classes import (check_group, combine_heights, group_of, height_from_size,
                       slope_from_tilt, ARC_MIN_TURN_DEG)
 from .patch import (Sectors, TerrainPatch, box_corners, height_variation, orient_faces,
@@ -199,11 +200,11 @@ def planar_patch(normal: Sequence[float], p1: Sequence[float], p2: Sequence[floa
         raise ValueError("outline: the polygon needs at least 3 vertices")
     if np.any(np.linalg.norm(poly - np.roll(poly, -1, axis=0), axis=1) < 1e-9):
         raise ValueError("outline: consecutive polygon vertices coincide (degenerate edge)")
-    hit = _polygon.self_intersection(poly)
+    hit = self_intersection(poly)
     if hit is not None:
         raise ValueError(f"outline: the polygon is self-intersecting (edges {hit[0]} and "
                          f"{hit[1]}, vertex order P1, P2, P3..PN)")
-    area = _polygon.signed_area(poly)
+    area = signed_area(poly)
     if abs(area) < 1e-10:
         raise ValueError(f"outline: the polygon has zero area ({area:.3g} m^2)")
     if area < 0:
@@ -211,11 +212,11 @@ def planar_patch(normal: Sequence[float], p1: Sequence[float], p2: Sequence[floa
 
     # Eq. (13): P_i^0 = T_Surf^0 · P_i, then clip to z >= 0 (steps 6-7).
     poly0 = P1 + np.column_stack([poly, np.zeros(len(poly))]) @ R.T
-    clipped0 = _polygon.clip_to_upper_halfspace(poly0)
+    clipped0 = clip_to_upper_halfspace(poly0)
     uv_poly = (clipped0 - P1) @ R[:, :2] if len(clipped0) else np.zeros((0, 2))
-    if len(clipped0) < 3 or abs(_polygon.signed_area(uv_poly)) < 1e-10:
+    if len(clipped0) < 3 or abs(signed_area(uv_poly)) < 1e-10:
         raise ValueError("the patch lies entirely below the ground z = 0 after clipping")
-    if _polygon.signed_area(uv_poly) < 0:
+    if signed_area(uv_poly) < 0:
         uv_poly = uv_poly[::-1]
 
     # Ground truth (SPEC §2) and Table 4.
@@ -230,17 +231,17 @@ def planar_patch(normal: Sequence[float], p1: Sequence[float], p2: Sequence[floa
     # Step 8: grid points strictly inside (away from the edge) plus the boundary.
     lo, hi = uv_poly.min(axis=0), uv_poly.max(axis=0)
     grid = _grid(lo, hi, res)
-    grid = grid[_polygon.contains(uv_poly, grid)]
+    grid = grid[contains(uv_poly, grid)]
     if len(grid):
         grid = grid[_distance_to_polygon(grid, uv_poly) > 0.3 * res]
     rng = np.random.default_rng(seed)
     to_base = lambda uv, off: P1 + np.column_stack([uv, off]) @ R.T  # noqa: E731
     if H > 0:
-        uv_mesh, faces, _ = _polygon.triangulate(uv_poly, grid, res)
+        uv_mesh, faces, _ = triangulate(uv_poly, grid, res)
         uv_pts = uv_mesh
     else:
-        uv_mesh, faces, _ = _polygon.triangulate(uv_poly, np.zeros((0, 2)), math.inf)
-        boundary, _ = _polygon.densify(uv_poly, res)
+        uv_mesh, faces, _ = triangulate(uv_poly, np.zeros((0, 2)), math.inf)
+        boundary, _ = densify(uv_poly, res)
         uv_pts = np.vstack([boundary, grid])
     _check_points(len(uv_pts))
     # Step 9 (eq. 14).

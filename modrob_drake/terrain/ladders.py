@@ -43,35 +43,27 @@ from typing import Callable, NamedTuple
 
 from .classes import group_of, height_from_size, slope_from_tilt
 from .course import Course
+from .generators import arc_patch, stairs
+from .layout import START, WIDTH, ending_on_top, plane, ramp_plateau
 
 __all__ = ["LADDERS", "Ladder", "LadderLevel", "is_ladder_name", "ladder_course",
            "ladder_levels", "level_name", "parse_level_name"]
 
 
 def _stairs_up(h: float, seed: int) -> Course:
-    from .generators import stairs
-    from .presets import WIDTH, _ending_on_top
-
-    return _ending_on_top([stairs(1, WIDTH, 4, h, 0.2, landing_depth=1.0)])
+    return ending_on_top([stairs(1, WIDTH, 4, h, 0.2, landing_depth=1.0)])
 
 
 def _stairs_down(h: float, seed: int) -> Course:
-    from .generators import stairs
-    from .presets import WIDTH
-
     return Course.along_x([stairs(-1, WIDTH, 3, h, 0.2, landing_depth=1.0)], start=0.0)
 
 
 def _incline(tilt_deg: float, seed: int) -> Course:
-    from .presets import _ramp_plateau
-
-    return _ramp_plateau(tilt_deg, 1.0, 1.5)
+    return ramp_plateau(tilt_deg, 1.0, 1.5)
 
 
 def _rough(peak: float, seed: int) -> Course:
-    from .presets import START, _plane
-
-    return Course.along_x([_plane(2.0, height_amplitude=peak, seed=seed)], start=START)
+    return Course.along_x([plane(2.0, height_amplitude=peak, seed=seed)], start=START)
 
 
 #: Arc hump shape of the ladder: half-length b [m] and Cut / a.
@@ -80,9 +72,6 @@ ARC_CUT_RATIO = 0.7
 
 
 def _arc_hump(rise: float, seed: int) -> Course:
-    from .generators import arc_patch
-    from .presets import START, WIDTH
-
     # Rounded so that a level equal to a preset's rise gives that preset's numbers.
     a = round(rise / (1.0 - ARC_CUT_RATIO), 12)
     return Course.along_x([arc_patch(a, ARC_B, WIDTH, round(ARC_CUT_RATIO * a, 12))],

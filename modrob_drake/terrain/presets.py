@@ -36,61 +36,23 @@ meets a group for which the study chooses another gait than for the rest.
 
 from __future__ import annotations
 
-import dataclasses
-import math
-
 import numpy as np
 
 from .course import Course
-from .generators import arc_patch, planar_patch, stairs
-from .patch import Sectors
+from .generators import arc_patch, stairs
+from .ladders import is_ladder_name, ladder_course, level_name, parse_level_name
+# WIDTH, START, ROUGH_SECTORS, TOP_MARGIN: the layout, re-exported (.layout holds it).
+from .layout import (ROUGH_SECTORS, START, TOP_MARGIN, WIDTH, ending_on_top,  # noqa: F401
+                     plane, ramp_plateau)
 
 PRESETS = ("flat", "incline_10", "incline_20", "rough_small", "rough_large",
            "arc_hump_small", "arc_hump_large", "stairs_up_small", "stairs_up_large",
            "stairs_down_small", "stairs_down", "mixed", "mixed_large")
 
-#: Feature width across the route (m) and where features start (m).
-WIDTH = 1.0
-START = 1.0
-#: Sector density of the rough presets: dense enough that bumps cover the
-#: patch (about half the sectors are pits that flatten onto the ground).
-ROUGH_SECTORS = Sectors(per_m2=(30.0, 40.0))
-
-
-def _plane(length: float, *, z: float = 0.0, tilt_deg: float = 0.0,
-           height_amplitude: float = 0.0, seed: int = 0):
-    """A WIDTH-wide rectangle rising along +x by ``tilt_deg`` (run ``length``)."""
-    t = math.radians(tilt_deg)
-    normal = (-math.sin(t), 0.0, math.cos(t))
-    slope_len = length / math.cos(t)
-    # P1 -> P2 along -y puts the surface frame's y up the slope along +x.
-    return planar_patch(normal, (0.0, WIDTH / 2, z), (0.0, -WIDTH / 2, z),
-                        [(WIDTH, slope_len), (0.0, slope_len)],
-                        height_amplitude=height_amplitude, sectors=ROUGH_SECTORS, seed=seed)
-
-
-#: Where a climbing course's route ends: this far before the top's far edge [m]
-#: (the front of a 0.6 m formation whose centre of mass is there is still on top).
-TOP_MARGIN = 0.4
-
-
-def _ending_on_top(patches) -> Course:
-    """``patches`` along x from START, the route ending TOP_MARGIN before the last one's end."""
-    course = Course.along_x(patches, start=START)
-    end = float(course.patches[-1].bounds[1, 0])
-    return dataclasses.replace(course, route_x=(0.0, end - TOP_MARGIN))
-
-
-def _ramp_plateau(tilt_deg: float, run: float, plateau: float) -> Course:
-    rise = run * math.tan(math.radians(tilt_deg))
-    return _ending_on_top([_plane(run, tilt_deg=tilt_deg), _plane(plateau, z=rise)])
-
 
 def check_name(name: str) -> str:
     """``name`` in canonical form if it is a preset or a ladder level (``stairs_up@0.08``;
     ``stairs_up@0.080`` reads ``stairs_up@0.08``), else ``ValueError``."""
-    from .ladders import is_ladder_name, level_name, parse_level_name
-
     if is_ladder_name(name):
         ladder, level = parse_level_name(name)
         return level_name(ladder.name, level)
@@ -107,27 +69,25 @@ def preset(name: str, seed: int = 0) -> Course:
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed = {seed!r}: must be an int >= 0")
     if "@" in name:
-        from .ladders import ladder_course
-
         return ladder_course(name, seed)
     if name == "flat":
-        return Course.along_x([_plane(2.0)], start=START)
+        return Course.along_x([plane(2.0)], start=START)
     if name == "incline_10":
-        return _ramp_plateau(10.0, 1.0, 1.5)
+        return ramp_plateau(10.0, 1.0, 1.5)
     if name == "incline_20":
-        return _ramp_plateau(20.0, 0.8, 1.5)
+        return ramp_plateau(20.0, 0.8, 1.5)
     if name == "rough_small":
-        return Course.along_x([_plane(2.0, height_amplitude=0.02, seed=seed)], start=START)
+        return Course.along_x([plane(2.0, height_amplitude=0.02, seed=seed)], start=START)
     if name == "rough_large":
-        return Course.along_x([_plane(2.0, height_amplitude=0.06, seed=seed)], start=START)
+        return Course.along_x([plane(2.0, height_amplitude=0.06, seed=seed)], start=START)
     if name == "arc_hump_small":
         return Course.along_x([arc_patch(0.1, 0.4, WIDTH, 0.08)], start=START)
     if name == "arc_hump_large":
         return Course.along_x([arc_patch(0.2, 0.5, WIDTH, 0.14)], start=START)
     if name == "stairs_up_small":
-        return _ending_on_top([stairs(1, WIDTH, 4, 0.02, 0.2, landing_depth=1.0)])
+        return ending_on_top([stairs(1, WIDTH, 4, 0.02, 0.2, landing_depth=1.0)])
     if name == "stairs_up_large":
-        return _ending_on_top([stairs(1, WIDTH, 4, 0.06, 0.2, landing_depth=1.0)])
+        return ending_on_top([stairs(1, WIDTH, 4, 0.06, 0.2, landing_depth=1.0)])
     if name == "stairs_down_small":
         return Course.along_x([stairs(-1, WIDTH, 3, 0.02, 0.2, landing_depth=1.0)],
                               start=0.0)
@@ -138,13 +98,13 @@ def preset(name: str, seed: int = 0) -> Course:
         # From a top landing down the 6 cm stairs, then mixed's small features.
         return Course.along_x(
             [stairs(-1, WIDTH, 3, 0.06, 0.2, landing_depth=1.0),
-             _plane(1.0, height_amplitude=0.02, seed=seed), arc_patch(0.1, 0.4, WIDTH, 0.08),
+             plane(1.0, height_amplitude=0.02, seed=seed), arc_patch(0.1, 0.4, WIDTH, 0.08),
              stairs(1, WIDTH, 3, 0.02, 0.2, landing_depth=0.4),
              stairs(-1, WIDTH, 3, 0.02, 0.2, landing_depth=0.0)],
             start=0.0, gap=[0.3, 0.3, 0.3, 0.0])
     # mixed: rough, gap, arc, gap, stairs up onto a landing, straight down again.
     return Course.along_x(
-        [_plane(1.0, height_amplitude=0.02, seed=seed), arc_patch(0.1, 0.4, WIDTH, 0.08),
+        [plane(1.0, height_amplitude=0.02, seed=seed), arc_patch(0.1, 0.4, WIDTH, 0.08),
          stairs(1, WIDTH, 3, 0.02, 0.2, landing_depth=0.4),
          stairs(-1, WIDTH, 3, 0.02, 0.2, landing_depth=0.0)],
         start=START, gap=[0.3, 0.3, 0.0])

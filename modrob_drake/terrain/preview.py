@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from .._io import atomic_path
-from .course import Course
+
+# ``course``: a :class:`~.course.Course`, typed Any: Course.write draws its preview
+# with this module, so importing course here would be an import cycle.
 
 
-def height_map(course: Course, spacing: float = 0.02) -> tuple[np.ndarray, np.ndarray,
+def height_map(course: Any, spacing: float = 0.02) -> tuple[np.ndarray, np.ndarray,
                                                                np.ndarray]:
     """Heights on a regular grid over the course bounds: (xs, ys, Z[len(ys), len(xs)])."""
     if not (np.isfinite(spacing) and spacing > 0):
@@ -26,7 +29,7 @@ def height_map(course: Course, spacing: float = 0.02) -> tuple[np.ndarray, np.nd
     return xs, ys, Z
 
 
-def preview_png(course: Course, path: str | os.PathLike, *, spacing: float = 0.02,
+def preview_png(course: Any, path: str | os.PathLike, *, spacing: float = 0.02,
                 dpi: int = 110) -> Path:
     """Write a PNG: top view coloured by height (patch outlines, route) + profile.
 

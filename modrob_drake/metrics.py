@@ -41,6 +41,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from .route import route_length
+
 __all__ = [
     "Excursion",
     "MotionScore",
@@ -192,7 +194,7 @@ def _route_xy(route: Any) -> np.ndarray:
     if arr.ndim != 2 or arr.shape[1] not in (2, 3) or arr.shape[0] < 2:
         raise ValueError(f"route must have shape (M, 2) or (M, 3) with M >= 2, got shape {arr.shape}")
     xy = np.ascontiguousarray(arr[:, :2])
-    if not np.sum(np.hypot(*np.diff(xy, axis=0).T)) > 0.0:
+    if not route_length(xy) > 0.0:
         raise ValueError("route must have a positive horizontal length (L_base > 0), got 0")
     return xy
 
@@ -433,13 +435,13 @@ def motion_score(
     q = p_arr[:, :2]
     step = np.diff(q, axis=0)
     cum = np.concatenate(([0.0], np.cumsum(np.hypot(step[:, 0], step[:, 1]))))
-    route_length = float(np.sum(np.hypot(*np.diff(xy, axis=0).T)))
+    L_base = route_length(xy)
 
     # eq. 16
     d, s = _distance_to_route(q, xy)
     excursions = _excursions(d, s, cum, prm["d_max"])
     if excursions:
-        spread = sum(e.L_t + abs(e.R_t - e.L_t) for e in excursions) / route_length
+        spread = sum(e.L_t + abs(e.R_t - e.L_t) for e in excursions) / L_base
         tr = float(spread * (sum(e.D_t for e in excursions) / len(excursions)))
     else:
         tr = 0.0
@@ -462,7 +464,7 @@ def motion_score(
     return MotionScore(
         tr=tr, v_tr=v_tr, a_tr=a_tr, total_time=total_time, val=val,
         excursions=tuple(excursions), piece_speeds=speeds, window_starts=starts,
-        window_counts=counts, window_means=means, route_length=route_length,
+        window_counts=counts, window_means=means, route_length=L_base,
         distance=distance, mean_speed=distance / total_time)
 
 

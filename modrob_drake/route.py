@@ -13,7 +13,22 @@ import math
 
 import numpy as np
 
-__all__ = ["route_in_world", "highest_point_near"]
+__all__ = ["route_in_world", "highest_point_near", "route_segment_lengths", "route_length"]
+
+
+def route_segment_lengths(route: np.ndarray) -> np.ndarray:
+    """Horizontal length of each segment of the route polyline ``route`` (M, 2|3): (M-1,).
+
+    ``np.hypot`` of the xy steps: the score's own definition (SPEC §5, eq. 18's
+    ``L_base`` is their sum), which every route length in the package uses.
+    """
+    xy = np.asarray(route, dtype=float)[:, :2]
+    return np.hypot(*np.diff(xy, axis=0).T)
+
+
+def route_length(route: np.ndarray) -> float:
+    """``L_base``: the horizontal length of the route polyline (SPEC §5, eq. 18) [m]."""
+    return float(np.sum(route_segment_lengths(route)))
 
 
 def route_in_world(route, p_WScm0: np.ndarray, yaw: float) -> np.ndarray:

@@ -24,6 +24,7 @@ from tqdm import tqdm
 from ._io import atomic_write_json, atomic_write_text
 from .builder import BuiltDiagram
 from .metrics import MotionScore
+from .route import route_length
 from .summary_plot import plot_summary
 
 
@@ -123,8 +124,7 @@ class RunResult:
             return float("inf")
         from .metrics import distance_to_route
 
-        seg = np.diff(np.asarray(self.route_W)[:, :2], axis=0)
-        length = float(np.sum(np.linalg.norm(seg, axis=1)))
+        length = route_length(self.route_W)
         _, s = distance_to_route(self.com_p[[-1]], self.route_W)
         return self.score.val + max(0.0, length - float(s[0])) / self.target_speed
 
@@ -376,7 +376,7 @@ def _route_length_and_s(p: np.ndarray, route: np.ndarray) -> tuple[float, np.nda
     from .metrics import distance_to_route
 
     route = np.asarray(route, dtype=float)
-    length = float(np.sum(np.linalg.norm(np.diff(route[:, :2], axis=0), axis=1)))
+    length = route_length(route)
     _, s = distance_to_route(np.atleast_2d(p), route)
     return length, s
 

@@ -29,6 +29,26 @@ def _line(t, speed, y=0.0, z=0.3):
 # --------------------------------------------------------------------------- geometry
 
 
+def test_route_length_is_the_scores_L_base_and_the_run_results():
+    """One route length (modrob_drake.route): the score's L_base, RunResult's, the study's."""
+    from modrob_drake.route import route_length, route_segment_lengths
+    from modrob_drake.simulate import route_completion_index
+
+    route = np.array([[0.0, 0.0, 0.0], [3.0, 4.0, 1.0], [3.0, 4.0, 5.0], [6.5, 0.5, 0.0]])
+    np.testing.assert_array_equal(route_segment_lengths(route),
+                                  np.hypot([3.0, 0.0, 3.5], [4.0, 0.0, -3.5]))
+    assert route_length(route) == pytest.approx(5.0 + math.hypot(3.5, 3.5), abs=1e-15)
+    t = np.linspace(0.0, 1.0, 11)
+    p = np.column_stack([3.0 * t, 4.0 * t, np.zeros_like(t)])
+    assert motion_score(t, p, route, 1.0, **PARAMS).route_length == route_length(route)
+    # the route counts as completed only within 2 cm of its length along it
+    assert route_completion_index(p, route) is None
+    end = np.vstack([p, [[6.5, 0.5, 0.0]]])
+    assert route_completion_index(end, route) == len(end) - 1
+    with pytest.raises(ValueError, match="L_base > 0"):
+        motion_score(t, p, np.zeros((2, 2)), 1.0, **PARAMS)
+
+
 def test_distance_uses_segments_not_vertices():
     route = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
     d, s = distance_to_route(np.array([[5.0, 1.0, 7.0], [11.0, 4.0, 0.0], [-3.0, 4.0, 0.0]]), route)

@@ -67,6 +67,7 @@ from typing import Any
 import numpy as np
 
 from .. import scenario as sc
+from ..route import route_length, route_segment_lengths
 
 __all__ = ["OBJECTIVES", "EvalConfig", "RolloutWorker", "penalty_value", "check_objective",
            "STATUSES", "classify", "summarize",
@@ -111,7 +112,7 @@ def check_objective(scenario: sc.Scenario, objective: str) -> None:
             raise ValueError(f"objective {objective!r} needs a route (scenario key 'route' "
                              "with at least 2 points); the scenario has none")
         xy = np.array([list(p)[:2] for p in points], dtype=float)
-        if not np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)) > 0:
+        if not route_length(xy) > 0:
             raise ValueError(f"objective {objective!r} needs a route of positive horizontal "
                              f"length; route.points = {points!r}")
     from ..builder import make_formation
@@ -307,7 +308,7 @@ def route_progress(route_W, p_start, p_end) -> float:
     from ..metrics import distance_to_route
 
     xy = np.asarray(route_W, dtype=float)[:, :2]
-    keep = np.concatenate([[True], np.linalg.norm(np.diff(xy, axis=0), axis=1) > 0])
+    keep = np.concatenate([[True], route_segment_lengths(xy) > 0])
     xy = xy[keep]
     d0 = (xy[1] - xy[0]) / np.linalg.norm(xy[1] - xy[0])
     d1 = (xy[-1] - xy[-2]) / np.linalg.norm(xy[-1] - xy[-2])
@@ -330,7 +331,7 @@ def _ground_height(route_W, p) -> np.ndarray:
     if route.ndim != 2 or route.shape[1] < 3:
         return np.zeros(len(p))
     _, s = distance_to_route(np.asarray(p)[:, :2], route)
-    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(route[:, :2], axis=0), axis=1))])
+    cum = np.concatenate([[0.0], np.cumsum(route_segment_lengths(route))])
     return np.interp(s, cum, route[:, 2])
 
 

@@ -53,6 +53,7 @@ from .._io import atomic_path, atomic_write_json, atomic_write_text
 from ..formation import from_name
 from ..gaits import preset_gait
 from ..policy import GaitPolicy, PolicyEntry
+from ..route import route_length
 
 DEFAULT_FORMATIONS = ("caterpillar-6", "snake-8", "quadruped")
 DEFAULT_TERRAINS = ("flat", "incline_10", "rough_small", "arc_hump_small",
@@ -148,7 +149,7 @@ def rescore(scenario: sc.Scenario, seeds: Sequence[int], *, duration: float | No
                "completion_time": r.completion_time,
                "success": bool(r.route_completed and np.all(np.isfinite(r.com_p)))}
         if not row["success"]:
-            length = float(np.sum(np.linalg.norm(np.diff(built.route_W[:, :2], axis=0), axis=1)))
+            length = route_length(built.route_W)
             row["reason"] = f"{row['progress']:.2f} m of the {length:.2f} m route in {d:g} s"
         rows.append(row)
     return rows

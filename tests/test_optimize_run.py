@@ -213,3 +213,21 @@ def test_going_down_stairs_is_not_a_fall():
     fell = p.copy()
     fell[-10:, 2] = terrain[-10:] - 0.02  # ends below the terrain's surface level + CoM height
     assert classify(run(fell), cfg, 0.1)["status"] == "fallen"
+
+
+def test_settings_dataclass_and_keyword_overrides_give_the_same_journal(tmp_path):
+    """OptimizeSettings is the run's settings; keywords override its fields, nothing else."""
+    from modrob_drake.optimize import OptimizeSettings
+
+    st = OptimizeSettings(optimizer="cmaes", budget=3, duration=SHORT, executor="serial",
+                          progress=False, record=False, holdout_instances=0, seed=2,
+                          out=tmp_path / "a")
+    a = optimize(_scenario(), st)
+    b = optimize(_scenario(), st, out=tmp_path / "b")
+    c = _run(budget=3, seed=2, out=tmp_path / "c")
+    assert st.out == tmp_path / "a"  # the caller's settings are not changed
+    assert a.evaluations == 3 and [e["u"] for e in a.history] == [e["u"] for e in b.history]
+    assert _lines(tmp_path / "a" / "journal.jsonl") == _lines(tmp_path / "b" / "journal.jsonl") \
+        == _lines(tmp_path / "c" / "journal.jsonl")
+    with pytest.raises(TypeError, match="budgett"):
+        optimize(_scenario(), st, budgett=4)

@@ -5,7 +5,8 @@ genetic algorithm (Kamimura 2003) — here scipy's differential evolution —
 and CMA-ES, over the CPG's parameter vector; the report's score Val (§5) is
 the alternative objective.
 
-* :func:`optimize` — the whole run (journal, resume, executors, outputs);
+* :func:`optimize` — the whole run (journal, resume, executors, outputs), set by
+  :class:`OptimizeSettings`;
 * :class:`ParameterSpace` — named, bounded parameters ↔ unit cube ↔ Scenario;
 * :func:`minimize` — the three optimisers behind one batch-objective interface
   (pure numpy/scipy/cma, no Drake);
@@ -17,7 +18,7 @@ from .evaluation import OBJECTIVES, EvalConfig, RolloutWorker, check_objective, 
 from .executors import EXECUTORS, default_workers, make_executor
 from .journal import Journal, JournalError, scenario_hash
 from .optimizers import OPTIMIZERS, OptimizerTrace, minimize
-from .run import OUTPUT_FILES, OptimizeResult, optimize
+from .run import OUTPUT_FILES, OptimizeResult, OptimizeSettings, optimize
 from .space import (ParameterSpace, ParamInfo, available_parameters, default_parameter_names,
                     parse_bound)
 
@@ -27,7 +28,7 @@ __all__ = [
     "default_workers", "make_executor",
     "Journal", "JournalError", "scenario_hash",
     "OptimizerTrace", "minimize",
-    "OptimizeResult", "optimize",
+    "OptimizeResult", "OptimizeSettings", "optimize",
     "ParameterSpace", "ParamInfo", "available_parameters", "default_parameter_names",
     "parse_bound",
 ]

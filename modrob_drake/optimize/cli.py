@@ -126,16 +126,17 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise cli.CliError(str(e)) from None
 
-    from .run import optimize
+    from .run import OptimizeSettings, optimize
 
+    settings = OptimizeSettings(
+        optimizer=args.optimizer, objective=args.objective, budget=args.budget,
+        workers=args.workers, executor=args.executor, seed=args.seed, out=args.out,
+        resume=args.resume, duration=args.duration, instances=args.instances,
+        progress=not args.quiet, params=params, bounds=bounds, address=args.address,
+        popsize=args.popsize, gait_space=args.space, holdout_instances=args.holdout,
+        record=not args.no_recording, label=f"{label}_optimized", force=args.force)
     try:
-        result = optimize(
-            scenario, optimizer=args.optimizer, objective=args.objective, budget=args.budget,
-            workers=args.workers, executor=args.executor, seed=args.seed, out=args.out,
-            resume=args.resume, duration=args.duration, instances=args.instances,
-            progress=not args.quiet, params=params, bounds=bounds, address=args.address,
-            popsize=args.popsize, gait_space=args.space, holdout_instances=args.holdout,
-            record=not args.no_recording, label=f"{label}_optimized", force=args.force)
+        result = optimize(scenario, settings)
     except ValueError as e:
         raise cli.CliError(str(e)) from None
     unit = " m/s" if result.objective == "speed" else ""

@@ -23,6 +23,7 @@ from __future__ import annotations
 import copy
 import math
 import time
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -38,7 +39,7 @@ from .optimizers import OPTIMIZERS, minimize
 from .report import best_so_far, history_csv, natural, plot_convergence
 from .space import ParameterSpace, short_names
 
-__all__ = ["optimize", "OptimizeResult", "OUTPUT_FILES"]
+__all__ = ["optimize", "OptimizeResult", "OptimizeSettings", "OUTPUT_FILES"]
 
 #: Files ``optimize(out=DIR)`` writes into DIR.
 OUTPUT_FILES = ("journal.jsonl", "best.yaml", "history.csv", "convergence.png",
@@ -233,22 +234,13 @@ def _check_int(name: str, value: Any, minimum: int) -> int:
     return int(value)
 
 
-def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str = "speed",
-             budget: int = 100, workers: int | None = None, executor: str = "process",
-             seed: int = 0, out: str | Path | None = None, resume: bool = False,
-             duration: float | None = None, instances: int = 1, progress: bool = True,
-             params: Sequence[str] | None = None, gait_space: str | None = None,
-             bounds: Mapping[str, tuple[float, float]] | None = None,
-             address: str | None = None, popsize: int | None = None,
-             holdout_instances: int | None = None, record: bool = True,
-             label: str = "optimized", stuck_speed: float = 0.001,
-             fall_drop: float | None = None, penalty: float | None = None,
-             on_evaluation: Callable[[dict], None] | None = None,
-             force: bool = False) -> OptimizeResult:
-    """Optimise the scenario's CPG gait parameters (SPEC §1, "Optimisation of gait parameters").
+@dataclass
+class OptimizeSettings:
+    """Everything that decides an optimisation run (:func:`optimize`), as
+    :class:`~modrob_drake.study.run.StudySettings` is for a study.
 
-    Args:
-        scenario: a scenario with an ``!IjspeertCpg`` or ``!MatsuokaCpg`` controller.
+    Fields (the journal header records ``optimizer``, ``seed``, ``popsize``,
+    the gait space and the evaluation settings):
         optimizer: "powell", "cmaes" or "ga" (scipy differential evolution).
         objective: "speed" (mean forward speed along the route, maximised) or
             "val" (the report's Val, eq. 21, minimised).
@@ -275,9 +267,47 @@ def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str 
         record: write ``best_recording.html`` (Meshcat) when ``out`` is given.
         label: scenario name in ``best.yaml``.
         stuck_speed, fall_drop, penalty: see :mod:`.evaluation`.
-        on_evaluation: called with each new journal entry after it is written.
         force: write into an ``out`` holding files modrob did not write (they
             are kept; see :mod:`modrob_drake.outdir`).
+    """
+
+    optimizer: str = "cmaes"
+    objective: str = "speed"
+    budget: int = 100
+    workers: int | None = None
+    executor: str = "process"
+    seed: int = 0
+    out: str | Path | None = None
+    resume: bool = False
+    duration: float | None = None
+    instances: int = 1
+    progress: bool = True
+    params: Sequence[str] | None = None
+    gait_space: str | None = None
+    bounds: Mapping[str, tuple[float, float]] | None = None
+    address: str | None = None
+    popsize: int | None = None
+    holdout_instances: int | None = None
+    record: bool = True
+    label: str = "optimized"
+    stuck_speed: float = 0.001
+    fall_drop: float | None = None
+    penalty: float | None = None
+    force: bool = False
+
+
+def optimize(scenario: sc.Scenario, settings: OptimizeSettings | None = None, *,
+             on_evaluation: Callable[[dict], None] | None = None,
+             **overrides: Any) -> OptimizeResult:
+    """Optimise the scenario's CPG gait parameters (SPEC §1, "Optimisation of gait parameters").
+
+    Args:
+        scenario: a scenario with an ``!IjspeertCpg`` or ``!MatsuokaCpg`` controller.
+        settings: the run's :class:`OptimizeSettings` (default: its defaults).
+        on_evaluation: called with each new journal entry after it is written.
+        overrides: fields of :class:`OptimizeSettings` replacing those of
+            ``settings`` (``optimize(s, budget=10, executor="serial")``); an
+            unknown name is a ``TypeError``.
 
     Raises:
         ValueError (incl. :class:`JournalError`): bad arguments, unknown
@@ -286,6 +316,9 @@ def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str 
         or other settings, an ``out`` that is a file or holds files modrob did
         not write. All are raised before anything is written.
     """
+    st = dataclasses.replace(settings or OptimizeSettings(), **overrides)
+    optimizer, objective, executor, address = st.optimizer, st.objective, st.executor, st.address
+    out, resume, duration, popsize = st.out, st.resume, st.duration, st.popsize
     # ---------------------------------------------------------------- validation
     if optimizer not in OPTIMIZERS:
         raise ValueError(f"optimizer must be one of {', '.join(OPTIMIZERS)}; got {optimizer!r}")
@@ -293,12 +326,12 @@ def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str 
         raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}; got {objective!r}")
     if executor not in EXECUTORS:
         raise ValueError(f"executor must be one of {', '.join(EXECUTORS)}; got {executor!r}")
-    budget = _check_int("budget", budget, 1)
-    seed = _check_int("seed", seed, 0)
-    instances = _check_int("instances", instances, 1)
-    holdout = instances if holdout_instances is None else _check_int(
-        "holdout_instances", holdout_instances, 0)
-    workers = default_workers() if workers is None else _check_int("workers", workers, 1)
+    budget = _check_int("budget", st.budget, 1)
+    seed = _check_int("seed", st.seed, 0)
+    instances = _check_int("instances", st.instances, 1)
+    holdout = instances if st.holdout_instances is None else _check_int(
+        "holdout_instances", st.holdout_instances, 0)
+    workers = default_workers() if st.workers is None else _check_int("workers", st.workers, 1)
     if address and executor != "ray":
         raise ValueError(f"address {address!r} is only for executor 'ray'")
     if resume and out is None:
@@ -311,8 +344,8 @@ def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str 
         base.duration = float(duration)
     base.validate()
     check_objective(base, objective)
-    space = ParameterSpace(base, names=params, bounds=bounds,
-                           space=None if params is not None else gait_space)
+    space = ParameterSpace(base, names=st.params, bounds=st.bounds,
+                           space=None if st.params is not None else st.gait_space)
     warnings = []
     if space.clipped:
         warnings.append("preset value outside the bounds, start clipped into them: "
@@ -322,7 +355,7 @@ def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str 
     train_seeds = tuple(base.random_seed + k for k in range(instances))
     holdout_seeds = tuple(base.random_seed + instances + j for j in range(holdout))
     config = EvalConfig(objective=objective, duration=base.duration, seeds=train_seeds,
-                        stuck_speed=stuck_speed, fall_drop=fall_drop, penalty=penalty)
+                        stuck_speed=st.stuck_speed, fall_drop=st.fall_drop, penalty=st.penalty)
     yaml_text = sc.dump_scenario(base, name="scenario")
     s_hash = scenario_hash(yaml_text)
     header = {"kind": "header", "format": FORMAT, "scenario_hash": s_hash, "config": {
@@ -332,14 +365,14 @@ def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str 
     if out_dir is not None:
         from ..outdir import check_dir, claim_dir
 
-        check_dir(out_dir, own=OUTPUT_FILES, force=force)
+        check_dir(out_dir, own=OUTPUT_FILES, force=st.force)
     journal = Journal.open(None if out_dir is None else out_dir / "journal.jsonl", header,
                            resume=resume)
     if len(journal.entries) > budget:  # its best may lie beyond the budget: never write worse
         raise JournalError(f"--budget {budget} is below the journal's {len(journal.entries)} "
                            f"evaluations; resume with --budget >= {len(journal.entries)}")
     if out_dir is not None:  # every check passed: claim the folder (its marker)
-        claim_dir(out_dir, own=OUTPUT_FILES, force=force, command="optimize")
+        claim_dir(out_dir, own=OUTPUT_FILES, force=st.force, command="optimize")
 
     # ---------------------------------------------------------------- search
     t0 = time.perf_counter()
@@ -348,7 +381,7 @@ def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str 
     engine = None
     try:
         journal.ensure_header()
-        engine = _Engine(space, ex, journal, s_hash, budget, objective, progress,
+        engine = _Engine(space, ex, journal, s_hash, budget, objective, st.progress,
                          f"{optimizer} {objective}", on_evaluation)
         trace = minimize(optimizer, engine, space.start_unit(), budget, seed=seed,
                          popsize=popsize)
@@ -385,7 +418,7 @@ def optimize(scenario: sc.Scenario, *, optimizer: str = "cmaes", objective: str 
         upper=space.upper.copy(), space=space.space, stopped=trace.stopped, restarts=trace.restarts,
         eval_wall_s=engine.wall, startup_s=startup, warnings=warnings)
     if out_dir is not None:
-        _write_outputs(result, out_dir, label, record, config)
+        _write_outputs(result, out_dir, st.label, st.record, config)
     return result
 
 

@@ -229,7 +229,7 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
     ``cell_dir``) whose best gait the optimisation starts from (the study's
     warm start); None = the preset gait.
     """
-    from ..optimize import optimize
+    from ..optimize import OptimizeSettings, optimize
 
     done = cell_dir / "cell.json"
     warm = None if start is None else start["terrain"]
@@ -247,11 +247,11 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
         scenario = _cross_scenario(start, terrain, cell_dir.parent / f"{formation}__{warm}",
                                    st.duration, st.seed)
     started = time.perf_counter()
-    result = optimize(scenario, optimizer=st.optimizer, objective="val", budget=st.budget,
-                      workers=workers, executor=executor, address=address, seed=st.seed,
-                      out=cell_dir, resume=resume or (cell_dir / "journal.jsonl").exists(),
-                      instances=st.train_instances, holdout_instances=0, record=False,
-                      progress=progress, label=f"{formation}__{terrain}")
+    result = optimize(scenario, OptimizeSettings(
+        optimizer=st.optimizer, objective="val", budget=st.budget, workers=workers,
+        executor=executor, address=address, seed=st.seed, out=cell_dir,
+        resume=resume or (cell_dir / "journal.jsonl").exists(), instances=st.train_instances,
+        holdout_instances=0, record=False, progress=progress, label=f"{formation}__{terrain}"))
     seeds = [HOLDOUT_SEED_BASE + st.seed * 100 + j for j in range(st.instances)]
     best = result.best_scenario
     rows = rescore(best, seeds)

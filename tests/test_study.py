@@ -66,6 +66,26 @@ def test_tiny_study_writes_a_consistent_table_and_policy(tiny_study):
     assert "stairs_up_small (1;2)" in (out / "table.md").read_text()
 
 
+def test_cell_json_round_trips_through_the_cell_dataclass(tiny_study):
+    """cell.json is a Cell's to_dict, key for key and in order; from_dict refuses other data."""
+    from modrob_drake.study import Cell
+    from modrob_drake.study.cells import CELL_KEYS
+
+    _, out, _ = tiny_study
+    paths = sorted(out.glob("cells/*/cell.json"))
+    assert len(paths) == 4
+    for path in paths:
+        text = path.read_text()
+        data = json.loads(text)
+        assert tuple(data) == CELL_KEYS
+        cell = Cell.from_dict(data, str(path))
+        assert cell.group == tuple(data["group"]) and cell.terrain in path.parent.name
+        assert cell.to_dict() == data
+        assert json.dumps(cell.to_dict(), indent=2) + "\n" == text
+    with pytest.raises(ValueError, match="bad.json: not a study cell"):
+        Cell.from_dict({**data, "extra": 1}, "bad.json")
+
+
 def test_study_resume_skips_finished_cells(tiny_study, capsys):
     st, out, _ = tiny_study
     before = {p: p.stat().st_mtime_ns for p in out.glob("cells/*/cell.json")}
@@ -106,9 +126,11 @@ def test_systems_files_use_the_preset_gaits(name, formation):
 
 
 def _cell(terrain, group, freq):
-    return {"formation": "caterpillar-6", "terrain": terrain, "group": list(group),
-            "controller": "IjspeertCpg", "parameters": [freq] + [0.5] * 6 + [0.0] * 6 + [1.0],
-            "val_mean": 10.0, "success": 1.0}
+    from modrob_drake.study import Cell
+
+    return Cell(formation="caterpillar-6", terrain=terrain, group=tuple(group),
+                controller="IjspeertCpg", parameters=[freq] + [0.5] * 6 + [0.0] * 6 + [1.0],
+                val_mean=10.0, success=1.0)
 
 
 def _cross(gait, terrain, group, vals, successes):
@@ -163,8 +185,8 @@ def test_choose_gaits_picks_the_cross_best_gait_per_group():
     assert policy.best((2, 2), "caterpillar-6").terrain == "rough_small"
     # Without the cross-evaluation the policy keeps each cell's own gait and score.
     own = make_policy(cells)
-    assert [e.terrain for e in own.entries] == [c["terrain"] for c in cells]
-    assert all(e.val == 10.0 and e.group == tuple(c["group"]) for e, c in zip(own.entries, cells))
+    assert [e.terrain for e in own.entries] == [c.terrain for c in cells]
+    assert all(e.val == 10.0 and e.group == tuple(c.group) for e, c in zip(own.entries, cells))
 
 
 def test_warm_start_cells_start_from_the_named_terrains_gait(tmp_path):

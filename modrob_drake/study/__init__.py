@@ -1,7 +1,9 @@
 """The study of the report's aim (SPEC §6): terrain class × formation → Val, and the policy."""
 
-from .run import (DEFAULT_FORMATIONS, DEFAULT_TERRAINS, StudySettings, cell_scenario,
-                  choose_gaits, cross_evaluate, make_policy, rescore, study, terrain_group)
+from .cells import Cell, cell_scenario, rescore, terrain_group
+from .cross import choose_gaits, cross_evaluate, make_policy
+from .run import study
+from .settings import DEFAULT_FORMATIONS, DEFAULT_TERRAINS, StudySettings
 
-__all__ = ["DEFAULT_FORMATIONS", "DEFAULT_TERRAINS", "StudySettings", "cell_scenario",
+__all__ = ["DEFAULT_FORMATIONS", "DEFAULT_TERRAINS", "Cell", "StudySettings", "cell_scenario",
            "choose_gaits", "cross_evaluate", "make_policy", "rescore", "study", "terrain_group"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from .run import DEFAULT_FORMATIONS, DEFAULT_TERRAINS
+from .settings import DEFAULT_FORMATIONS, DEFAULT_TERRAINS
 
 
 def register(subparsers) -> argparse.ArgumentParser:

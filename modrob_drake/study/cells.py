@@ -1,0 +1,271 @@
+"""Study cells (SPEC §6): one formation's gait optimised on one terrain, then re-scored.
+
+    cell_scenario(formation, terrain)  the cell's scenario (preset gait, on the terrain)
+    rescore(scenario, seeds)   Val and its terms on terrain instances (eq. 21)
+    run_cell(...)              optimise + re-score one cell -> :class:`Cell` (``cell.json``)
+    gait_scenario(cell, terrain, ...)  a terrain's cell scenario with a cell's best gait
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .. import scenario as sc
+from .._io import atomic_write_json
+from ..formation import from_name
+from ..gaits import preset_gait
+from ..route import route_length
+from .settings import HOLDOUT_SEED_BASE, MIN_SUCCESS, START_XY, TARGET_SPEED, StudySettings
+
+__all__ = ["CELL_KEYS", "Cell", "cell_scenario", "terrain_group", "rescore", "stats", "run_cell",
+           "gait_scenario"]
+
+
+def formation_kind(formation: str) -> str:
+    """``caterpillar`` of ``caterpillar-6``: the key of :data:`TARGET_SPEED`."""
+    return formation.split("-")[0]
+
+
+def cell_scenario(formation: str, terrain: str, *, duration: float, seed: int = 0
+                  ) -> sc.Scenario:
+    """The scenario of one study cell: the formation's preset gait, heading +x, on ``terrain``."""
+    gait = preset_gait(formation)
+    f = from_name(formation)
+    if f.fixed_base:
+        raise ValueError(f"formation {formation!r} has a fixed base: it cannot travel")
+    s = sc.Scenario()
+    s.formation.preset = formation
+    s.formation.base_yaw_deg = gait.heading_yaw_deg
+    # Put the centre of mass (equal module masses: the mean module position) on START_XY.
+    c = np.mean([X[:3, 3] for X in f.module_poses()], axis=0)
+    yaw = math.radians(gait.heading_yaw_deg)
+    cx = math.cos(yaw) * c[0] - math.sin(yaw) * c[1]
+    cy = math.sin(yaw) * c[0] + math.cos(yaw) * c[1]
+    s.formation.base_xyz = [START_XY[0] - cx, START_XY[1] - cy, 0.0]
+    s.controller = copy.deepcopy(gait.controller)
+    s.terrain.preset = terrain
+    s.terrain.seed = -1  # the scenario's random_seed: one terrain instance per seed
+    s.duration = float(duration)
+    s.random_seed = int(seed)
+    s.route.target_speed = TARGET_SPEED.get(formation_kind(formation), 0.08)
+    s.visualization.recording = False
+    return s.validate()
+
+
+def terrain_group(terrain: str) -> tuple[int, int]:
+    """The classification group (U, V) of a terrain preset: its features' (largest V) group."""
+    from ..terrain import preset
+
+    groups = [tuple(p["group"]) for p in preset(terrain).sidecar()["patches"] if p["group"]]
+    if not groups:
+        return (1, 1)
+    u = max(g[0] for g in groups)
+    v = max(g[1] for g in groups)
+    return (u, v)
+
+
+def rescore(scenario: sc.Scenario, seeds: Sequence[int], *, duration: float | None = None
+            ) -> list[dict]:
+    """Run ``scenario`` on each terrain seed; Val and its terms, speed, success per instance.
+
+    Success (SPEC §6: "reached the route's end without falling or diverging"):
+    the centre of mass reached the end of the course's route within the
+    duration (then the score stops there, T = the time it took). ``val`` is the
+    report's Val with T the time of motion along the whole route
+    (:meth:`~modrob_drake.simulate.RunResult.val_to_route_end`: extrapolated at
+    the target speed for a run that did not finish); ``val_scored`` is Val of
+    the simulated part alone.
+    """
+    from ..builder import build
+    from ..simulate import SimulationDiverged, simulate
+
+    rows = []
+    for seed in seeds:
+        s = copy.deepcopy(scenario)
+        s.random_seed = int(seed)
+        built = build(s)
+        d = s.duration if duration is None else duration
+        try:
+            r = simulate(built, d, progress=False, stop_at_route_end=True)
+        except SimulationDiverged as e:
+            rows.append({"seed": int(seed), "success": False, "reason": f"diverged: {e}"[:200]})
+            continue
+        sc_ = r.score
+        t_end = r.completion_time if r.route_completed else d
+        row = {"seed": int(seed), "val": r.val_to_route_end(), "val_scored": sc_.val,
+               "tr": sc_.tr, "v_tr": sc_.v_tr, "a_tr": sc_.a_tr, "total_time": sc_.total_time,
+               "speed": r.progress() / t_end, "progress": r.progress(),
+               "completion_time": r.completion_time,
+               "success": bool(r.route_completed and np.all(np.isfinite(r.com_p)))}
+        if not row["success"]:
+            length = route_length(built.route_W)
+            row["reason"] = f"{row['progress']:.2f} m of the {length:.2f} m route in {d:g} s"
+        rows.append(row)
+    return rows
+
+
+def stats(rows: list[dict], key: str) -> tuple[float, float]:
+    """Mean and standard deviation of ``key`` over the rows where it is finite (NaN, NaN if none)."""
+    vals = [r[key] for r in rows if r.get(key) is not None and math.isfinite(r[key])]
+    if not vals:
+        return float("nan"), float("nan")
+    return float(np.mean(vals)), float(np.std(vals))
+
+
+#: The keys of ``cell.json``, in the order they are written.
+CELL_KEYS = ("formation", "terrain", "group", "settings", "warm_start", "holdout_seeds",
+             "instances", "controller", "parameters", "train_val", "start_train_val",
+             "evaluations", "wall_s", "val_mean", "val_std", "tr_mean", "tr_std", "v_tr_mean",
+             "v_tr_std", "a_tr_mean", "a_tr_std", "speed_mean", "speed_std", "success",
+             "can_cross", "note")
+
+
+@dataclass
+class Cell:
+    """One study cell (SPEC §6): a formation's gait optimised on one terrain, re-scored
+    with Val (eq. 21) on unseen instances of it; the content of its ``cell.json``.
+
+    Attributes:
+        formation, terrain: the cell's formation preset and terrain preset.
+        group: the terrain's classification group (U, V) (:func:`terrain_group`).
+        controller: the gait's controller kind (``IjspeertCpg`` ...).
+        parameters: the best gait's controller vector.
+        val_mean, success: mean Val over the held-out instances, and the share
+            of them that reached the route's end.
+        settings: :meth:`StudySettings.key` of the run that made the cell.
+        warm_start: the terrain whose cell's gait started the optimisation, or None.
+        holdout_seeds, instances: the held-out seeds and one :func:`rescore` row each.
+        train_val, start_train_val: Val of the best and the start gait in training.
+        evaluations, wall_s: the optimisation's evaluations and the cell's wall time.
+        val_std, tr_mean, tr_std, v_tr_mean, v_tr_std, a_tr_mean, a_tr_std,
+            speed_mean, speed_std: the other statistics over ``instances``.
+        can_cross: ``success >= MIN_SUCCESS``; note: why not, if not.
+    """
+
+    formation: str
+    terrain: str
+    group: tuple[int, int]
+    controller: str
+    parameters: list[float]
+    val_mean: float
+    success: float
+    settings: dict = field(default_factory=dict)
+    warm_start: str | None = None
+    holdout_seeds: list[int] = field(default_factory=list)
+    instances: list[dict] = field(default_factory=list)
+    train_val: float = math.nan
+    start_train_val: float = math.nan
+    evaluations: int = 0
+    wall_s: float = 0.0
+    val_std: float = math.nan
+    tr_mean: float = math.nan
+    tr_std: float = math.nan
+    v_tr_mean: float = math.nan
+    v_tr_std: float = math.nan
+    a_tr_mean: float = math.nan
+    a_tr_std: float = math.nan
+    speed_mean: float = math.nan
+    speed_std: float = math.nan
+    can_cross: bool = False
+    note: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON of ``cell.json`` (keys in :data:`CELL_KEYS` order, ``group`` a list)."""
+        d = {k: getattr(self, k) for k in CELL_KEYS}
+        d["group"] = list(self.group)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: Any, where: str = "cell") -> "Cell":
+        """The cell of a ``cell.json`` mapping; ``ValueError`` naming ``where`` if it is none."""
+        if not isinstance(d, dict) or set(d) != set(CELL_KEYS):
+            got = sorted(d) if isinstance(d, dict) else type(d).__name__
+            raise ValueError(f"{where}: not a study cell (keys {got})")
+        return cls(**{**d, "group": tuple(int(v) for v in d["group"])})
+
+
+def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
+             workers: int | None, executor: str, address: str | None, resume: bool,
+             progress: bool, start: Cell | None = None) -> Cell:
+    """Optimise one (formation, terrain) cell and re-score it on unseen instances.
+
+    ``start``: a finished cell of the same formation (its folder a sibling of
+    ``cell_dir``) whose best gait the optimisation starts from (the study's
+    warm start); None = the preset gait.
+    """
+    from ..optimize import OptimizeSettings, optimize
+
+    done = cell_dir / "cell.json"
+    warm = None if start is None else start.terrain
+    if done.is_file():
+        old = json.loads(done.read_text())
+        if isinstance(old, dict) and old.get("settings") == st.key() \
+                and old.get("warm_start") == warm:
+            return Cell.from_dict(old, str(done))
+        if not resume:
+            raise ValueError(f"{done} exists for other settings; use another --out")
+    if start is None:
+        scenario = cell_scenario(formation, terrain, duration=st.duration, seed=st.seed)
+    else:
+        if start.formation != formation:
+            raise ValueError(f"warm start from a {start.formation} cell for {formation}")
+        scenario = gait_scenario(start, terrain, cell_dir.parent / f"{formation}__{warm}",
+                                 st.duration, st.seed)
+    started = time.perf_counter()
+    result = optimize(scenario, OptimizeSettings(
+        optimizer=st.optimizer, objective="val", budget=st.budget, workers=workers,
+        executor=executor, address=address, seed=st.seed, out=cell_dir,
+        resume=resume or (cell_dir / "journal.jsonl").exists(), instances=st.train_instances,
+        holdout_instances=0, record=False, progress=progress, label=f"{formation}__{terrain}"))
+    seeds = [HOLDOUT_SEED_BASE + st.seed * 100 + j for j in range(st.instances)]
+    best = result.best_scenario
+    rows = rescore(best, seeds)
+    from ..builder import make_controller
+
+    n = from_name(formation).num_joints
+    vector = make_controller(best.controller, n).params.to_vector()
+    means = {}
+    for key in ("val", "tr", "v_tr", "a_tr", "speed"):
+        means[f"{key}_mean"], means[f"{key}_std"] = stats(rows, key)
+    success = float(np.mean([r["success"] for r in rows]))
+    reasons = sorted({r["reason"] for r in rows if not r["success"] and "reason" in r})
+    can_cross = success >= MIN_SUCCESS
+    cell = Cell(
+        formation=formation, terrain=terrain, group=terrain_group(terrain),
+        settings=st.key(), warm_start=warm, holdout_seeds=seeds, instances=rows,
+        controller=type(best.controller).__name__, parameters=vector.tolist(),
+        train_val=float(result.best_objective), start_train_val=result.start_value(),
+        evaluations=result.evaluations, wall_s=time.perf_counter() - started,
+        success=success, can_cross=can_cross,
+        note="" if can_cross else
+        f"cannot cross: {success:.0%} of unseen instances succeeded ({'; '.join(reasons)})",
+        **means)
+    atomic_write_json(done, cell.to_dict())
+    from ..outdir import record_outputs
+
+    record_outputs(cell_dir, ["cell.json"], command="study")  # ours: a rerun may replace it
+    return cell
+
+
+def gait_scenario(cell: Cell, terrain: str, cell_dir: Path, duration: float, seed: int
+                  ) -> sc.Scenario:
+    """``terrain``'s study cell scenario driven by ``cell``'s optimised gait (its ``best.yaml``)."""
+    from ..builder import make_controller
+
+    best = sc.load_scenario(cell_dir / "best.yaml")
+    n = from_name(cell.formation).num_joints
+    vector = make_controller(best.controller, n).params.to_vector()
+    if type(best.controller).__name__ != cell.controller \
+            or not np.allclose(vector, cell.parameters, rtol=1e-9, atol=1e-12):
+        raise ValueError(f"{cell_dir / 'best.yaml'}: its gait is not the one in cell.json")
+    s = cell_scenario(cell.formation, terrain, duration=duration, seed=seed)
+    s.controller = copy.deepcopy(best.controller)
+    return s.validate()

@@ -1,0 +1,185 @@
+"""Cross-evaluation (SPEC §6): every optimised gait of a formation on every terrain.
+
+    cross_evaluate(cells, settings, out)  re-score each gait on held-out instances of
+                                          each terrain (``cross/*.json``)
+    choose_gaits(cells, cross)            per (formation, group): the cross-best gait
+    make_policy(cells, chosen)            the policy (:class:`~modrob_drake.policy.GaitPolicy`)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._io import atomic_write_json
+from ..policy import GaitPolicy, PolicyEntry
+from .cells import Cell, gait_scenario, rescore, stats, terrain_group
+from .settings import CROSS_SEED_BASE, MIN_SUCCESS, StudySettings
+
+__all__ = ["cross_evaluate", "choose_gaits", "make_policy"]
+
+
+def _init_cross_worker() -> None:
+    """Pool initializer: load Drake (the pool then caps its OpenMP at one thread)."""
+    import pydrake.multibody.plant  # noqa: F401  (maps Drake's libgomp into the process)
+
+
+def _cross_job(job: tuple[Cell, str, Path, float, int, list[int]]) -> list[dict]:
+    cell, terrain, cell_dir, duration, seed, seeds = job
+    return rescore(gait_scenario(cell, terrain, cell_dir, duration, seed), seeds)
+
+
+def cross_evaluate(cells: list[Cell], st: StudySettings, out: str | Path, *,
+                   workers: int | None = None, progress: bool = False) -> list[dict]:
+    """Re-score every optimised gait of a formation on every terrain of the study (SPEC §6).
+
+    The study optimises each terrain's gait on that terrain alone; which gait
+    to *use* for a surface group is a separate question, answered here on
+    held-out instances (seeds from :data:`CROSS_SEED_BASE`, used neither to
+    optimise nor for the table): for each formation, each of its cells' best
+    gaits runs on ``cross_instances`` instances of each terrain of the study
+    (:func:`rescore`: Val with T to the route's end, success = reached the
+    route's end). One JSON per (formation, gait, terrain) under
+    ``out/cross/``, reused when its gait, seeds and settings match (resumable).
+    Returns one dict per pair: ``formation``, ``gait_terrain`` (where the gait
+    was optimised), ``terrain``, ``group`` (the terrain's), ``instances``,
+    ``val_mean``, ``val_std``, ``success``.
+    """
+    k = st.instances if st.cross_instances is None else st.cross_instances
+    if k < 1:
+        return []
+    out = Path(out)
+    seeds = [CROSS_SEED_BASE + st.seed * 100 + j for j in range(k)]
+    terrains = list(dict.fromkeys(c.terrain for c in cells))
+    results: dict[tuple[str, str, str], dict] = {}
+    todo = []
+    for c in cells:
+        for t in terrains:
+            key = (c.formation, c.terrain, t)
+            path = out / "cross" / f"{key[0]}__{key[1]}__on__{key[2]}.json"
+            ident = {"settings": st.key(), "seeds": seeds, "parameters": list(c.parameters),
+                     "controller": c.controller}
+            if path.is_file():
+                old = json.loads(path.read_text())
+                if {k_: old.get(k_) for k_ in ident} == ident:
+                    results[key] = old
+                    continue
+            cell_dir = out / "cells" / f"{c.formation}__{c.terrain}"
+            todo.append((key, path, ident, (c, t, cell_dir, st.duration, st.seed, seeds)))
+
+    def store(item, rows: list[dict]) -> None:
+        key, path, ident, _ = item
+        rec: dict[str, Any] = {"formation": key[0], "gait_terrain": key[1], "terrain": key[2],
+                               "group": list(terrain_group(key[2])), **ident, "instances": rows}
+        rec["val_mean"], rec["val_std"] = stats(rows, "val")
+        rec["success"] = float(np.mean([r["success"] for r in rows]))
+        atomic_write_json(path, rec)  # one file per pair: an interrupted run resumes here
+        results[key] = rec
+
+    if workers and workers > 1 and len(todo) > 1:
+        from ..workers import spawned_pool, stop_pool
+
+        # The optimiser's pool: spawned workers (no forked Drake state), one OpenMP
+        # thread each (two workers on two cores otherwise oversubscribe them),
+        # stopped at once on Ctrl-C / SIGTERM.
+        pool = spawned_pool(min(workers, len(todo)), _init_cross_worker)
+        try:
+            for item, rows in zip(todo, pool.map(_cross_job, [j[3] for j in todo])):
+                store(item, rows)
+        finally:
+            stop_pool(pool)
+    else:
+        for i, item in enumerate(todo):
+            if progress:
+                print(f"cross-evaluation {i + 1}/{len(todo)}: gait of "
+                      f"{item[0][0]}__{item[0][1]} on {item[0][2]}", flush=True)
+            store(item, _cross_job(item[3]))
+    return [results[(c.formation, c.terrain, t)] for c in cells for t in terrains]
+
+
+def choose_gaits(cells: list[Cell], cross: list[dict], *, min_success: float = MIN_SUCCESS
+                 ) -> dict[tuple[str, tuple[int, int]], dict]:
+    """Per (formation, surface group): the gait with the lowest cross-evaluated Val (SPEC §6).
+
+    For each formation and each group of the study's terrains, every gait of
+    that formation (one per cell) is scored by its mean Val over the group's
+    terrains (each terrain's mean over its cross-evaluation instances, the
+    terrains weighted equally) and its success (share of all those instances
+    that reached the route's end). Gaits with success ≥ ``min_success`` are
+    preferred; among them (or, if none, among all with a finite Val) the lowest
+    mean Val wins. Returns ``{(formation, group): choice}`` where a choice
+    holds ``gait_terrain``, ``controller``, ``parameters``, ``val``,
+    ``success``, ``terrains`` (the group's terrains) and ``candidates``
+    (every gait's ``[val, success]``, by the terrain it was optimised on).
+    """
+    by_cell = {(c.formation, c.terrain): c for c in cells}
+    rows: dict[tuple[str, tuple[int, int]], dict[str, list[dict]]] = {}
+    for r in cross:
+        key = (r["formation"], tuple(int(v) for v in r["group"]))
+        rows.setdefault(key, {}).setdefault(r["gait_terrain"], []).append(r)
+    chosen = {}
+    for key, per_gait in sorted(rows.items()):
+        cands = {}
+        for gait_terrain, recs in per_gait.items():
+            vals = [r["val_mean"] for r in recs]
+            insts = [i for r in recs for i in r["instances"]]
+            val = float(np.mean(vals)) if all(math.isfinite(v) for v in vals) else float("nan")
+            succ = float(np.mean([i["success"] for i in insts])) if insts else 0.0
+            cands[gait_terrain] = (val, succ, sorted(r["terrain"] for r in recs))
+        finite = {g: c for g, c in cands.items() if math.isfinite(c[0])}
+        good = {g: c for g, c in finite.items() if c[1] >= min_success} or finite
+        if not good:
+            continue
+        best = min(sorted(good), key=lambda g: good[g][0])
+        cell = by_cell[(key[0], best)]
+        chosen[key] = {"gait_terrain": best, "controller": cell.controller,
+                       "parameters": list(cell.parameters), "val": good[best][0],
+                       "success": good[best][1], "terrains": good[best][2],
+                       "candidates": {g: [c[0], c[1]] for g, c in sorted(cands.items())}}
+    return chosen
+
+
+def make_policy(cells: list[Cell], chosen: dict | None = None) -> GaitPolicy:
+    """The policy (SPEC §6): surface group → formation → gait.
+
+    With ``chosen`` (:func:`choose_gaits`): for each (formation, group), one
+    entry per gait of that formation with a finite cross-evaluated Val — its
+    ``val``/``success`` those over the group's terrains, ``terrain`` the
+    terrain class it was optimised on — so that
+    :meth:`~modrob_drake.policy.GaitPolicy.best` (the supervisor's lookup)
+    returns exactly the cross-evaluation's choice, and the file still lists
+    every gait that was considered. Without: one entry per cell that produced
+    a finite Val (each terrain's own gait, scored on that terrain only).
+    """
+    by_cell = {(c.formation, c.terrain): c for c in cells}
+    entries = []
+    if chosen is None:
+        for c in cells:
+            if not math.isfinite(c.val_mean):
+                continue
+            entries.append(PolicyEntry(group=tuple(c.group), formation=c.formation,
+                                       controller=c.controller,
+                                       parameters=tuple(c.parameters), val=c.val_mean,
+                                       terrain=c.terrain, success=c.success))
+        return GaitPolicy(tuple(entries))
+    for (formation, group), ch in sorted(chosen.items()):
+        for gait_terrain, (val, success) in ch["candidates"].items():
+            if not math.isfinite(val):
+                continue
+            cell = by_cell[(formation, gait_terrain)]
+            entries.append(PolicyEntry(group=group, formation=formation,
+                                       controller=cell.controller,
+                                       parameters=tuple(cell.parameters), val=val,
+                                       terrain=gait_terrain, success=success))
+    policy = GaitPolicy(tuple(entries))
+    for (formation, group), ch in chosen.items():
+        best = policy.best(group, formation, min_success=MIN_SUCCESS)
+        if best is None or best.terrain != ch["gait_terrain"]:
+            raise AssertionError(f"policy lookup for {formation} {group} gives "
+                                 f"{best and best.terrain!r}, not the cross-evaluation's "
+                                 f"{ch['gait_terrain']!r}")
+    return policy

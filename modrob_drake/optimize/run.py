@@ -237,7 +237,7 @@ def _check_int(name: str, value: Any, minimum: int) -> int:
 @dataclass
 class OptimizeSettings:
     """Everything that decides an optimisation run (:func:`optimize`), as
-    :class:`~modrob_drake.study.run.StudySettings` is for a study.
+    :class:`~modrob_drake.study.settings.StudySettings` is for a study.
 
     Fields (the journal header records ``optimizer``, ``seed``, ``popsize``,
     the gait space and the evaluation settings):

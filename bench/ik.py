@@ -89,10 +89,10 @@ def _drake_ik_rows(fk, targets, starts: dict[str, np.ndarray]) -> dict:
 
 
 def bench_formation(name: str, model: Path, targets: int, seed: int) -> dict:
-    from modrob_drake.kinematics import (DrakeChainFk, LearnedIk, evaluate_ik, evaluation_tuples,
+    from modrob_drake.kinematics import (DrakeChainFk, LearnedIkModel, evaluate_ik, evaluation_tuples,
                                          refine_ik, sample_joint_tuples)
 
-    ik = LearnedIk.load(model, name)
+    ik = LearnedIkModel.load(model, name)
     f = ik.formation
     q_true = evaluation_tuples(f, targets, seed)
     p = ik.chain.end_point(q_true)

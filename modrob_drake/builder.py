@@ -39,6 +39,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from . import scenario as sc
+from .controllers import make_system
 from .formation import Formation, ModuleSpec, from_name
 from .route import highest_point_near, route_in_world
 from .systems.motion_metrics import MotionMetricSink
@@ -102,54 +103,15 @@ def make_formation(spec: sc.FormationSpec) -> Formation:
     return from_name(spec.preset, module_spec(spec.module))
 
 
-def _per_joint(values: list[float], n: int) -> np.ndarray:
-    v = np.asarray(values, dtype=float)
-    return np.full(n, float(v[0])) if v.size == 1 else v
-
-
 def make_controller(spec: sc.ControllerSpec, num_joints: int, *,
                     periodic_update: bool = True) -> LeafSystem:
     """The controller system of a scenario's controller spec (SPEC §1).
 
+    The spec's kind (:mod:`modrob_drake.controllers`) builds it.
     ``periodic_update=False``: the system without its periodic update, for
     open-loop playback (:class:`~modrob_drake.systems.playback.SetpointPlayback`).
     """
-    from .control.gait_table import GaitTable as GaitTableCore
-    from .control.ijspeert import IjspeertParams
-    from .control.matsuoka import MatsuokaParams
-    from .systems.cpg import IjspeertCpgSystem, MatsuokaCpgSystem
-    from .systems.gait_table import GaitTableSystem
-
-    n = num_joints
-    if isinstance(spec, sc.IjspeertCpg):
-        amplitude = _per_joint(spec.amplitude, n)
-        offset = _per_joint(spec.offset, n)
-        if spec.phase_offsets:
-            psi = np.asarray(spec.phase_offsets, dtype=float)
-            # Locked state of dφ_i/dt = ... sin(φ_j − φ_i − ϕ_ij): φ_j − φ_i = ϕ_ij.
-            bias = psi[None, :] - psi[:, None]
-            params = IjspeertParams.from_phase_bias(
-                spec.frequency, amplitude, bias, offset, coupling=spec.coupling,
-                a_r=spec.a_r, a_x=spec.a_x)
-        else:
-            params = IjspeertParams(frequency=spec.frequency, amplitude=amplitude,
-                                    offset=offset, phase_lag=spec.phase_lag,
-                                    coupling=spec.coupling, a_r=spec.a_r, a_x=spec.a_x)
-        return IjspeertCpgSystem(params, update_period=spec.update_period,
-                                 periodic_update=periodic_update)
-    if isinstance(spec, sc.MatsuokaCpg):
-        params = MatsuokaParams(gain=_per_joint(spec.gain, n), offset=_per_joint(spec.offset, n),
-                                tau=spec.tau, tau_adapt=spec.tau_adapt, beta=spec.beta,
-                                inhibition=spec.inhibition, tonic=spec.tonic,
-                                coupling=spec.coupling)
-        return MatsuokaCpgSystem(params, update_period=spec.update_period,
-                                 periodic_update=periodic_update)
-    if isinstance(spec, sc.GaitTable):
-        table = GaitTableCore(np.asarray(spec.keyframes, dtype=float), spec.period,
-                              interpolation=spec.interpolation)
-        return GaitTableSystem(table, update_period=spec.update_period,
-                               periodic_update=periodic_update)
-    raise ValueError(f"unknown controller spec {type(spec).__name__}")
+    return make_system(spec, num_joints, periodic_update=periodic_update)
 
 
 def resolve_data_path(path: str) -> Path:
@@ -165,7 +127,7 @@ def _make_learned_ik(builder: DiagramBuilder, spec: sc.LearnedIk, formation: For
                      duration: float):
     from pydrake.systems.primitives import TrajectorySource
 
-    from .kinematics import LearnedIk as LearnedIkCore
+    from .kinematics import LearnedIkModel
     from .kinematics.targets import circle_trajectory
     from .systems.learned_ik import LearnedIkSystem
 
@@ -173,7 +135,7 @@ def _make_learned_ik(builder: DiagramBuilder, spec: sc.LearnedIk, formation: For
     if not path.is_file():
         raise ValueError(f"scenario key 'controller.model': weights file not found: {spec.model} "
                          f"(make it with `modrob ik train --formation {formation.name} --out FILE`)")
-    ik = LearnedIkCore.load(path, formation)  # numpy weights copy: no torch at run time
+    ik = LearnedIkModel.load(path, formation)  # numpy weights copy: no torch at run time
     controller = builder.AddSystem(LearnedIkSystem(
         ik, update_period=spec.update_period, refine=spec.refine,
         gravity_compensation=spec.gravity_compensation, velocity=spec.velocity))

@@ -15,7 +15,8 @@ File layout (plain YAML)::
       - group: [1, 1]
         terrain: flat                 # the terrain class the gait was optimised on
         formation: caterpillar-6
-        controller: IjspeertCpg       # which parameter vector layout
+        controller: IjspeertCpg       # which parameter vector layout (a supervisable
+                                      # kind of modrob_drake.controllers)
         parameters: [1.0, 0.5, ...]   # the controller's `parameters` port vector
         val: 25.4                     # mean Val on unseen instances
         success: 1.0                  # share of unseen instances crossed
@@ -40,13 +41,13 @@ from typing import Any, Iterable
 import numpy as np
 
 from ._io import atomic_write_text
+from .controllers import supervisable_names, vector_size
 
 #: Surface groups of the report's classification (Table 4 columns).
 GROUPS: tuple[tuple[int, int], ...] = tuple((u, v) for u in (1, 2) for v in (1, 2, 3))
 #: When the supervisor acts on a class: as soon as it is "seen" ahead, or once the
 #: robot has "reached" the surface where it was seen (:class:`SurfaceMemory`).
 SWITCH_ON = ("seen", "reached")
-CONTROLLERS = ("IjspeertCpg", "MatsuokaCpg")
 
 
 @dataclass(frozen=True)
@@ -73,12 +74,13 @@ class PolicyEntry:
             formation = from_name(self.formation)
         except ValueError as e:
             raise ValueError(f"policy entry formation {self.formation!r}: {e}") from None
-        if self.controller not in CONTROLLERS:
+        allowed = supervisable_names()
+        if self.controller not in allowed:
             raise ValueError(f"policy entry controller {self.controller!r}: must be one of "
-                             f"{list(CONTROLLERS)}")
+                             f"{list(allowed)}")
         p = tuple(float(v) for v in self.parameters)
         n = formation.num_joints
-        expected = 2 * n + 2 if self.controller == "IjspeertCpg" else 2 * n + 3
+        expected = vector_size(self.controller, n)
         if len(p) != expected or not all(math.isfinite(v) for v in p):
             raise ValueError(f"policy entry parameters for {self.formation} "
                              f"({self.controller}): need {expected} finite numbers; got {len(p)}")
@@ -228,10 +230,12 @@ class HysteresisSwitch:
 
 def group_from_vector(estimate: np.ndarray) -> tuple[int, int] | None:
     """The (U, V) group of a classifier vector ``(slope_deg, U, V, A, B, C, D)``; None if invalid."""
+    from .systems.surface_classifier import U, V  # the vector's named entries
+
     est = np.asarray(estimate, dtype=float)
-    if est.size < 3 or not np.all(np.isfinite(est[1:3])):
+    if est.size <= max(U, V) or not (np.isfinite(est[U]) and np.isfinite(est[V])):
         return None
-    g = (int(round(est[1])), int(round(est[2])))
+    g = (int(round(est[U])), int(round(est[V])))
     return g if g in GROUPS else None
 
 

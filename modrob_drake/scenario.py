@@ -19,11 +19,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Union
 
-import numpy as np
-
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
+from . import controllers as _controllers
+from ._checks import fail as _fail
+from ._checks import key_finite_list as _finite_list
+from ._checks import key_int_at_least as _int_at_least
+from ._checks import key_non_negative as _non_negative
+from ._checks import key_positive as _positive
+# The controller specs live with their kinds (modrob_drake/controllers.py); their
+# class names are the YAML tags.
+from .controllers import (ControllerSpec, GaitTable, IjspeertCpg, LearnedIk,  # noqa: F401
+                          MatsuokaCpg)
 from .policy import SWITCH_ON
 
 
@@ -64,99 +72,39 @@ class FormationSpec:
     # Initial heading (rotation about the world z axis) [deg].
     base_yaw_deg: float = 0.0
 
+def _check_formation(s: "Scenario"):
+    """``formation``: the preset and its module. Returns the preset's Formation."""
+    from .formation import from_name  # local: keep scenario import light
+
+    f = s.formation
+    try:
+        formation = from_name(f.preset)
+    except ValueError as e:
+        raise ValueError(f"scenario key 'formation.preset': {e}") from None
+    if formation.num_modules > MAX_MODULES:
+        _fail("formation.preset", f.preset,
+              f"must have at most {MAX_MODULES} modules (the simulation slows with the count: "
+              "64 modules simulate 0.5 s in about 6 s on 2 cores)")
+    m = f.module
+    for key in ("size", "mass", "effort_limit", "joint_limit_deg"):
+        _positive(f"formation.module.{key}", getattr(m, key))
+    for key in ("kp", "kd", "mu"):
+        _non_negative(f"formation.module.{key}", getattr(m, key))
+    if m.joints not in (1, 2):
+        _fail("formation.module.joints", m.joints, "must be 1 or 2")
+    if m.joint_limit_deg > 180:
+        _fail("formation.module.joint_limit_deg", m.joint_limit_deg, "must be in (0, 180]")
+    _finite_list("formation.base_xyz", f.base_xyz, 3)
+    if not math.isfinite(f.base_yaw_deg):
+        _fail("formation.base_yaw_deg", f.base_yaw_deg, "must be finite")
+    return formation
+
 
 # ----------------------------------------------------------------- controllers
-@dataclass
-class IjspeertCpg:
-    """Ijspeert phase-oscillator CPG (SPEC §1, Ijspeert 2007 / Sproewitz 2008)."""
-
-    # Oscillation frequency ν [Hz].
-    frequency: float = 1.0
-    # Amplitude R per joint [rad]; a single value applies to every joint.
-    amplitude: list[float] = field(default_factory=lambda: [0.5])
-    # Offset X per joint [rad]; a single value applies to every joint.
-    offset: list[float] = field(default_factory=lambda: [0.0])
-    # Phase lag ϕ between neighbouring oscillators i, i+1 [rad] (chain coupling).
-    phase_lag: float = 1.0
-    # Explicit phase of each oscillator relative to oscillator 0 [rad]; when
-    # given (one per joint) it replaces the uniform chain lag: ϕ_ij = ψ_i − ψ_j.
-    phase_offsets: list[float] = field(default_factory=list)
-    # Coupling weight w between neighbours.
-    coupling: float = 4.0
-    # Convergence gains a_r, a_x [1/s].
-    a_r: float = 20.0
-    a_x: float = 20.0
-    # Control period of the discrete update [s].
-    update_period: float = 0.02
-
-
-@dataclass
-class MatsuokaCpg:
-    """Matsuoka half-centre oscillator per joint (SPEC §1, Matsuoka 1985/1987)."""
-
-    # Rise time constant τ [s] and adaptation time constant τ' [s].
-    tau: float = 0.1
-    tau_adapt: float = 0.2
-    # Adaptation gain β and mutual inhibition w (1 + τ/τ' < w < 1 + β).
-    beta: float = 2.5
-    inhibition: float = 2.0
-    # Tonic input s.
-    tonic: float = 1.0
-    # Inter-joint cross-inhibition weight c along the chain (joint i drives
-    # joint i+1; its sign and size set the lag between neighbours).
-    coupling: float = 0.5
-    # Output gain per joint [rad] (θ = offset + gain·(y1 − y2)); one value = all joints.
-    gain: list[float] = field(default_factory=lambda: [0.5])
-    # Offset per joint [rad]; one value = all joints.
-    offset: list[float] = field(default_factory=lambda: [0.0])
-    # Control period of the discrete update [s].
-    update_period: float = 0.02
-
-
-@dataclass
-class GaitTable:
-    """Centralised gait table (report §1 baseline): periodic keyframes, open loop."""
-
-    # Period of one gait cycle [s].
-    period: float = 1.0
-    # Keyframes: one row of joint angles [rad] per equally spaced phase.
-    keyframes: list[list[float]] = field(default_factory=list)
-    # Interpolation between keyframes: "linear" or "cubic" (periodic spline).
-    interpolation: str = "cubic"
-    # Control period of the discrete update [s].
-    update_period: float = 0.02
-
-
-@dataclass
-class LearnedIk:
-    """Learned inverse kinematics (SPEC §3) making the working point follow a circle.
-
-    For fixed-base chains (the manipulator): the working point (far end of the
-    last module) tracks a circle in the base module frame ``m0``.
-    """
-
-    # Weights file from `modrob ik train` (a relative path is tried against
-    # the working folder, then the project folder).
-    model: str = "models/ik/manipulator-3.pt"
-    # Circle of the target in the base frame m0: centre [m], radius [m],
-    # period [s]; the circle lies in the plane normal to `normal`.
-    center: list[float] = field(default_factory=lambda: [0.22, 0.0, 0.0])
-    radius: float = 0.03
-    period: float = 8.0
-    normal: list[float] = field(default_factory=lambda: [1.0, 0.0, 0.0])
-    # Refine the network's answer (Levenberg-Marquardt on the DH model).
-    refine: bool = True
-    # Shape the set-point so the PD equilibrium under gravity is the IK answer.
-    gravity_compensation: bool = True
-    # Desired joint rates: "finite_difference" of successive IK answers (for a
-    # smoothly moving target) or "zero" (a set-point regulator).
-    velocity: str = "finite_difference"
-    # Control period [s].
-    update_period: float = 0.02
-
-
-ControllerSpec = Union[IjspeertCpg, MatsuokaCpg, GaitTable, LearnedIk]
-
+def _check_controller(s: "Scenario", formation) -> None:
+    """``controller``: its kind's checks and core parameters (:mod:`modrob_drake.controllers`)."""
+    m = s.formation.module
+    _controllers.check_controller(s.controller, formation, m, formation.num_modules * m.joints)
 
 # ----------------------------------------------------------------- environment
 @dataclass
@@ -191,6 +139,26 @@ class TerrainSpec:
     # Cache folder of generated courses; "" = $MODROB_CACHE or ~/.cache/modrob_drake.
     cache_dir: str = ""
 
+def _check_ground(s: "Scenario") -> None:
+    """``ground``."""
+    _non_negative("ground.mu", s.ground.mu)
+
+
+def _check_terrain(s: "Scenario") -> None:
+    """``terrain``: preset or spec file, seed, route source."""
+    t = s.terrain
+    if t.preset and t.spec_file:
+        _fail("terrain.spec_file", t.spec_file, "give either terrain.preset or terrain.spec_file")
+    if t.preset:
+        from .terrain.presets import check_name
+
+        try:
+            check_name(t.preset)
+        except ValueError as e:
+            _fail("terrain.preset", t.preset, str(e))
+    _int_at_least("terrain.seed", t.seed, -1)
+    if t.route not in ("course", "scenario"):
+        _fail("terrain.route", t.route, "must be 'course' or 'scenario'")
 
 @dataclass
 class CameraSpec:
@@ -222,6 +190,26 @@ class CameraSpec:
     # outputs (10 = the last 2 s at 5 Hz; 1 = no fusion, the latest frame's).
     fusion: int = 10
 
+def _check_camera(s: "Scenario", formation) -> None:
+    """``camera`` (when enabled): its module, pose, image and classifier settings."""
+    cam = s.camera
+    if not cam.enabled:
+        return
+    if not -formation.num_modules <= cam.module < formation.num_modules:
+        _fail("camera.module", cam.module,
+              f"must index a module (-{formation.num_modules}..{formation.num_modules - 1})")
+    _finite_list("camera.xyz", cam.xyz, 3)
+    for key in ("width", "height"):
+        v = getattr(cam, key)
+        if isinstance(v, bool) or not isinstance(v, int) or not 8 <= v <= 4096:
+            _fail(f"camera.{key}", v, "must be an integer in [8, 4096]")
+    for key in ("fov_x_deg", "fov_y_deg", "period"):
+        _positive(f"camera.{key}", getattr(cam, key))
+    if cam.model not in ("pinhole", "report"):
+        _fail("camera.model", cam.model, "must be 'pinhole' or 'report'")
+    if cam.mask not in ("label", "none"):
+        _fail("camera.mask", cam.mask, "must be 'label' or 'none'")
+    _int_at_least("camera.fusion", cam.fusion, 1)
 
 @dataclass
 class SupervisorSpec:
@@ -246,6 +234,26 @@ class SupervisorSpec:
     # ... and the estimates whose areas, grown by this much [m], cover it vote.
     margin: float = 0.05
 
+def _check_supervisor(s: "Scenario") -> None:
+    """``supervisor`` (when a policy is given): needs the camera and a supervisable CPG."""
+    sup = s.supervisor
+    if not sup.policy:
+        return
+    if not s.camera.enabled:
+        _fail("supervisor.policy", sup.policy, "needs camera.enabled: true")
+    kind = _controllers.kind_of(s.controller)
+    if kind is None or not kind.supervisable:
+        tags = [f"!{t}" for t in _controllers.supervisable_names()]
+        _fail("supervisor.policy", sup.policy,
+              f"needs an {' or '.join(tags)} controller")
+    _non_negative("supervisor.hold_time", sup.hold_time)
+    _positive("supervisor.period", sup.period)
+    if sup.switch_on not in SWITCH_ON:
+        _fail("supervisor.switch_on", sup.switch_on,
+              f"must be one of {', '.join(repr(v) for v in SWITCH_ON)}")
+    if not (isinstance(sup.lead, (int, float)) and math.isfinite(sup.lead)):
+        _fail("supervisor.lead", sup.lead, "must be a finite distance [m]")
+    _non_negative("supervisor.margin", sup.margin)
 
 @dataclass
 class RouteSpec:
@@ -259,6 +267,21 @@ class RouteSpec:
     # Target speed V along the route [m/s].
     target_speed: float = 0.08
 
+def _check_route(s: "Scenario", formation) -> None:
+    """``route``: points, frame, target speed (positive for a travelling formation)."""
+    r = s.route
+    if len(r.points) < 2:
+        _fail("route.points", r.points, "must hold at least 2 points")
+    for k, p in enumerate(r.points):
+        _finite_list(f"route.points[{k}]", p)
+        if len(p) not in (2, 3):
+            _fail(f"route.points[{k}]", p, "must be (x, y) or (x, y, z)")
+    if r.frame not in ("start", "world"):
+        _fail("route.frame", r.frame, "must be 'start' or 'world'")
+    _non_negative("route.target_speed", r.target_speed)
+    if r.target_speed == 0 and not formation.fixed_base:
+        _fail("route.target_speed", r.target_speed, "must be positive for a formation that "
+              "travels (Val's time to the route's end is extrapolated at it)")
 
 @dataclass
 class ScoreSpec:
@@ -279,6 +302,14 @@ class ScoreSpec:
     # Sampling period of the metric sink [s].
     sample_period: float = 0.02
 
+def _check_score(s: "Scenario") -> None:
+    """``score``: the parameters of Val (SPEC §5)."""
+    sc = s.score
+    for key in ("d_max", "piece_duration", "sample_period"):
+        _positive(f"score.{key}", getattr(sc, key))
+    for key in ("v_max", "a_max"):
+        _non_negative(f"score.{key}", getattr(sc, key))
+    _int_at_least("score.num_windows", sc.num_windows, 1)
 
 @dataclass
 class VisualizationSpec:
@@ -293,6 +324,11 @@ class VisualizationSpec:
 #: Largest plant time step [s]. Measured on the default scenario (4 s, SAP): progress
 #: 0.269 m at 0.004 s (the default), 0.268 m at 0.01 s, 0.231 m at 0.02 s, 0.171 m at
 #: 0.05 s; at 0.5 s the robot fell through the ground (z = -26 m) and still "progressed".
+
+def _check_visualization(s: "Scenario") -> None:
+    """``visualization``."""
+    _positive("visualization.fps", s.visualization.fps)
+
 MAX_TIME_STEP = 0.01
 #: Most modules a formation may have. Measured (caterpillar-N, 0.5 s simulated, this
 #: 2-core machine): 6 modules 0.18 s, 32 modules 4.7 s, 64 modules 5.9 s of wall time.
@@ -314,6 +350,26 @@ def _default_plant_config() -> MultibodyPlantConfig:
                                 contact_model="hydroelastic_with_fallback",
                                 use_sampled_output_ports=False)
 
+def _check_plant_config(s: "Scenario") -> None:
+    """``plant_config``: time step (bounded, within the control period), contact model, solver."""
+    pc = s.plant_config
+    _positive("plant_config.time_step", pc.time_step)
+    if pc.time_step > MAX_TIME_STEP:
+        _fail("plant_config.time_step", pc.time_step,
+              f"must be <= {MAX_TIME_STEP} s (contact: larger steps change the motion, and at "
+              "0.5 s the formation falls through the ground)")
+    control_period = getattr(s.controller, "update_period", None)
+    if control_period is not None and pc.time_step > control_period:
+        _fail("plant_config.time_step", pc.time_step,
+              f"must be <= the control period controller.update_period = {control_period:g} s")
+    if pc.contact_model not in CONTACT_MODELS:
+        _fail("plant_config.contact_model", pc.contact_model,
+              "must be one of " + ", ".join(repr(m) for m in CONTACT_MODELS))
+    if pc.discrete_contact_approximation not in ("sap", "similar", "lagged"):
+        _fail("plant_config.discrete_contact_approximation", pc.discrete_contact_approximation,
+              "must be 'sap', 'similar' or 'lagged' (joint PD gains need a SAP-family solver; "
+              "'tamsi' ignores them)")
+
 
 @dataclass
 class Scenario:
@@ -321,7 +377,8 @@ class Scenario:
 
     # Formation and module.
     formation: FormationSpec = field(default_factory=FormationSpec)
-    # Gait controller: !IjspeertCpg, !MatsuokaCpg or !GaitTable.
+    # Gait controller: !IjspeertCpg, !MatsuokaCpg, !GaitTable or !LearnedIk
+    # (the kinds of modrob_drake/controllers.py).
     controller: ControllerSpec = field(default_factory=IjspeertCpg)
     # Ground the formation moves on (when no terrain preset is given).
     ground: FlatGround = field(default_factory=FlatGround)
@@ -359,237 +416,32 @@ def joint_limit_warnings(s: "Scenario") -> list[str]:
     ``offset + r cos θ`` with r → amplitude); gait table: the keyframes.
     """
     limit = math.radians(s.formation.module.joint_limit_deg)
-    c = s.controller
+    kind = _controllers.kind_of(s.controller)
     out = []
-
-    def report(key: str, peak: float) -> None:
-        out.append(f"{key} reaches {math.degrees(peak):.1f}° beyond the joint limit "
-                   f"±{s.formation.module.joint_limit_deg:g}° (formation.module.joint_limit_deg):"
-                   " the limit clips the motion")
-
-    if isinstance(c, IjspeertCpg):
-        amp, off = list(c.amplitude), list(c.offset)
-        n = max(len(amp), len(off))
-        peak = max(abs(off[i % len(off)]) + amp[i % len(amp)] for i in range(n))
+    if kind is None or kind.joint_peaks is None:
+        return out
+    for key, peak in kind.joint_peaks(s.controller):
         if peak > limit + 1e-9:
-            report("controller.amplitude + |controller.offset|", peak)
-    elif isinstance(c, GaitTable):
-        peak = max((abs(v) for row in c.keyframes for v in row), default=0.0)
-        if peak > limit + 1e-9:
-            report("controller.keyframes", peak)
+            out.append(f"{key} reaches {math.degrees(peak):.1f}° beyond the joint limit "
+                       f"±{s.formation.module.joint_limit_deg:g}° (formation.module.joint_limit_deg):"
+                       " the limit clips the motion")
     return out
 
 
 # ----------------------------------------------------------------- validation
-def _fail(key: str, value: Any, allowed: str) -> None:
-    raise ValueError(f"scenario key '{key}': {allowed}; got {value!r}")
-
-
-def _positive(key: str, value: Any) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) \
-            or not math.isfinite(value) or value <= 0:
-        _fail(key, value, "must be a positive number")
-
-
-def _non_negative(key: str, value: Any) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) \
-            or not math.isfinite(value) or value < 0:
-        _fail(key, value, "must be a non-negative number")
-
-
-def _finite_list(key: str, values: Any, length: int | None = None) -> None:
-    if not isinstance(values, list) or not all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-            for v in values):
-        _fail(key, values, "must be a list of finite numbers")
-    if length is not None and len(values) != length:
-        _fail(key, values, f"must hold {length} numbers")
-
-
 def _validate(s: Scenario) -> None:
-    from .formation import from_name  # local: keep scenario import light
-
-    f = s.formation
-    try:
-        formation = from_name(f.preset)
-    except ValueError as e:
-        raise ValueError(f"scenario key 'formation.preset': {e}") from None
-    if formation.num_modules > MAX_MODULES:
-        _fail("formation.preset", f.preset,
-              f"must have at most {MAX_MODULES} modules (the simulation slows with the count: "
-              "64 modules simulate 0.5 s in about 6 s on 2 cores)")
-    m = f.module
-    for key in ("size", "mass", "effort_limit", "joint_limit_deg"):
-        _positive(f"formation.module.{key}", getattr(m, key))
-    for key in ("kp", "kd", "mu"):
-        _non_negative(f"formation.module.{key}", getattr(m, key))
-    if m.joints not in (1, 2):
-        _fail("formation.module.joints", m.joints, "must be 1 or 2")
-    if m.joint_limit_deg > 180:
-        _fail("formation.module.joint_limit_deg", m.joint_limit_deg, "must be in (0, 180]")
-    _finite_list("formation.base_xyz", f.base_xyz, 3)
-    if not math.isfinite(f.base_yaw_deg):
-        _fail("formation.base_yaw_deg", f.base_yaw_deg, "must be finite")
-
-    n = formation.num_modules * m.joints
-    c = s.controller
-    if isinstance(c, IjspeertCpg):
-        _positive("controller.frequency", c.frequency)
-        for key in ("amplitude", "offset"):
-            values = getattr(c, key)
-            _finite_list(f"controller.{key}", values)
-            if len(values) not in (1, n):
-                _fail(f"controller.{key}", values, f"must hold 1 or {n} (joints) numbers")
-        if any(v < 0 for v in c.amplitude):
-            _fail("controller.amplitude", c.amplitude, "must be non-negative")
-        _finite_list("controller.phase_offsets", c.phase_offsets)
-        if c.phase_offsets and len(c.phase_offsets) != n:
-            _fail("controller.phase_offsets", c.phase_offsets,
-                  f"must be empty or hold {n} (joints) numbers")
-        if not math.isfinite(c.phase_lag):
-            _fail("controller.phase_lag", c.phase_lag, "must be finite")
-        _non_negative("controller.coupling", c.coupling)
-        _positive("controller.a_r", c.a_r)
-        _positive("controller.a_x", c.a_x)
-        _positive("controller.update_period", c.update_period)
-    elif isinstance(c, MatsuokaCpg):
-        for key in ("tau", "tau_adapt", "update_period"):
-            _positive(f"controller.{key}", getattr(c, key))
-        for key in ("beta", "inhibition", "tonic"):
-            _non_negative(f"controller.{key}", getattr(c, key))
-        if not math.isfinite(c.coupling):
-            _fail("controller.coupling", c.coupling, "must be finite")
-        if not 1 + c.tau / c.tau_adapt < c.inhibition < 1 + c.beta:
-            _fail("controller.inhibition", c.inhibition,
-                  f"must satisfy 1 + tau/tau_adapt < inhibition < 1 + beta "
-                  f"({1 + c.tau / c.tau_adapt:g} < w < {1 + c.beta:g}) to oscillate")
-        for key in ("gain", "offset"):
-            values = getattr(c, key)
-            _finite_list(f"controller.{key}", values)
-            if len(values) not in (1, n):
-                _fail(f"controller.{key}", values, f"must hold 1 or {n} (joints) numbers")
-    elif isinstance(c, GaitTable):
-        _positive("controller.period", c.period)
-        _positive("controller.update_period", c.update_period)
-        if c.interpolation not in ("linear", "cubic"):
-            _fail("controller.interpolation", c.interpolation, "must be 'linear' or 'cubic'")
-        if len(c.keyframes) < 2:
-            _fail("controller.keyframes", c.keyframes, "must hold at least 2 keyframes")
-        for k, row in enumerate(c.keyframes):
-            _finite_list(f"controller.keyframes[{k}]", row, n)
-    elif isinstance(c, LearnedIk):
-        if not formation.fixed_base or not formation.is_chain():
-            _fail("controller", "!LearnedIk", "needs a fixed-base chain formation (manipulator-<n>)")
-        if not c.model:
-            _fail("controller.model", c.model, "must name a weights file")
-        _finite_list("controller.center", c.center, 3)
-        _finite_list("controller.normal", c.normal, 3)
-        if not any(c.normal):
-            _fail("controller.normal", c.normal, "must be a non-zero vector")
-        _non_negative("controller.radius", c.radius)
-        reach = formation.num_modules * m.size  # > the straight chain's (n - 1/2) × size
-        far = float(np.linalg.norm(c.center)) + c.radius
-        if far > reach:
-            _fail("controller.center", c.center,
-                  f"with controller.radius {c.radius:g} the target circle reaches {far:.3f} m "
-                  f"from the base, beyond the chain's reach ({formation.num_modules} modules × "
-                  f"{m.size:g} m = {reach:.3f} m): unreachable")
-        if c.velocity not in ("zero", "finite_difference"):
-            _fail("controller.velocity", c.velocity, "must be 'zero' or 'finite_difference'")
-        _positive("controller.period", c.period)
-        _positive("controller.update_period", c.update_period)
-    else:
-        _fail("controller", c, "must be !IjspeertCpg, !MatsuokaCpg, !GaitTable or !LearnedIk")
-
-    _non_negative("ground.mu", s.ground.mu)
-    t = s.terrain
-    if t.preset and t.spec_file:
-        _fail("terrain.spec_file", t.spec_file, "give either terrain.preset or terrain.spec_file")
-    if t.preset:
-        from .terrain.presets import check_name
-
-        try:
-            check_name(t.preset)
-        except ValueError as e:
-            _fail("terrain.preset", t.preset, str(e))
-    if isinstance(t.seed, bool) or not isinstance(t.seed, int) or t.seed < -1:
-        _fail("terrain.seed", t.seed, "must be an integer >= -1")
-    if t.route not in ("course", "scenario"):
-        _fail("terrain.route", t.route, "must be 'course' or 'scenario'")
-    pc = s.plant_config
-    _positive("plant_config.time_step", pc.time_step)
-    if pc.time_step > MAX_TIME_STEP:
-        _fail("plant_config.time_step", pc.time_step,
-              f"must be <= {MAX_TIME_STEP} s (contact: larger steps change the motion, and at "
-              "0.5 s the formation falls through the ground)")
-    control_period = getattr(c, "update_period", None)
-    if control_period is not None and pc.time_step > control_period:
-        _fail("plant_config.time_step", pc.time_step,
-              f"must be <= the control period controller.update_period = {control_period:g} s")
-    if pc.contact_model not in CONTACT_MODELS:
-        _fail("plant_config.contact_model", pc.contact_model,
-              "must be one of " + ", ".join(repr(m) for m in CONTACT_MODELS))
-    if pc.discrete_contact_approximation not in ("sap", "similar", "lagged"):
-        _fail("plant_config.discrete_contact_approximation", pc.discrete_contact_approximation,
-              "must be 'sap', 'similar' or 'lagged' (joint PD gains need a SAP-family solver; "
-              "'tamsi' ignores them)")
+    """Every section's check, in the scenario's order (each beside its dataclass)."""
+    formation = _check_formation(s)
+    _check_controller(s, formation)
+    _check_ground(s)
+    _check_terrain(s)
+    _check_plant_config(s)
     _positive("duration", s.duration)
-
-    r = s.route
-    if len(r.points) < 2:
-        _fail("route.points", r.points, "must hold at least 2 points")
-    for k, p in enumerate(r.points):
-        _finite_list(f"route.points[{k}]", p)
-        if len(p) not in (2, 3):
-            _fail(f"route.points[{k}]", p, "must be (x, y) or (x, y, z)")
-    if r.frame not in ("start", "world"):
-        _fail("route.frame", r.frame, "must be 'start' or 'world'")
-    _non_negative("route.target_speed", r.target_speed)
-    if r.target_speed == 0 and not formation.fixed_base:
-        _fail("route.target_speed", r.target_speed, "must be positive for a formation that "
-              "travels (Val's time to the route's end is extrapolated at it)")
-
-    sc = s.score
-    for key in ("d_max", "piece_duration", "sample_period"):
-        _positive(f"score.{key}", getattr(sc, key))
-    for key in ("v_max", "a_max"):
-        _non_negative(f"score.{key}", getattr(sc, key))
-    if isinstance(sc.num_windows, bool) or not isinstance(sc.num_windows, int) \
-            or sc.num_windows < 1:
-        _fail("score.num_windows", sc.num_windows, "must be an integer >= 1")
-    _positive("visualization.fps", s.visualization.fps)
-    cam = s.camera
-    if cam.enabled:
-        if not -formation.num_modules <= cam.module < formation.num_modules:
-            _fail("camera.module", cam.module,
-                  f"must index a module (-{formation.num_modules}..{formation.num_modules - 1})")
-        _finite_list("camera.xyz", cam.xyz, 3)
-        for key in ("width", "height"):
-            v = getattr(cam, key)
-            if isinstance(v, bool) or not isinstance(v, int) or not 8 <= v <= 4096:
-                _fail(f"camera.{key}", v, "must be an integer in [8, 4096]")
-        for key in ("fov_x_deg", "fov_y_deg", "period"):
-            _positive(f"camera.{key}", getattr(cam, key))
-        if cam.model not in ("pinhole", "report"):
-            _fail("camera.model", cam.model, "must be 'pinhole' or 'report'")
-        if cam.mask not in ("label", "none"):
-            _fail("camera.mask", cam.mask, "must be 'label' or 'none'")
-        if isinstance(cam.fusion, bool) or not isinstance(cam.fusion, int) or cam.fusion < 1:
-            _fail("camera.fusion", cam.fusion, "must be an integer >= 1")
-    sup = s.supervisor
-    if sup.policy:
-        if not cam.enabled:
-            _fail("supervisor.policy", sup.policy, "needs camera.enabled: true")
-        if not isinstance(c, (IjspeertCpg, MatsuokaCpg)):
-            _fail("supervisor.policy", sup.policy, "needs an !IjspeertCpg or !MatsuokaCpg controller")
-        _non_negative("supervisor.hold_time", sup.hold_time)
-        _positive("supervisor.period", sup.period)
-        if sup.switch_on not in SWITCH_ON:
-            _fail("supervisor.switch_on", sup.switch_on,
-                  f"must be one of {', '.join(repr(v) for v in SWITCH_ON)}")
-        if not (isinstance(sup.lead, (int, float)) and math.isfinite(sup.lead)):
-            _fail("supervisor.lead", sup.lead, "must be a finite distance [m]")
-        _non_negative("supervisor.margin", sup.margin)
+    _check_route(s, formation)
+    _check_score(s)
+    _check_visualization(s)
+    _check_camera(s, formation)
+    _check_supervisor(s)
     if isinstance(s.random_seed, bool) or not isinstance(s.random_seed, int) or s.random_seed < 0:
         _fail("random_seed", s.random_seed, "must be a non-negative integer")
 

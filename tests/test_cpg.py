@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from modrob_drake.control.ijspeert import IjspeertCpg, IjspeertParams, rk4_integrate
-from modrob_drake.control.matsuoka import MatsuokaCpg, MatsuokaParams
+from modrob_drake.control.ijspeert import IjspeertCore, IjspeertParams, rk4_integrate
+from modrob_drake.control.matsuoka import MatsuokaCore, MatsuokaParams
 
 TWO_PI = 2.0 * math.pi
 
@@ -48,7 +48,7 @@ def _upward_crossings(t, y):
 def test_ijspeert_chain_locks_to_the_set_lag(lag):
     n = 6
     p = IjspeertParams.travelling_wave(n, frequency=1.0, amplitude=0.5, phase_lag=lag)
-    core = IjspeertCpg()
+    core = IjspeertCore()
     x = core.default_state(p)
     x[:n] = np.random.default_rng(3).uniform(0.0, TWO_PI, n)  # arbitrary start phases
     for _ in range(500):                                      # 10 s
@@ -65,7 +65,7 @@ def test_ijspeert_explicit_phase_bias_all_to_all_locks():
     p = IjspeertParams.from_phase_bias(1.0, np.full(4, 0.4), bias,
                                        adjacency=1.0 - np.eye(4))
     assert np.allclose(p.phase_bias, bias)
-    core = IjspeertCpg()
+    core = IjspeertCore()
     x = core.default_state(p)
     x[:4] = np.random.default_rng(0).uniform(0.0, TWO_PI, 4)
     for _ in range(500):
@@ -79,7 +79,7 @@ def test_ijspeert_amplitude_and_offset_converge():
     R = np.array([0.1, 0.3, 0.5, 0.7])
     X = np.array([-0.2, 0.0, 0.1, 0.3])
     p = IjspeertParams(frequency=1.5, amplitude=R, offset=X, phase_lag=0.4)
-    core = IjspeertCpg()
+    core = IjspeertCore()
     t, th, _, x = _run_core(core, p, core.default_state(p), 4.0, 0.001)
     n = 4
     assert np.allclose(x[n:2 * n], R, atol=1e-4)          # r -> R
@@ -95,7 +95,7 @@ def test_ijspeert_amplitude_and_offset_converge():
 def test_ijspeert_theta_frequency_equals_nu(nu):
     p = IjspeertParams.travelling_wave(3, frequency=nu, amplitude=0.4, phase_lag=0.6,
                                        offset=0.2)
-    core = IjspeertCpg()
+    core = IjspeertCore()
     t, th, _, _ = _run_core(core, p, core.default_state(p), 12.0, 0.002)
     m = t >= 4.0
     for i in range(3):
@@ -108,7 +108,7 @@ def test_ijspeert_parameter_jump_keeps_theta_continuous():
     n = 5
     p1 = IjspeertParams.travelling_wave(n, 1.0, 0.2, 0.5)
     p2 = IjspeertParams.travelling_wave(n, 1.6, 0.8, -0.5, offset=0.3)
-    core = IjspeertCpg()
+    core = IjspeertCore()
     dt = 0.001
     t, th, _, _ = _run_core(core, p1, core.default_state(p1), 6.0, dt, jump=(3.0, p2))
     step = np.abs(np.diff(th, axis=0))
@@ -123,7 +123,7 @@ def test_ijspeert_parameter_jump_keeps_theta_continuous():
 
 def test_ijspeert_output_rate_is_the_derivative_of_theta():
     p = IjspeertParams.travelling_wave(4, 1.2, [0.2, 0.4, 0.6, 0.3], 0.7, offset=0.1)
-    core = IjspeertCpg()
+    core = IjspeertCore()
     x0 = core.default_state(p)
     x0[:4] = [0.3, 2.0, -1.0, 4.0]
     dt = 1e-4
@@ -135,7 +135,7 @@ def test_ijspeert_output_rate_is_the_derivative_of_theta():
 
 def test_ijspeert_step_is_rk4_accurate():
     p = IjspeertParams.travelling_wave(3, 1.0, 0.5, 0.9, offset=-0.1, coupling=3.0)
-    core = IjspeertCpg()
+    core = IjspeertCore()
     x0 = core.default_state(p)
     x0[:3] = [0.0, 1.0, 2.5]
     got = core.step(x0, p, 0.5)
@@ -192,7 +192,7 @@ def test_ijspeert_bad_params_raise_naming_the_field(kwargs, field):
 
 def test_ijspeert_wrong_sizes_raise():
     p = IjspeertParams.travelling_wave(3, 1.0, 0.3, 0.5)
-    core = IjspeertCpg()
+    core = IjspeertCore()
     with pytest.raises(ValueError, match="state"):
         core.step(np.zeros(14), p, 0.01)
     with pytest.raises(ValueError, match="state"):
@@ -209,7 +209,7 @@ def test_ijspeert_wrong_sizes_raise():
 
 def test_matsuoka_period_in_theoretical_range():
     p = MatsuokaParams(gain=[1.0])
-    core = MatsuokaCpg()
+    core = MatsuokaCore()
     t, th, _, _ = _run_core(core, p, core.default_state(p), 15.0, 0.001)
     m = t >= 5.0
     assert np.ptp(th[m, 0]) > 0.5                      # it oscillates
@@ -228,7 +228,7 @@ def test_matsuoka_period_in_theoretical_range():
 def test_matsuoka_chain_phase_locks_with_a_lag(c, lo, hi):
     n = 5
     p = MatsuokaParams(gain=np.ones(n), coupling=c)
-    core = MatsuokaCpg()
+    core = MatsuokaCore()
     x0 = core.default_state(p)
     x0[2 * n:3 * n] = np.random.default_rng(1).uniform(0.0, 0.3, n)
     t, th, _, _ = _run_core(core, p, x0, 20.0, 0.002)
@@ -249,7 +249,7 @@ def test_matsuoka_chain_phase_locks_with_a_lag(c, lo, hi):
 
 def test_matsuoka_output_rate_and_offset():
     p = MatsuokaParams(gain=[0.5, -0.8], offset=[0.1, -0.2])
-    core = MatsuokaCpg()
+    core = MatsuokaCore()
     x0 = core.default_state(p)
     th0, dth0 = core.output(x0, p)
     assert np.allclose(th0, p.offset) and np.allclose(dth0, 0.0)
@@ -288,7 +288,7 @@ def test_matsuoka_vector_roundtrip_and_sizes():
     with pytest.raises(ValueError, match="parameter vector"):
         p.with_vector(np.ones(8))
     with pytest.raises(ValueError, match="state"):
-        MatsuokaCpg().step(np.zeros(11), p, 0.01)
+        MatsuokaCore().step(np.zeros(11), p, 0.01)
 
 
 def test_rk4_integrate_order():
@@ -358,12 +358,12 @@ def _logged(diagram, log, duration, setup=None):
 @pytest.mark.parametrize("kind", ["ijspeert", "matsuoka"])
 def test_system_output_is_core_output_held_between_updates(kind):
     if kind == "ijspeert":
-        params, core = _ij_params(), IjspeertCpg()
+        params, core = _ij_params(), IjspeertCore()
         x0 = core.default_state(params)
         x0[:3] = [0.0, 1.0, 2.0]
         system = IjspeertCpgSystem(params, update_period=H, initial_state=x0)
     else:
-        params, core = MatsuokaParams(gain=[0.4, 0.3, 0.2]), MatsuokaCpg()
+        params, core = MatsuokaParams(gain=[0.4, 0.3, 0.2]), MatsuokaCore()
         x0 = core.default_state(params)
         system = MatsuokaCpgSystem(params, update_period=H)
     assert system.num_joints == 3
@@ -385,7 +385,7 @@ def test_system_output_is_core_output_held_between_updates(kind):
 def test_parameters_port_changes_the_gait():
     p = _ij_params()
     fast = p.with_vector(np.r_[2.5, 0.5, 0.5, 0.5, 0.0, 0.0, 0.0, -0.4])
-    core = IjspeertCpg()
+    core = IjspeertCore()
     d1, l1 = _build(IjspeertCpgSystem(p, update_period=H), source_vector=fast.to_vector())
     d0, l0 = _build(IjspeertCpgSystem(p, update_period=H))
     t1, y1 = _logged(d1, l1, 1.0)
@@ -402,7 +402,7 @@ def test_numeric_parameter_reruns_one_diagram_with_new_gait():
     system = IjspeertCpgSystem(p, update_period=H)
     diagram, log = _build(system)
     sim = Simulator(diagram)
-    core = IjspeertCpg()
+    core = IjspeertCore()
     x0 = core.default_state(p)
     results = []
     for vec in (p.to_vector(), np.r_[2.0, 0.1, 0.2, 0.3, 0.0, 0.1, 0.0, 1.0], p.to_vector()):
@@ -451,13 +451,13 @@ def test_python_runs_only_at_the_control_rate(monkeypatch):
     diagram = b.Build()
 
     calls = {"step": 0}
-    orig = IjspeertCpg.step
+    orig = IjspeertCore.step
 
     def counting_step(self, *a, **k):
         calls["step"] += 1
         return orig(self, *a, **k)
 
-    monkeypatch.setattr(IjspeertCpg, "step", counting_step)
+    monkeypatch.setattr(IjspeertCore, "step", counting_step)
     sim = Simulator(diagram)
     sim.AdvanceTo(1.0)
     assert 50 <= calls["step"] <= 51                        # 1 s / 20 ms (+ the one at t = 1)

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from modrob_drake.control.gait_table import GaitTable
+from modrob_drake.control.gait_table import GaitTableCore
 
 
 def _keyframes(k=5, n=3, seed=0):
@@ -18,7 +18,7 @@ def _keyframes(k=5, n=3, seed=0):
 @pytest.mark.parametrize("times", [None, [0.1, 0.4, 0.5, 1.2, 1.9]])
 def test_keyframes_are_hit_exactly_and_repeat(interpolation, times):
     q = _keyframes()
-    g = GaitTable(q, 2.0, times=times, interpolation=interpolation)
+    g = GaitTableCore(q, 2.0, times=times, interpolation=interpolation)
     tk = g.times
     if times is None:
         assert np.allclose(tk, np.arange(5) * 0.4)
@@ -31,14 +31,14 @@ def test_keyframes_are_hit_exactly_and_repeat(interpolation, times):
 @settings(max_examples=40, deadline=None)
 @given(t=st.floats(-50.0, 50.0), interpolation=st.sampled_from(["linear", "cubic"]))
 def test_periodic(t, interpolation):
-    g = GaitTable(_keyframes(seed=2), 1.5, interpolation=interpolation)
+    g = GaitTableCore(_keyframes(seed=2), 1.5, interpolation=interpolation)
     assert np.allclose(g.position(t), g.position(t + 1.5), atol=1e-9)
     assert np.allclose(g.position(t), g.position(t - 3 * 1.5), atol=1e-9)
 
 
 def test_linear_is_piecewise_linear_between_keyframes():
     q = _keyframes(4, 2)
-    g = GaitTable(q, 4.0, interpolation="linear")       # keyframes at 0, 1, 2, 3
+    g = GaitTableCore(q, 4.0, interpolation="linear")       # keyframes at 0, 1, 2, 3
     assert np.allclose(g.position(1.25), 0.75 * q[1] + 0.25 * q[2])
     assert np.allclose(g.position(3.5), 0.5 * (q[3] + q[0]))   # wrap segment
     assert np.allclose(g.velocity(1.25), q[2] - q[1])
@@ -46,7 +46,7 @@ def test_linear_is_piecewise_linear_between_keyframes():
 
 
 def test_cubic_is_smooth_across_the_wrap_and_velocity_is_the_derivative():
-    g = GaitTable(_keyframes(6, 3, seed=4), 3.0)
+    g = GaitTableCore(_keyframes(6, 3, seed=4), 3.0)
     eps = 1e-7
     assert np.allclose(g.velocity(3.0 - eps), g.velocity(eps), atol=1e-5)
     t = np.linspace(0.0, 6.0, 301)
@@ -57,7 +57,7 @@ def test_cubic_is_smooth_across_the_wrap_and_velocity_is_the_derivative():
 
 
 def test_desired_state_layout():
-    g = GaitTable(_keyframes(), 2.0)
+    g = GaitTableCore(_keyframes(), 2.0)
     assert np.array_equal(g.desired_state(0.7), np.r_[g.position(0.7), g.velocity(0.7)])
 
 
@@ -77,8 +77,8 @@ def test_bad_inputs_raise_naming_the_field(kwargs, field):
     args = dict(keyframes=np.zeros((3, 2)), period=2.0)
     args.update(kwargs)
     with pytest.raises(ValueError, match=field):
-        GaitTable(args.pop("keyframes"), args.pop("period"), **args)
-    g = GaitTable(np.zeros((3, 2)), 2.0)
+        GaitTableCore(args.pop("keyframes"), args.pop("period"), **args)
+    g = GaitTableCore(np.zeros((3, 2)), 2.0)
     with pytest.raises(ValueError, match="t must be finite"):
         g.position(np.inf)
 
@@ -96,7 +96,7 @@ from modrob_drake.systems.gait_table import GaitTableSystem  # noqa: E402
 @pytest.mark.parametrize("interpolation", ["linear", "cubic"])
 def test_system_samples_the_table_and_holds(interpolation):
     h = 0.05
-    g = GaitTable(_keyframes(4, 2, seed=7), 0.8, interpolation=interpolation)
+    g = GaitTableCore(_keyframes(4, 2, seed=7), 0.8, interpolation=interpolation)
     b = DiagramBuilder()
     system = b.AddSystem(GaitTableSystem(g, update_period=h))
     assert system.num_joints == 2
@@ -119,4 +119,4 @@ def test_system_validation():
     with pytest.raises(ValueError, match="table"):
         GaitTableSystem(np.zeros((3, 2)))
     with pytest.raises(ValueError, match="update_period"):
-        GaitTableSystem(GaitTable(np.zeros((3, 2)), 1.0), update_period=-0.01)
+        GaitTableSystem(GaitTableCore(np.zeros((3, 2)), 1.0), update_period=-0.01)

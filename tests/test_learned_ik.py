@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from modrob_drake.formation import ModuleSpec, manipulator
-from modrob_drake.kinematics import (DrakeChainFk, LearnedIk, chain_fk, evaluate_ik,
+from modrob_drake.kinematics import (DrakeChainFk, LearnedIkModel, chain_fk, evaluate_ik,
                                      evaluation_tuples, fit_ik, generate_samples, refine_ik,
                                      train_ik)
 
@@ -31,7 +31,7 @@ def m3_model(tmp_path_factory):
 
 
 def test_small_training_beats_a_constant_predictor(m2_model):
-    ik = LearnedIk.load(m2_model.path)
+    ik = LearnedIkModel.load(m2_model.path)
     f = manipulator(2)
     q_true = evaluation_tuples(f, 500, seed=0)
     p = chain_fk(f).end_point(q_true)
@@ -59,15 +59,15 @@ def test_weights_file_loads_safely_and_holds_the_metadata(m2_model):
 
 def test_weights_of_another_formation_are_rejected(m2_model, tmp_path):
     with pytest.raises(ValueError, match="manipulator-2.*manipulator-3"):
-        LearnedIk.load(m2_model.path, "manipulator-3")
+        LearnedIkModel.load(m2_model.path, "manipulator-3")
     with pytest.raises(ValueError, match="snake-2"):
-        LearnedIk.load(m2_model.path, "snake-2")  # same joints, another formation
+        LearnedIkModel.load(m2_model.path, "snake-2")  # same joints, another formation
     with pytest.raises(ValueError, match="module_size"):
-        LearnedIk.load(m2_model.path, manipulator(2, ModuleSpec(size=0.12)))
+        LearnedIkModel.load(m2_model.path, manipulator(2, ModuleSpec(size=0.12)))
     junk = tmp_path / "junk.pt"
     torch.save({"hello": torch.zeros(2)}, junk)
     with pytest.raises(ValueError, match="not a learned-IK weights file"):
-        LearnedIk.load(junk)
+        LearnedIkModel.load(junk)
 
 
 def test_fit_is_seeded():
@@ -87,7 +87,7 @@ def test_fit_is_seeded():
 
 
 def test_refinement_reaches_reachable_targets(m3_model):
-    ik = LearnedIk.load(m3_model.path, "manipulator-3")
+    ik = LearnedIkModel.load(m3_model.path, "manipulator-3")
     f = ik.formation
     q_true = evaluation_tuples(f, 300, seed=2)
     p = ik.chain.end_point(q_true)
@@ -104,7 +104,7 @@ def test_refinement_reaches_reachable_targets(m3_model):
 
 
 def test_unreachable_target_returns_closest_and_is_flagged(m3_model):
-    ik = LearnedIk.load(m3_model.path)
+    ik = LearnedIkModel.load(m3_model.path)
     f = ik.formation
     reach = 2.5 * f.module.size
     far = np.array([[1.0, 0.0, 0.0], [0.0, -0.6, 0.3]])
@@ -169,12 +169,12 @@ def test_single_target_refinement_is_the_batched_iteration(name):
 
 
 def test_numpy_forward_pass_matches_torchs(m3_model):
-    """LearnedIk runs the network from the .npz copy; torch's own forward pass agrees."""
+    """LearnedIkModel runs the network from the .npz copy; torch's own forward pass agrees."""
     from modrob_drake.kinematics.model import load_model_file
     from modrob_drake.kinematics.weights import numpy_weights_path
 
     assert numpy_weights_path(m3_model.path).is_file()  # written by train_ik beside the .pt
-    ik = LearnedIk.load(m3_model.path)
+    ik = LearnedIkModel.load(m3_model.path)
     p = ik.chain.end_point(evaluation_tuples(ik.formation, 40, seed=6))
     model, _ = load_model_file(m3_model.path)
     with torch.no_grad():
@@ -241,7 +241,7 @@ def _simulate_manipulator3(ik, p_goal, **kwargs):
 
 
 def test_ik_system_drives_the_manipulator_tip_to_the_target(m3_model):
-    ik = LearnedIk.load(m3_model.path, "manipulator-3")
+    ik = LearnedIkModel.load(m3_model.path, "manipulator-3")
     p_goal = ik.chain.end_point(np.array([0.5, -0.6, 0.9]))[0]
     err, desired = _simulate_manipulator3(ik, p_goal, gravity_compensation=True)
     assert desired.shape == (6,)
@@ -251,7 +251,7 @@ def test_ik_system_drives_the_manipulator_tip_to_the_target(m3_model):
 
 def test_gravity_compensation_removes_the_pd_sag(m3_model):
     # The joint PD alone (4 N·m/rad) sags under gravity; the shaped set-point does not.
-    ik = LearnedIk.load(m3_model.path, "manipulator-3")
+    ik = LearnedIkModel.load(m3_model.path, "manipulator-3")
     p_goal = ik.chain.end_point(np.array([0.5, -0.6, 0.9]))[0]
     err_plain, desired = _simulate_manipulator3(ik, p_goal)
     err_comp, _ = _simulate_manipulator3(ik, p_goal, gravity_compensation=True)
@@ -263,7 +263,7 @@ def test_gravity_compensation_removes_the_pd_sag(m3_model):
 def test_ik_system_rejects_bad_arguments(m3_model):
     from modrob_drake.systems.learned_ik import LearnedIkSystem
 
-    ik = LearnedIk.load(m3_model.path)
+    ik = LearnedIkModel.load(m3_model.path)
     with pytest.raises(ValueError, match="update_period"):
         LearnedIkSystem(ik, update_period=0.0)
     with pytest.raises(ValueError, match="velocity"):
@@ -275,7 +275,7 @@ def test_ik_system_update_picks_as_refining_both_starts(m3_model, prefer_warm_st
     """The system refines the other start only when the preferred one fails: same answer."""
     from modrob_drake.systems.learned_ik import LearnedIkSystem
 
-    ik = LearnedIk.load(m3_model.path)
+    ik = LearnedIkModel.load(m3_model.path)
     system = LearnedIkSystem(ik)
     f = ik.formation
     q_true = evaluation_tuples(f, 40, seed=8)

@@ -18,7 +18,7 @@ from pydrake.systems.analysis import Simulator
 
 from modrob_drake import scenario as sc
 from modrob_drake.builder import build, make_controller, open_loop_possible
-from modrob_drake.control.ijspeert import IjspeertCpg, IjspeertParams
+from modrob_drake.control.ijspeert import IjspeertCore, IjspeertParams
 from modrob_drake.optimize.evaluation import simulate_gait
 from modrob_drake.scenario import load_scenario
 from modrob_drake.simulate import SimulationDiverged, simulate
@@ -81,7 +81,7 @@ def test_output_sequence_is_the_core_stepped_period_by_period():
     rng = np.random.default_rng(3)
     p = IjspeertParams.travelling_wave(5, 0.8, rng.uniform(0.1, 0.6, 5), 0.7,
                                        offset=rng.uniform(-0.2, 0.2, 5))
-    core = IjspeertCpg()
+    core = IjspeertCore()
     x0 = rng.normal(size=25)
     for dt in (0.02, 0.05):  # one RK4 substep, and three
         x, rows = x0.copy(), []

@@ -8,15 +8,15 @@ The Drake wrappers live in :mod:`modrob_drake.systems.cpg` and
 :mod:`modrob_drake.systems.gait_table`.
 """
 
-from .gait_table import GaitTable
-from .ijspeert import IjspeertCpg, IjspeertParams, chain_adjacency, rk4_integrate
-from .matsuoka import MatsuokaCpg, MatsuokaParams, descending_chain_adjacency
+from .gait_table import GaitTableCore
+from .ijspeert import IjspeertCore, IjspeertParams, chain_adjacency, rk4_integrate
+from .matsuoka import MatsuokaCore, MatsuokaParams, descending_chain_adjacency
 
 __all__ = [
-    "GaitTable",
-    "IjspeertCpg",
+    "GaitTableCore",
+    "IjspeertCore",
     "IjspeertParams",
-    "MatsuokaCpg",
+    "MatsuokaCore",
     "MatsuokaParams",
     "chain_adjacency",
     "descending_chain_adjacency",

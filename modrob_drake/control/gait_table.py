@@ -16,14 +16,14 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import CubicSpline, make_interp_spline
 
-from .ijspeert import _positive
+from .._checks import positive as _positive
 
-__all__ = ["GaitTable"]
+__all__ = ["GaitTableCore"]
 
 _INTERPOLATIONS = ("linear", "cubic")
 
 
-class GaitTable:
+class GaitTableCore:
     """Periodic, interpolated joint-angle keyframes (SPEC §1 gait-table baseline).
 
     Args:
@@ -112,7 +112,7 @@ class GaitTable:
         """``[T, q_00 .. q_0(n-1), q_10 .. q_(K-1)(n-1)]``: period and keyframes, row by row."""
         return np.concatenate([[self._period], self._keyframes.ravel()])
 
-    def with_vector(self, vector) -> "GaitTable":
+    def with_vector(self, vector) -> "GaitTableCore":
         """A table of the same shape from a :meth:`to_vector` layout (validated).
 
         The keyframe times keep their share of the period (they scale with T).
@@ -122,7 +122,7 @@ class GaitTable:
             raise ValueError(f"gait table vector must have size {self.vector_size}, "
                              f"got shape {v.shape}")
         T = _positive("period", v[0])
-        return GaitTable(v[1:].reshape(self._keyframes.shape), T,
+        return GaitTableCore(v[1:].reshape(self._keyframes.shape), T,
                          times=self._times * (T / self._period),
                          interpolation=self._interpolation)
 

@@ -33,9 +33,16 @@ from typing import Callable
 
 import numpy as np
 
+from .._checks import finite as _finite
+from .._checks import matrix as _matrix
+from .._checks import nonnegative as _nonnegative
+from .._checks import positive as _positive
+from .._checks import state as _state
+from .._checks import vector as _vector
+
 __all__ = [
     "IjspeertParams",
-    "IjspeertCpg",
+    "IjspeertCore",
     "rk4_integrate",
     "chain_adjacency",
     "MAX_SUBSTEP",
@@ -47,86 +54,6 @@ __all__ = [
 # set-points after 5 s match 2 ms substeps to 3e-11 rad, at a tenth of the
 # cost; `tests/test_cpg.py` checks the accuracy against a DOP853 solution.
 MAX_SUBSTEP = 0.02
-
-
-# ----------------------------------------------------------------------------
-# Small validation helpers (shared with the other cores of this package).
-# ----------------------------------------------------------------------------
-
-def _real(name: str, value) -> float:
-    if isinstance(value, bool):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a real number, got {value!r}") from None
-
-
-def _positive(name: str, value) -> float:
-    v = _real(name, value)
-    if not math.isfinite(v) or v <= 0.0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return v
-
-
-def _nonnegative(name: str, value) -> float:
-    v = _real(name, value)
-    if not math.isfinite(v) or v < 0.0:
-        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-    return v
-
-
-def _finite(name: str, value) -> float:
-    v = _real(name, value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    return v
-
-
-def _vector(name: str, value, n: int | None = None, *, nonnegative: bool = False,
-            broadcast: bool = False) -> np.ndarray:
-    """A read-only float (n,) copy of ``value``; ValueError naming ``name``."""
-    try:
-        a = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be an array of numbers, got {value!r}") from None
-    if broadcast and a.ndim == 0 and n is not None:
-        a = np.full(n, float(a))
-    if a.ndim != 1 or a.size == 0:
-        raise ValueError(f"{name} must be a non-empty 1-D array, got shape {a.shape}")
-    if n is not None and a.size != n:
-        raise ValueError(f"{name} must have size {n}, got size {a.size}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite, got {a!r}")
-    if nonnegative and np.any(a < 0.0):
-        raise ValueError(f"{name} must be >= 0 everywhere, got {a!r}")
-    a.setflags(write=False)
-    return a
-
-
-def _matrix(name: str, value, n: int) -> np.ndarray:
-    try:
-        m = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be an array of numbers, got {value!r}") from None
-    if m.shape != (n, n):
-        raise ValueError(f"{name} must have shape ({n}, {n}), got {m.shape}")
-    if not np.all(np.isfinite(m)):
-        raise ValueError(f"{name} must be finite, got {m!r}")
-    m.setflags(write=False)
-    return m
-
-
-def _state(name: str, value, size: int) -> np.ndarray:
-    try:
-        s = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be an array of numbers, got {value!r}") from None
-    if s.shape != (size,):
-        raise ValueError(f"{name} must have shape ({size},), got {s.shape}")
-    if not np.all(np.isfinite(s)):
-        raise ValueError(f"{name} must be finite, got {s!r}")
-    return s
 
 
 def chain_adjacency(n: int) -> np.ndarray:
@@ -344,7 +271,7 @@ class IjspeertParams:
 # Core
 # ----------------------------------------------------------------------------
 
-class IjspeertCpg:
+class IjspeertCore:
     """Ijspeert CPG dynamics of SPEC §1 (stateless: state and params are passed in).
 
     State layout (size 5n): ``[φ (n), r (n), ṙ (n), x (n), ẋ (n)]``.

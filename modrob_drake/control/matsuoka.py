@@ -51,10 +51,15 @@ import math
 
 import numpy as np
 
-from .ijspeert import (MAX_SUBSTEP, _finite, _matrix, _nonnegative, _positive, _state,
-                       _vector, rk4_integrate)
+from .._checks import finite as _finite
+from .._checks import matrix as _matrix
+from .._checks import nonnegative as _nonnegative
+from .._checks import positive as _positive
+from .._checks import state as _state
+from .._checks import vector as _vector
+from .ijspeert import MAX_SUBSTEP, rk4_integrate
 
-__all__ = ["MatsuokaParams", "MatsuokaCpg", "descending_chain_adjacency"]
+__all__ = ["MatsuokaParams", "MatsuokaCore", "descending_chain_adjacency"]
 
 
 def descending_chain_adjacency(n: int) -> np.ndarray:
@@ -194,7 +199,7 @@ class MatsuokaParams:
         return type(self).from_vector(vector, template=self)
 
 
-class MatsuokaCpg:
+class MatsuokaCore:
     """Matsuoka CPG dynamics of SPEC §1 (stateless: state and params are passed in).
 
     State layout (size 4n): ``[u_1 (n), u_2 (n), v_1 (n), v_2 (n)]``.

@@ -10,7 +10,7 @@
   (torch: the ``learn`` extra; their names here are imported on first use);
 * :mod:`.weights` — the weights' numpy copy, read without torch;
 * :mod:`.refine` — projected Levenberg–Marquardt refinement on the DH model;
-* :mod:`.solve` — :class:`LearnedIk` (network as a numpy forward pass +
+* :mod:`.solve` — :class:`LearnedIkModel` (network as a numpy forward pass +
   refinement);
 * :mod:`.evaluate` — the report's Table 3 re-measured.
 """
@@ -23,7 +23,7 @@ from .fk import FK_METHODS, DhChain, DhParameters, DrakeChainFk, as_formation, c
 from .samples import (IkSamples, deduplicate, generate_samples, load_samples, make_samples,
                       sample_joint_tuples, samples_from_parent, save_samples)
 from .refine import CONVERGED_TOL, IkResult, refine_ik, refine_single
-from .solve import LearnedIk
+from .solve import LearnedIkModel
 
 #: Names that need torch, imported from their module when first used.
 _TORCH_NAMES = {"IkMlp": "model", "default_architecture": "model", "load_model_file": "model",
@@ -32,7 +32,7 @@ _TORCH_NAMES = {"IkMlp": "model", "default_architecture": "model", "load_model_f
 
 __all__ = [
     "CONVERGED_TOL", "DhChain", "DhParameters", "DrakeChainFk", "FK_METHODS", "FitResult",
-    "IkMlp", "IkResult", "IkSamples", "LearnedIk", "TARGETS", "TrainReport", "as_formation",
+    "IkMlp", "IkResult", "IkSamples", "LearnedIkModel", "TARGETS", "TrainReport", "as_formation",
     "canonical_solutions", "chain_fk", "deduplicate", "default_architecture", "evaluate_ik", "evaluation_tuples", "fit_ik",
     "generate_samples", "ik_solutions", "load_model_file", "load_samples", "make_samples",
     "refine_ik", "refine_single",

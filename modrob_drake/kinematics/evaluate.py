@@ -24,7 +24,7 @@ from modrob_drake.formation import Formation
 
 from .branches import canonical_solutions
 from .fk import as_formation
-from .solve import LearnedIk
+from .solve import LearnedIkModel
 
 __all__ = ["EVAL_STREAM", "evaluate_ik", "evaluation_tuples"]
 
@@ -74,7 +74,7 @@ def evaluate_ik(formation_name: Formation | str, model_path: str | os.PathLike, 
         raise ValueError(f"tuples must be an integer >= 1; got {tuples!r}")
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
         raise ValueError(f"seed must be an integer >= 0; got {seed!r}")
-    ik = LearnedIk.load(model_path, f)
+    ik = LearnedIkModel.load(model_path, f)
     q_true = evaluation_tuples(f, tuples, seed)
     p = ik.chain.end_point(q_true)
     ik.solve(p[:2], refine=True)  # warm-up (first calls)

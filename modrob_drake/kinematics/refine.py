@@ -3,7 +3,7 @@
 :func:`refine_ik` solves ``FK(q) = p_target`` for a batch of targets from
 given starts (the learned network's answer, or fixed starts), staying inside
 the joint limits; :func:`refine_single` is the same iteration for one target
-in plain Python floats. Used by :class:`~modrob_drake.kinematics.solve.LearnedIk`
+in plain Python floats. Used by :class:`~modrob_drake.kinematics.solve.LearnedIkModel`
 (the refined learned IK) and by :mod:`~modrob_drake.kinematics.branches`
 (all IK solutions of a training target). Numpy only.
 
@@ -37,7 +37,7 @@ __all__ = ["CONVERGED_TOL", "IkResult", "LAMBDA0", "SMALL_BATCH", "check_targets
 
 #: A target counts as reached when the working point is this close [m].
 CONVERGED_TOL = 1e-6
-#: Up to this many rows :func:`refine_ik` (and ``LearnedIk.solve``) take the
+#: Up to this many rows :func:`refine_ik` (and ``LearnedIkModel.solve``) take the
 #: per-row Python path (faster than the batched one for few rows).
 SMALL_BATCH = 4
 #: Initial LM damping, relative to the squared reach ``L²`` of the chain. 1e-5:

@@ -1,6 +1,6 @@
 """Solving IK with the learned network, and refining its answer (SPEC §3).
 
-:class:`LearnedIk` loads a weights file (``train_ik``; its numpy copy, so no
+:class:`LearnedIkModel` loads a weights file (``train_ik``; its numpy copy, so no
 torch is needed), checks it against the formation, and answers a batch of
 working-point targets (base frame ``m0``) with the network's joint angles —
 a float32 numpy forward pass, like torch's — optionally refined by
@@ -23,7 +23,7 @@ from .refine import (CONVERGED_TOL, SMALL_BATCH, IkResult, _check_iters, _check_
                      check_targets, refine_ik, refine_single)
 from .weights import Layers, Normalization, check_model_matches, load_ik_weights
 
-__all__ = ["LearnedIk"]
+__all__ = ["LearnedIkModel"]
 
 def _folded_layers(raw: Layers, norm: Normalization) -> list[tuple[np.ndarray, np.ndarray]]:
     """``(Wᵀ, b)`` of every layer in order, the normalisation folded in, float32.
@@ -47,7 +47,7 @@ _NUMPY_ACTIVATIONS = {
 }
 
 
-class LearnedIk:
+class LearnedIkModel:
     """The learned IK of one chain formation (SPEC §3): network answer, optionally refined.
 
     Build with :meth:`load`. ``solve`` takes targets ``p`` (B, 3) of the
@@ -73,7 +73,7 @@ class LearnedIk:
 
     @classmethod
     def load(cls, path: str | os.PathLike, formation: Formation | str | None = None
-             ) -> "LearnedIk":
+             ) -> "LearnedIkModel":
         """Load weights written by ``train_ik``; ``ValueError`` if they are not ``formation``'s.
 
         A ``.pt`` is read from its numpy copy beside it when that is current

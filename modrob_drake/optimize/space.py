@@ -5,7 +5,7 @@ online-changeable parameter vector — for the Ijspeert CPG ``[ν, R_1..R_n,
 X_1..X_n, ϕ]`` (``IjspeertParams.to_vector``), for the Matsuoka CPG ``[τ, τ',
 g_1..g_n, X_1..X_n, c]`` (``MatsuokaParams.to_vector``) — through a small set
 — and for the gait-table baseline its period and keyframes ``[T, q_00 ..
-q_(K-1)(n-1)]`` (``GaitTable.to_vector``) — through a small set
+q_(K-1)(n-1)]`` (``GaitTableCore.to_vector``) — through a small set
 of *named* parameters, each with bounds ``[lo, hi]``, mapped to a unit
 coordinate ``u ∈ [0, 1]``: ``value = lo + u · (hi − lo)``. Every optimiser
 works in the unit cube, so one step size fits all parameters.
@@ -93,15 +93,15 @@ with ``gain_scale`` in place of ``amplitude_scale`` (R = the output gains g).
 from __future__ import annotations
 
 import copy
-import dataclasses
 import math
 import re
-from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
 
 from .. import scenario as sc
+from ..controllers import SHAPE_TERMS as _SHAPE_TERMS
+from ..controllers import ControllerKind, ParamInfo, kind_of
 
 __all__ = ["ParamInfo", "ParameterSpace", "SPACES", "available_parameters",
            "default_parameter_names", "parse_bound", "shape_basis", "short_names",
@@ -111,23 +111,6 @@ __all__ = ["ParamInfo", "ParameterSpace", "SPACES", "available_parameters",
 SPACES = ("default", "per_joint", "shape", "gait_table")
 #: Width W of the shape space's end bumps, as a share of the body.
 SHAPE_BUMP_WIDTH = 0.4
-#: Shape-space profile coefficients besides the constant terms.
-_SHAPE_TERMS = ("slope", "head", "tail")
-
-
-@dataclass(frozen=True)
-class ParamInfo:
-    """One optimisable parameter: its name, default bounds, unit and meaning."""
-
-    name: str
-    lower: float
-    upper: float
-    unit: str
-    description: str
-    #: Smallest admissible lower bound (e.g. 0 for amplitudes), or None.
-    floor: float | None = None
-    #: True if the bound must stay strictly above ``floor`` (frequency, τ).
-    strict_floor: bool = False
 
 
 def _num_joints(scenario: sc.Scenario) -> int:
@@ -136,87 +119,39 @@ def _num_joints(scenario: sc.Scenario) -> int:
     return make_formation(scenario.formation).num_joints
 
 
-def _per_joint(values: Sequence[float], n: int) -> np.ndarray:
-    v = np.asarray(values, dtype=float)
-    return np.full(n, float(v[0])) if v.size == 1 else v.copy()
+def _kind(scenario: sc.Scenario) -> ControllerKind:
+    """The controller's kind (:mod:`modrob_drake.controllers`), if it has tunable parameters."""
+    c = scenario.controller
+    kind = kind_of(c)
+    if kind is None or kind.parameters is None:
+        tunable = [f"!{k.tag}" for k in _tunable_kinds()]
+        raise ValueError(
+            f"scenario key 'controller': {type(c).__name__} has no optimisable parameter vector "
+            f"(gait optimisation needs {', '.join(tunable[:-1])} or {tunable[-1]})")
+    return kind
+
+
+def _tunable_kinds() -> list[ControllerKind]:
+    from ..controllers import kinds
+
+    return [k for k in kinds() if k.parameters is not None]
 
 
 def _controller_kind(scenario: sc.Scenario) -> str:
-    c = scenario.controller
-    if isinstance(c, sc.IjspeertCpg):
-        return "ijspeert"
-    if isinstance(c, sc.MatsuokaCpg):
-        return "matsuoka"
-    if isinstance(c, sc.GaitTable):
-        return "gait_table"
-    raise ValueError(
-        f"scenario key 'controller': {type(c).__name__} has no optimisable parameter vector "
-        "(gait optimisation needs !IjspeertCpg, !MatsuokaCpg or !GaitTable)")
+    """The short name of the scenario's controller kind (``ijspeert``, ``gait_table``, ...)."""
+    return _kind(scenario).name
 
 
 def available_parameters(scenario: sc.Scenario) -> dict[str, ParamInfo]:
     """Every parameter name the scenario's controller offers, with default bounds.
 
-    See the module docstring for the table. Raises ``ValueError`` for a
-    controller without a parameter vector (``!GaitTable``).
+    See the module docstring for the table; the controller's kind
+    (:mod:`modrob_drake.controllers`) defines them. Raises ``ValueError`` for a
+    controller without a parameter vector (``!LearnedIk``).
     """
-    kind = _controller_kind(scenario)
-    n = _num_joints(scenario)
+    kind = _kind(scenario)
     limit = math.radians(scenario.formation.module.joint_limit_deg)
-    c = scenario.controller
-    out: dict[str, ParamInfo] = {}
-
-    def add(*args, **kwargs):
-        p = ParamInfo(*args, **kwargs)
-        out[p.name] = p
-
-    if kind == "gait_table":
-        add("period", 0.4, 4.0, "s", "period T of one gait cycle", floor=0.0, strict_floor=True)
-        for j in range(len(c.keyframes)):
-            for i in range(n):
-                add(f"keyframe_{j}_{i}", -limit, limit, "rad",
-                    f"angle of joint {i} in keyframe {j}")
-    elif kind == "ijspeert":
-        add("frequency", 0.25, 2.5, "Hz", "oscillation frequency ν of every oscillator",
-            floor=0.0, strict_floor=True)
-        add("amplitude_scale", 0.2, 2.0, "1", "factor s on the preset amplitudes: R_i = s·R_i",
-            floor=0.0)
-        for i in range(n):
-            add(f"amplitude_{i}", 0.0, limit, "rad", f"amplitude R_{i} of joint {i}", floor=0.0)
-        add("offset", -0.5, 0.5, "rad", "shift δ of every offset: X_i = X_i(preset) + δ")
-        for i in range(n):
-            add(f"offset_{i}", -limit / 2, limit / 2, "rad", f"offset X_{i} of joint {i}")
-        _add_shape_terms(add, limit)
-        if c.phase_offsets:
-            add("phase_scale", 0.0, 2.0, "1",
-                "factor ϕ on the explicit phase_offsets (1 = preset)")
-        else:
-            add("phase_lag", 0.0, math.pi, "rad",
-                "phase lag ϕ of joint i+1 behind joint i (chain)")
-    else:
-        add("tau", 0.03, 0.18, "s", "rise time constant τ", floor=0.0, strict_floor=True)
-        add("tau_adapt", 0.1, 0.6, "s", "adaptation time constant τ'", floor=0.0,
-            strict_floor=True)
-        add("gain_scale", 0.2, 2.0, "1", "factor s on the preset output gains: g_i = s·g_i",
-            floor=0.0)
-        for i in range(n):
-            add(f"gain_{i}", 0.0, limit, "rad", f"output gain g_{i} of joint {i}", floor=0.0)
-        add("offset", -0.5, 0.5, "rad", "shift δ of every offset: X_i = X_i(preset) + δ")
-        for i in range(n):
-            add(f"offset_{i}", -limit / 2, limit / 2, "rad", f"offset X_{i} of joint {i}")
-        _add_shape_terms(add, limit)
-        add("coupling", -2.0, 2.0, "1", "inter-joint cross-inhibition weight c")
-    return out
-
-
-def _add_shape_terms(add, limit: float) -> None:
-    """The shape space's profile coefficients (module docstring)."""
-    what = {"slope": "linear along the body", "head": "bump at the head (last module)",
-            "tail": "bump at the tail (module 0)"}
-    for t in _SHAPE_TERMS:
-        add(f"amp_{t}", -1.0, 1.0, "1", f"amplitude scale profile: {what[t]}")
-    for t in _SHAPE_TERMS:
-        add(f"offset_{t}", -limit / 2, limit / 2, "rad", f"offset profile: {what[t]}")
+    return kind.parameters(scenario.controller, _num_joints(scenario), limit)
 
 
 def shape_basis(n: int, width: float = SHAPE_BUMP_WIDTH) -> dict[str, np.ndarray]:
@@ -242,22 +177,18 @@ def space_parameter_names(scenario: sc.Scenario, space: str) -> list[str]:
     """
     if space not in SPACES:
         raise ValueError(f"space {space!r}: must be one of {', '.join(SPACES)}")
-    kind = _controller_kind(scenario)
+    kind = _kind(scenario)
     n = _num_joints(scenario)
     if space == "default":  # the controller's own default set (a gait table: all of it)
         return default_parameter_names(scenario)
-    if (space == "gait_table") != (kind == "gait_table"):
+    if space not in kind.spaces:
         raise ValueError(f"space {space!r} does not fit controller "
                          f"{type(scenario.controller).__name__}: 'gait_table' is the space of "
                          "!GaitTable, the others are CPG spaces")
-    if space == "gait_table":
-        k = len(scenario.controller.keyframes)
-        return ["period"] + [f"keyframe_{j}_{i}" for j in range(k) for i in range(n)]
-    lag = "phase_scale" if kind == "ijspeert" and scenario.controller.phase_offsets \
-        else "phase_lag"
-    amp = "amplitude" if kind == "ijspeert" else "gain"
-    head = ["frequency"] if kind == "ijspeert" else ["tau", "tau_adapt"]
-    tail = [lag] if kind == "ijspeert" else ["coupling"]
+    layout = kind.layout
+    if layout is None:  # the kind's own space: all its parameters
+        return list(available_parameters(scenario))
+    amp, head, tail = layout.amp, list(layout.head), [layout.tail(scenario.controller)]
     if space == "per_joint":
         return (head + [f"{amp}_{i}" for i in range(n)] + [f"offset_{i}" for i in range(n)]
                 + tail)
@@ -272,13 +203,10 @@ def space_parameter_names(scenario: sc.Scenario, space: str) -> list[str]:
 
 def default_parameter_names(scenario: sc.Scenario) -> list[str]:
     """The documented default set (module docstring) for the scenario's controller."""
-    kind = _controller_kind(scenario)
-    if kind == "gait_table":
-        return space_parameter_names(scenario, "gait_table")
-    if kind == "ijspeert":
-        lag = "phase_scale" if scenario.controller.phase_offsets else "phase_lag"
-        return ["frequency", "amplitude_scale", "offset", lag]
-    return ["tau", "gain_scale", "offset", "coupling"]
+    kind = _kind(scenario)
+    if kind.layout is None:
+        return list(available_parameters(scenario))
+    return kind.default_names(scenario.controller, _num_joints(scenario))
 
 
 _BOUND_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*([^:]+):(.+)$")
@@ -325,8 +253,12 @@ class ParameterSpace:
                  bounds: Mapping[str, tuple[float, float]] | None = None,
                  space: str | None = None) -> None:
         self._scenario = copy.deepcopy(scenario)
-        self.kind = _controller_kind(scenario)
+        self._kind = _kind(scenario)
+        #: The controller kind's short name (:mod:`modrob_drake.controllers`).
+        self.kind = self._kind.name
         info = available_parameters(scenario)
+        #: Index of each parameter in the vector (kinds without a CPG layout).
+        self._index = {k: i for i, k in enumerate(info)}
         self.num_joints = _num_joints(scenario)
         bounds = dict(bounds or {})
         pretty = _pretty_names(info)
@@ -334,7 +266,7 @@ class ParameterSpace:
             raise ValueError("give either a named space or parameter names, not both")
         #: The named space (:data:`SPACES`), or "custom" for explicit names.
         self.space = "custom" if names is not None else (
-            space or ("gait_table" if self.kind == "gait_table" else "default"))
+            space or ("default" if self._kind.layout is not None else self._kind.spaces[-1]))
         if names is None:
             names = space_parameter_names(scenario, self.space)
             names += [k for k in bounds if k not in names]
@@ -396,38 +328,29 @@ class ParameterSpace:
         return copy.deepcopy(self._scenario)
 
     def _preset_vector(self) -> np.ndarray:
-        c, n = self._scenario.controller, self.num_joints
-        if self.kind == "gait_table":
-            return np.concatenate([[c.period], np.asarray(c.keyframes, dtype=float).ravel()])
-        if self.kind == "ijspeert":
-            lag = 1.0 if c.phase_offsets else c.phase_lag
-            return np.concatenate([[c.frequency], _per_joint(c.amplitude, n),
-                                   _per_joint(c.offset, n), [lag]])
-        return np.concatenate([[c.tau, c.tau_adapt], _per_joint(c.gain, n),
-                               _per_joint(c.offset, n), [c.coupling]])
+        from ..controllers import parameter_vector
+
+        return parameter_vector(self._scenario.controller, self.num_joints)
 
     def preset_values(self) -> np.ndarray:
         """The named parameters' values of the preset gait (scales 1, shifts 0)."""
-        n, v = self.num_joints, self.base_vector
+        n, v, layout = self.num_joints, self.base_vector, self._kind.layout
         out = []
         for k in self.names:
-            if self.kind == "gait_table":
-                out.append(v[_keyframe_index(k, n)])
-            elif k in ("amplitude_scale", "gain_scale"):
+            if layout is None:
+                out.append(v[self._index[k]])
+            elif k == f"{layout.amp}_scale":
                 out.append(1.0)
             elif k == "offset" or k.startswith("amp_") or k in (
                     f"offset_{t}" for t in _SHAPE_TERMS):
                 out.append(0.0)
-            elif k in ("frequency", "tau"):
-                out.append(v[0])
-            elif k == "tau_adapt":
-                out.append(v[1])
-            elif k in ("phase_lag", "phase_scale", "coupling"):
+            elif k in layout.head:
+                out.append(v[layout.head.index(k)])
+            elif k == layout.tail(self._scenario.controller):
                 out.append(v[-1])
             else:
                 kind, i = k.rsplit("_", 1)
-                first = {"amplitude": 1, "gain": 2, "offset": (1 if self.kind == "ijspeert" else 2)
-                         + n}[kind]
+                first = len(layout.head) + (n if kind == "offset" else 0)
                 out.append(v[first + int(i)])
         return np.array(out, dtype=float)
 
@@ -463,39 +386,33 @@ class ParameterSpace:
         Scales and shifts apply first, per-joint values then override them.
         """
         vals = dict(zip(self.names, self.values(u)))
-        n, v = self.num_joints, self.base_vector.copy()
-        if self.kind == "gait_table":
+        n, v, layout = self.num_joints, self.base_vector.copy(), self._kind.layout
+        if layout is None:
             for k, x in vals.items():
-                v[_keyframe_index(k, n)] = x
+                v[self._index[k]] = x
             return v
-        first = 1 if self.kind == "ijspeert" else 2
+        first = len(layout.head)
         amp = v[first:first + n].copy()
         off = v[first + n:first + 2 * n].copy()
         basis = shape_basis(n)
-        scale = vals.get("amplitude_scale", vals.get("gain_scale", 1.0)) + sum(
+        scale = vals.get(f"{layout.amp}_scale", 1.0) + sum(
             vals.get(f"amp_{t}", 0.0) * basis[t] for t in _SHAPE_TERMS)
         amp *= np.maximum(0.0, scale)
         off += vals.get("offset", 0.0) + sum(
             vals.get(f"offset_{t}", 0.0) * basis[t] for t in _SHAPE_TERMS)
         for k, x in vals.items():
-            if re.fullmatch(r"(amplitude|gain)_\d+", k):
+            if re.fullmatch(rf"{layout.amp}_\d+", k):
                 amp[int(k.rsplit("_", 1)[1])] = x
             elif re.fullmatch(r"offset_\d+", k):
                 off[int(k.rsplit("_", 1)[1])] = x
         v[first:first + n] = amp
         v[first + n:first + 2 * n] = off
-        if self.kind == "ijspeert":
-            if "frequency" in vals:
-                v[0] = vals["frequency"]
-            if "phase_lag" in vals or "phase_scale" in vals:
-                v[-1] = vals.get("phase_lag", vals.get("phase_scale"))
-        else:
-            if "tau" in vals:
-                v[0] = vals["tau"]
-            if "tau_adapt" in vals:
-                v[1] = vals["tau_adapt"]
-            if "coupling" in vals:
-                v[-1] = vals["coupling"]
+        for i, k in enumerate(layout.head):
+            if k in vals:
+                v[i] = vals[k]
+        tail = layout.tail(self._scenario.controller)
+        if tail in vals:
+            v[-1] = vals[tail]
         return v
 
     def scenario_for(self, u) -> sc.Scenario:
@@ -505,26 +422,9 @@ class ParameterSpace:
         (for explicit ``phase_offsets`` the scale ϕ is multiplied into them, so
         the rebuilt phase biases equal ``ϕ · (ψ_j − ψ_i)`` up to rounding).
         """
-        v = self.controller_vector(u)
-        n = self.num_joints
         s = self.scenario
-        c = s.controller
-        if self.kind == "gait_table":
-            changes = dict(period=float(v[0]),
-                           keyframes=[[float(x) for x in row] for row in v[1:].reshape(-1, n)])
-        elif self.kind == "ijspeert":
-            changes = dict(frequency=float(v[0]), amplitude=[float(x) for x in v[1:1 + n]],
-                           offset=[float(x) for x in v[1 + n:1 + 2 * n]])
-            if c.phase_offsets:
-                changes["phase_offsets"] = [float(v[-1] * p) for p in c.phase_offsets]
-            else:
-                changes["phase_lag"] = float(v[-1])
-        else:
-            changes = dict(tau=float(v[0]), tau_adapt=float(v[1]),
-                           gain=[float(x) for x in v[2:2 + n]],
-                           offset=[float(x) for x in v[2 + n:2 + 2 * n]],
-                           coupling=float(v[-1]))
-        s.controller = dataclasses.replace(c, **changes)
+        s.controller = self._kind.with_vector(s.controller, self.controller_vector(u),
+                                              self.num_joints)
         return s
 
     def describe(self) -> dict:
@@ -534,14 +434,6 @@ class ParameterSpace:
                 "units": [self.info[k].unit for k in self.names],
                 "preset": [float(x) for x in self.preset_values()],
                 "clipped": list(self.clipped)}
-
-
-def _keyframe_index(name: str, n: int) -> int:
-    """Index in the gait-table vector ``[T, q_00 ..]`` of ``period`` or ``keyframe_<j>_<i>``."""
-    if name == "period":
-        return 0
-    _, j, i = name.split("_")
-    return 1 + int(j) * n + int(i)
 
 
 def short_names(names: Sequence[str]) -> str:

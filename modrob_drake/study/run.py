@@ -254,10 +254,10 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
     seeds = [HOLDOUT_SEED_BASE + st.seed * 100 + j for j in range(st.instances)]
     best = result.best_scenario
     rows = rescore(best, seeds)
-    from ..builder import make_controller
+    from ..controllers import parameter_vector
 
     n = from_name(formation).num_joints
-    vector = make_controller(best.controller, n).params.to_vector()
+    vector = parameter_vector(best.controller, n)
     cell: dict[str, Any] = {
         "formation": formation, "terrain": terrain, "group": list(terrain_group(terrain)),
         "settings": st.key(), "warm_start": warm, "holdout_seeds": seeds, "instances": rows,
@@ -329,11 +329,11 @@ def _best_formation(cells: list[dict], terrain: str) -> str | None:
 def _cross_scenario(cell: dict, terrain: str, cell_dir: Path, duration: float, seed: int
                     ) -> sc.Scenario:
     """``terrain``'s study cell scenario driven by ``cell``'s optimised gait (its ``best.yaml``)."""
-    from ..builder import make_controller
+    from ..controllers import parameter_vector
 
     best = sc.load_scenario(cell_dir / "best.yaml")
     n = from_name(cell["formation"]).num_joints
-    vector = make_controller(best.controller, n).params.to_vector()
+    vector = parameter_vector(best.controller, n)
     if type(best.controller).__name__ != cell["controller"] \
             or not np.allclose(vector, cell["parameters"], rtol=1e-9, atol=1e-12):
         raise ValueError(f"{cell_dir / 'best.yaml'}: its gait is not the one in cell.json")

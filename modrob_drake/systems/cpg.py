@@ -31,24 +31,16 @@ Contract shared with :class:`modrob_drake.systems.gait_table.GaitTableSystem`:
 from __future__ import annotations
 
 import dataclasses
-import math
-import numbers
 
 import numpy as np
 from pydrake.systems.framework import (BasicVector, Context, InputPort, LeafSystem,
                                        OutputPort)
 
-from modrob_drake.control.ijspeert import IjspeertCpg, IjspeertParams
-from modrob_drake.control.matsuoka import MatsuokaCpg, MatsuokaParams
+from modrob_drake._checks import period
+from modrob_drake.control.ijspeert import IjspeertCore, IjspeertParams
+from modrob_drake.control.matsuoka import MatsuokaCore, MatsuokaParams
 
 __all__ = ["IjspeertCpgSystem", "MatsuokaCpgSystem"]
-
-
-def _check_update_period(update_period) -> float:
-    if isinstance(update_period, bool) or not isinstance(update_period, numbers.Real) \
-            or not math.isfinite(update_period) or not update_period > 0.0:
-        raise ValueError(f"update_period must be a finite number > 0 [s], got {update_period!r}")
-    return float(update_period)
 
 
 def own_context(system: LeafSystem, context: Context) -> Context:
@@ -74,7 +66,7 @@ class _CpgSystemBase(LeafSystem):
         if not isinstance(params, self._params_type):
             raise ValueError(
                 f"params must be {self._params_type.__name__}, got {type(params).__name__}")
-        self._h = _check_update_period(update_period)
+        self._h = period("update_period", update_period)
         self._core = self._core_type()
         self._params = params
         n = params.num_joints
@@ -279,7 +271,7 @@ class IjspeertCpgSystem(_CpgSystemBase):
     """
 
     _params_type = IjspeertParams
-    _core_type = IjspeertCpg
+    _core_type = IjspeertCore
 
 
 class MatsuokaCpgSystem(_CpgSystemBase):
@@ -298,4 +290,4 @@ class MatsuokaCpgSystem(_CpgSystemBase):
     """
 
     _params_type = MatsuokaParams
-    _core_type = MatsuokaCpg
+    _core_type = MatsuokaCore

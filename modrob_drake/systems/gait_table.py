@@ -1,6 +1,6 @@
 """Gait-table LeafSystem: the open-loop baseline of SPEC §1.
 
-Thin Drake wrapper of :class:`modrob_drake.control.gait_table.GaitTable` with
+Thin Drake wrapper of :class:`modrob_drake.control.gait_table.GaitTableCore` with
 the same output contract as the CPG systems (:mod:`modrob_drake.systems.cpg`):
 output port ``desired_state`` (2n) = ``[θ; θ̇]``, a state output port of a
 discrete-state group (no Python when it is evaluated), refreshed by a periodic
@@ -11,7 +11,7 @@ the table sampled at t = 0, so a simulation started at t = 0 is consistent
 from its first step.
 
 The table's period and keyframes are also a numeric parameter of the
-context (:meth:`GaitTable.to_vector` layout), so one built diagram plays
+context (:meth:`GaitTableCore.to_vector` layout), so one built diagram plays
 any table of the same shape (:meth:`GaitTableSystem.set_parameters`, as the
 CPG systems): the gait optimiser's ``gait_table`` space uses it.
 """
@@ -21,14 +21,15 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, OutputPort
 
-from modrob_drake.control.gait_table import GaitTable
-from modrob_drake.systems.cpg import _check_update_period, own_context
+from modrob_drake.control.gait_table import GaitTableCore
+from modrob_drake._checks import period
+from modrob_drake.systems.cpg import own_context
 
 __all__ = ["GaitTableSystem"]
 
 
 class GaitTableSystem(LeafSystem):
-    """Plays a :class:`~modrob_drake.control.gait_table.GaitTable` open loop (SPEC §1).
+    """Plays a :class:`~modrob_drake.control.gait_table.GaitTableCore` open loop (SPEC §1).
 
     Args:
         table: the gait table (n joints).
@@ -41,13 +42,13 @@ class GaitTableSystem(LeafSystem):
     held over ``[t_k, t_k + h)``.
     """
 
-    def __init__(self, table: GaitTable, *, update_period: float = 0.02,
+    def __init__(self, table: GaitTableCore, *, update_period: float = 0.02,
                  periodic_update: bool = True) -> None:
         super().__init__()
-        if not isinstance(table, GaitTable):
-            raise ValueError(f"table must be a GaitTable, got {type(table).__name__}")
+        if not isinstance(table, GaitTableCore):
+            raise ValueError(f"table must be a GaitTableCore, got {type(table).__name__}")
         self._table = table
-        self._h = _check_update_period(update_period)
+        self._h = period("update_period", update_period)
         self._cache_key, self._cache_table = table.to_vector().tobytes(), table
         self._param_index = self.DeclareNumericParameter(BasicVector(table.to_vector()))
         self._desired_group = self.DeclareDiscreteState(table.desired_state(0.0))
@@ -62,16 +63,16 @@ class GaitTableSystem(LeafSystem):
         return self._table.num_joints
 
     @property
-    def table(self) -> GaitTable:
+    def table(self) -> GaitTableCore:
         """The gait table played by default (the numeric parameter's default)."""
         return self._table
 
     @property
-    def params(self) -> GaitTable:
+    def params(self) -> GaitTableCore:
         """The default table: ``params.with_vector(v)`` validates a parameter vector."""
         return self._table
 
-    def _table_from_vector(self, vector) -> GaitTable:
+    def _table_from_vector(self, vector) -> GaitTableCore:
         v = np.asarray(vector, dtype=float)
         key = v.tobytes()
         if key != self._cache_key:
@@ -79,18 +80,18 @@ class GaitTableSystem(LeafSystem):
             self._cache_key = key
         return self._cache_table
 
-    def get_parameters(self, context: Context) -> GaitTable:
+    def get_parameters(self, context: Context) -> GaitTableCore:
         """The table held by the context's numeric parameter (root or own context)."""
         ctx = own_context(self, context)
         return self._table_from_vector(ctx.get_numeric_parameter(self._param_index).get_value())
 
     def set_parameters(self, context: Context, table) -> None:
-        """Write a table (a :class:`GaitTable` of the same shape, or its vector) into ``context``.
+        """Write a table (a :class:`GaitTableCore` of the same shape, or its vector) into ``context``.
 
         The held ``desired_state`` becomes the new table at the context's
         time (call it before ``Simulator.Initialize()``).
         """
-        vec = table.to_vector() if isinstance(table, GaitTable) else np.asarray(table, float)
+        vec = table.to_vector() if isinstance(table, GaitTableCore) else np.asarray(table, float)
         t = self._table_from_vector(vec)
         ctx = own_context(self, context)
         ctx.get_mutable_numeric_parameter(self._param_index).SetFromVector(t.to_vector())

@@ -1,7 +1,7 @@
 """The learned IK as a Drake system (SPEC §3): working-point target → desired joint state.
 
 ``LearnedIkSystem`` is the thin Drake side of
-:class:`modrob_drake.kinematics.LearnedIk`: at a control rate it turns the
+:class:`modrob_drake.kinematics.LearnedIkModel`: at a control rate it turns the
 target ``p_target`` of the working point (far end of the last module, in the
 base module frame ``m0``) into the desired joint state ``[q; v]`` for the
 plant's ``desired_state`` input (the joint PD of the SDFormat model,
@@ -16,7 +16,7 @@ import numbers
 import numpy as np
 from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort
 
-from modrob_drake.kinematics import CONVERGED_TOL, DrakeChainFk, LearnedIk, refine_single
+from modrob_drake.kinematics import CONVERGED_TOL, DrakeChainFk, LearnedIkModel, refine_single
 
 __all__ = ["LearnedIkSystem"]
 
@@ -70,7 +70,7 @@ class LearnedIkSystem(LeafSystem):
     default).
 
     Args:
-        ik: a :class:`~modrob_drake.kinematics.LearnedIk`.
+        ik: a :class:`~modrob_drake.kinematics.LearnedIkModel`.
         update_period: control period [s] (default 0.02: 50 Hz).
         refine: refine the network's answer (see above).
         tol, max_iters: refinement stopping rule (see ``refine_ik``).
@@ -82,13 +82,13 @@ class LearnedIkSystem(LeafSystem):
             ``(0, 0, -9.81)``: ``m0`` welded level, as the builder does).
     """
 
-    def __init__(self, ik: LearnedIk, *, update_period: float = 0.02, refine: bool = True,
+    def __init__(self, ik: LearnedIkModel, *, update_period: float = 0.02, refine: bool = True,
                  tol: float = 1e-7, max_iters: int = 50, velocity: str = "zero",
                  initial_q=None, gravity_compensation: bool = False,
                  gravity_m0=(0.0, 0.0, -9.81)) -> None:
         super().__init__()
-        if not isinstance(ik, LearnedIk):
-            raise ValueError(f"ik must be a LearnedIk; got {type(ik).__name__}")
+        if not isinstance(ik, LearnedIkModel):
+            raise ValueError(f"ik must be a LearnedIkModel; got {type(ik).__name__}")
         if isinstance(update_period, bool) or not isinstance(update_period, numbers.Real) \
                 or not math.isfinite(update_period) or not update_period > 0.0:
             raise ValueError(f"update_period must be a finite number > 0 [s]; "
@@ -144,7 +144,7 @@ class LearnedIkSystem(LeafSystem):
         return self._h
 
     @property
-    def ik(self) -> LearnedIk:
+    def ik(self) -> LearnedIkModel:
         """The IK core."""
         return self._ik
 

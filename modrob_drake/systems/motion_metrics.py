@@ -7,13 +7,12 @@ request, hands the log to ``motion_score`` (SPEC §5, eqs. 16–21).
 
 from __future__ import annotations
 
-import math
-import numbers
 from typing import Any
 
 import numpy as np
 from pydrake.systems.framework import Context, EventStatus, InputPort, LeafSystem
 
+from modrob_drake._checks import period as check_period
 from modrob_drake.metrics import (SCORE_PARAMETERS, MotionScore, check_score_parameters,
                                   motion_score, score_parameters_of)
 
@@ -55,10 +54,7 @@ class MotionMetricSink(LeafSystem):
         super().__init__()
         self._route, self._params = check_score_parameters(route, target_speed, **score)
         self._route.setflags(write=False)
-        if isinstance(period, bool) or not isinstance(period, numbers.Real) \
-                or not math.isfinite(period) or not period > 0.0:
-            raise ValueError(f"period must be a finite number > 0 [s], got {period!r}")
-        self._period = float(period)
+        self._period = check_period("period", period)
 
         self._com_port = self.DeclareVectorInputPort(name="com_state", size=6)
         self.DeclareInitializationPublishEvent(publish=self._ResetLog)

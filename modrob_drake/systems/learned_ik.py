@@ -10,12 +10,12 @@ plant's ``desired_state`` input (the joint PD of the SDFormat model,
 
 from __future__ import annotations
 
-import math
 import numbers
 
 import numpy as np
 from pydrake.systems.framework import Context, InputPort, LeafSystem, OutputPort
 
+from modrob_drake._checks import period
 from modrob_drake.kinematics import CONVERGED_TOL, DrakeChainFk, LearnedIkModel, refine_single
 
 __all__ = ["LearnedIkSystem"]
@@ -89,10 +89,7 @@ class LearnedIkSystem(LeafSystem):
         super().__init__()
         if not isinstance(ik, LearnedIkModel):
             raise ValueError(f"ik must be a LearnedIkModel; got {type(ik).__name__}")
-        if isinstance(update_period, bool) or not isinstance(update_period, numbers.Real) \
-                or not math.isfinite(update_period) or not update_period > 0.0:
-            raise ValueError(f"update_period must be a finite number > 0 [s]; "
-                             f"got {update_period!r}")
+        update_period = period("update_period", update_period)
         if velocity not in VELOCITY_MODES:
             raise ValueError(f"velocity must be one of {VELOCITY_MODES}; got {velocity!r}")
         if isinstance(max_iters, bool) or not isinstance(max_iters, numbers.Integral) \

@@ -5,7 +5,10 @@ Loaded with :func:`pydrake.common.yaml.yaml_load_typed` as in Drake's
 may hold several named scenarios (``--name`` picks one), tagged unions choose
 the controller (``!IjspeertCpg {...}``, ``!MatsuokaCpg {...}``,
 ``!GaitTable {...}``), and unknown keys are errors. :func:`load_scenario`
-validates the result so every bad value is a ``ValueError`` naming its key.
+validates the result so every bad value is a ``ValueError`` naming its key:
+one check per section, beside its dataclass; the controller's spec
+dataclasses and checks live with their kinds in :mod:`modrob_drake.controllers`
+(re-exported here; their class names are the YAML tags).
 
 Data flows one way: YAML → :class:`Scenario` → :func:`modrob_drake.builder.build`.
 """

@@ -198,7 +198,8 @@ class ControllerKind:
         with_vector: ``with_vector(spec, vector, n)`` → a spec holding a
             parameter vector's values (``best.yaml``), or None.
         parameters: ``parameters(spec, n, joint_limit)`` → ``{name: ParamInfo}``
-            (the optimiser's names, in order), or None: nothing to tune.
+            (the optimiser's names; for a kind without ``layout`` in the
+            vector's order), or None: nothing to tune.
         layout: the CPG vector layout, or None (then every parameter is in
             the default set and the kind's own space, ``spaces[-1]``).
         spaces: the named optimiser spaces that fit the kind.
@@ -233,10 +234,10 @@ class ControllerKind:
             raise ValueError(f"controller {self.tag}: its vector size needs its spec")
         return int(self.core(spec, n).vector_size)
 
-    def default_names(self, spec: Any, n: int, joint_limit: float = math.pi / 2) -> list[str]:
-        """The optimiser's documented default set for ``spec``."""
+    def default_names(self, spec: Any, n: int) -> list[str]:
+        """The optimiser's documented default set for ``spec`` (no layout: every parameter)."""
         if self.layout is None:
-            return list(self.parameters(spec, n, joint_limit))
+            return list(self.parameters(spec, n, math.pi / 2))  # names: whatever the limit
         lo = self.layout
         return [lo.head[0], f"{lo.amp}_scale", "offset", lo.tail(spec)]
 

@@ -101,7 +101,7 @@ import numpy as np
 
 from .. import scenario as sc
 from ..controllers import SHAPE_TERMS as _SHAPE_TERMS
-from ..controllers import ControllerKind, ParamInfo, kind_of
+from ..controllers import ControllerKind, ParamInfo, kind_of, kinds
 
 __all__ = ["ParamInfo", "ParameterSpace", "SPACES", "available_parameters",
            "default_parameter_names", "parse_bound", "shape_basis", "short_names",
@@ -132,8 +132,6 @@ def _kind(scenario: sc.Scenario) -> ControllerKind:
 
 
 def _tunable_kinds() -> list[ControllerKind]:
-    from ..controllers import kinds
-
     return [k for k in kinds() if k.parameters is not None]
 
 
@@ -203,10 +201,7 @@ def space_parameter_names(scenario: sc.Scenario, space: str) -> list[str]:
 
 def default_parameter_names(scenario: sc.Scenario) -> list[str]:
     """The documented default set (module docstring) for the scenario's controller."""
-    kind = _kind(scenario)
-    if kind.layout is None:
-        return list(available_parameters(scenario))
-    return kind.default_names(scenario.controller, _num_joints(scenario))
+    return _kind(scenario).default_names(scenario.controller, _num_joints(scenario))
 
 
 _BOUND_RE = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*([^:]+):(.+)$")

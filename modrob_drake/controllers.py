@@ -49,7 +49,7 @@ from ._checks import fail, key_finite_list, key_non_negative, key_positive
 __all__ = ["ControllerKind", "ControllerSpec", "CpgLayout", "GaitTable", "IjspeertCpg",
            "LearnedIk", "MatsuokaCpg", "ParamInfo", "SHAPE_TERMS", "check_controller",
            "core_params", "kind_named", "kind_of", "kinds", "make_system", "parameter_vector",
-           "per_joint", "register", "supervisable_names", "vector_size"]
+           "per_joint", "register", "supervisable_names", "unregister", "vector_size"]
 
 
 # ----------------------------------------------------------------- specs (YAML)

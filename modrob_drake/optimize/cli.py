@@ -12,9 +12,8 @@ without ``--resume``, or a journal of another scenario / other settings.
 from __future__ import annotations
 
 import argparse
-import sys
 
-__all__ = ["register", "main"]
+__all__ = ["register"]
 
 
 def _cli():

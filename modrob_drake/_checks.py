@@ -1,17 +1,21 @@
 """The small value checks, in one place (issue 17 §4).
 
-Two families, each with its own message style (tests match the words):
+Three families, each with its own message style (tests match the words):
 
 * core checks (``real``, ``positive``, ``nonnegative``, ``finite``,
   ``vector``, ``matrix``, ``state``, ``period``) name a parameter and return
   the checked value: ``"tau must be a finite number > 0, got -1"``;
+* value checks (``value_positive``, ``value_non_negative``, ``value_vector``),
+  the terrain generators', name the parameter and its value:
+  ``"a = 0.0: must be a finite number > 0"``;
 * scenario-key checks (``fail``, ``key_positive``, ``key_non_negative``,
   ``key_finite_list``, ``key_int_at_least``) name a YAML key:
   ``"scenario key 'duration': must be a positive number; got -1"``.
 
-Pure Python and numpy: imported by the numpy cores, the Drake systems and the
-scenario alike. (``metrics.py``, ``simulate.py`` and ``terrain/`` keep their
-own for now.)
+Pure Python and numpy: imported by the numpy cores, the Drake systems, the
+scenario, the module spec and the terrain generators alike. ``finite_array``
+and ``real_number`` are the score's (:mod:`modrob_drake.metrics`): any shape,
+and a ``numbers.Real`` (no strings), with their own words.
 """
 
 from __future__ import annotations
@@ -22,9 +26,10 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-__all__ = ["fail", "finite", "key_finite_list", "key_int_at_least", "key_non_negative",
-           "key_positive", "matrix", "nonnegative", "period", "positive", "real", "state",
-           "vector"]
+__all__ = ["fail", "finite", "finite_array", "key_finite_list", "key_int_at_least",
+           "key_non_negative", "key_positive", "matrix", "nonnegative", "period", "positive",
+           "real", "real_number", "state", "value_non_negative", "value_positive",
+           "value_vector", "vector"]
 
 
 # ----------------------------------------------------------------- core checks
@@ -59,6 +64,64 @@ def finite(name: str, value) -> float:
     v = real(name, value)
     if not math.isfinite(v):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
+    return v
+
+
+def real_number(name: str, value, *, positive: bool) -> float:
+    """A finite ``numbers.Real`` (not a bool, not a string), > 0 if ``positive`` else >= 0."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if positive and not v > 0.0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+    if not positive and v < 0.0:
+        raise ValueError(f"{name} must be >= 0, got {value!r}")
+    return v
+
+
+def finite_array(name: str, value) -> np.ndarray:
+    """A float array of any shape with only finite entries (a new array)."""
+    try:
+        arr = np.array(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a numeric array, got {value!r}") from exc
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must contain only finite values (no NaN/inf)")
+    return arr
+
+
+def value_vector(name: str, value, size: int) -> np.ndarray:
+    """``size`` finite numbers (any nesting, flattened) as a float array."""
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {value!r}: must be {size} finite numbers") from None
+    if arr.shape != (size,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} = {value!r}: must be {size} finite numbers")
+    return arr
+
+
+def value_positive(name: str, value) -> float:
+    """A finite number > 0."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {value!r}: must be a finite number > 0") from None
+    if not math.isfinite(v) or v <= 0:
+        raise ValueError(f"{name} = {value!r}: must be a finite number > 0")
+    return v
+
+
+def value_non_negative(name: str, value) -> float:
+    """A finite number >= 0."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} = {value!r}: must be a finite number >= 0") from None
+    if not math.isfinite(v) or v < 0:
+        raise ValueError(f"{name} = {value!r}: must be a finite number >= 0")
     return v
 
 

@@ -41,6 +41,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ._checks import finite_array, real_number
+
 from .route import route_length
 
 __all__ = [
@@ -166,31 +168,8 @@ class MotionScore:
 # --------------------------------------------------------------------------- validation
 
 
-def _finite_array(name: str, value: Any) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a numeric array, got {value!r}") from exc
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must contain only finite values (no NaN/inf)")
-    return arr
-
-
-def _real(name: str, value: Any, *, positive: bool) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ValueError(f"{name} must be a real number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if positive and not v > 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    if not positive and v < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-    return v
-
-
 def _route_xy(route: Any) -> np.ndarray:
-    arr = _finite_array("route", route)
+    arr = finite_array("route", route)
     if arr.ndim != 2 or arr.shape[1] not in (2, 3) or arr.shape[0] < 2:
         raise ValueError(f"route must have shape (M, 2) or (M, 3) with M >= 2, got shape {arr.shape}")
     xy = np.ascontiguousarray(arr[:, :2])
@@ -234,12 +213,12 @@ def check_score_parameters(
     if int(num_windows) < 1:
         raise ValueError(f"num_windows must be an integer >= 1, got {num_windows!r}")
     params: dict[str, float | int] = {
-        "target_speed": _real("target_speed", target_speed, positive=False),
-        "d_max": _real("d_max", d_max, positive=True),
-        "piece_duration": _real("piece_duration", piece_duration, positive=True),
-        "v_max": _real("v_max", v_max, positive=False),
+        "target_speed": real_number("target_speed", target_speed, positive=False),
+        "d_max": real_number("d_max", d_max, positive=True),
+        "piece_duration": real_number("piece_duration", piece_duration, positive=True),
+        "v_max": real_number("v_max", v_max, positive=False),
         "num_windows": int(num_windows),
-        "a_max": _real("a_max", a_max, positive=False),
+        "a_max": real_number("a_max", a_max, positive=False),
     }
     return xy, params
 
@@ -258,7 +237,7 @@ def distance_to_route(p: Any, route: Any) -> tuple[np.ndarray, np.ndarray]:
     passes the same place twice) the earliest segment wins. Vectorised in
     blocks of samples, so memory stays bounded for N ~ 10^5 and long routes.
     """
-    pts = _finite_array("p", p)
+    pts = finite_array("p", p)
     if pts.ndim != 2 or pts.shape[1] not in (2, 3):
         raise ValueError(f"p must have shape (N, 2) or (N, 3), got shape {pts.shape}")
     xy = _route_xy(route)
@@ -411,21 +390,21 @@ def motion_score(
     xy, prm = check_score_parameters(
         route, target_speed, d_max=d_max, piece_duration=piece_duration,
         v_max=v_max, num_windows=num_windows, a_max=a_max)
-    t_arr = _finite_array("t", t)
+    t_arr = finite_array("t", t)
     if t_arr.ndim != 1 or t_arr.shape[0] < 2:
         raise ValueError(f"t must have shape (N,) with N >= 2, got shape {t_arr.shape}")
     n = t_arr.shape[0]
     if not np.all(np.diff(t_arr) > 0.0):
         k = int(np.argmin(np.diff(t_arr) > 0.0))
         raise ValueError(f"t must be strictly increasing, got t[{k}]={t_arr[k]!r} >= t[{k + 1}]={t_arr[k + 1]!r}")
-    p_arr = _finite_array("p", p)
+    p_arr = finite_array("p", p)
     if p_arr.shape != (n, 3):
         raise ValueError(f"p must have shape (N, 3) = ({n}, 3) to match t, got shape {p_arr.shape}")
     if accel is None:
         vel = np.gradient(p_arr, t_arr, axis=0)
         acc = np.linalg.norm(np.gradient(vel, t_arr, axis=0), axis=1)
     else:
-        acc = _finite_array("accel", accel)
+        acc = finite_array("accel", accel)
         if acc.shape != (n,):
             raise ValueError(f"accel must have shape (N,) = ({n},) to match t, got shape {acc.shape}")
         if np.any(acc < 0.0):
@@ -486,6 +465,6 @@ def weighted_val(score: MotionScore, weights: Mapping[str, float]) -> float:
         raise ValueError(f"weights has unknown keys {sorted(unknown)}; allowed: {list(_TERMS)}")
     total = 0.0
     for key in _TERMS:
-        w = _real(f"weights[{key!r}]", weights.get(key, 1.0), positive=False)
+        w = real_number(f"weights[{key!r}]", weights.get(key, 1.0), positive=False)
         total += w * float(getattr(score, key))
     return total

@@ -22,15 +22,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from .._checks import nonnegative, positive
+
 
 def _check_positive(name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise ValueError(f"ModuleSpec.{name} must be a positive finite number; got {value!r}")
+    if isinstance(value, str):
+        raise ValueError(f"ModuleSpec.{name} must be a real number, got {value!r}")
+    positive(f"ModuleSpec.{name}", value)
 
 
 def _check_non_negative(name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-        raise ValueError(f"ModuleSpec.{name} must be a non-negative finite number; got {value!r}")
+    if isinstance(value, str):
+        raise ValueError(f"ModuleSpec.{name} must be a real number, got {value!r}")
+    nonnegative(f"ModuleSpec.{name}", value)
 
 
 def _check_rgba(name: str, value: tuple) -> None:

@@ -26,6 +26,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .._checks import value_non_negative, value_positive, value_vector
+
 from ._polygon import (clip_to_upper_halfspace, contains, densify, self_intersection,
                        signed_area, triangulate)
 from .classes import (check_group, combine_heights, group_of, height_from_size,
@@ -38,36 +40,6 @@ MAX_POINTS = 2_000_000
 
 
 # --------------------------------------------------------------------------- checks
-def _finite_vector(name: str, value: Any, size: int) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} = {value!r}: must be {size} finite numbers") from None
-    if arr.shape != (size,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} = {value!r}: must be {size} finite numbers")
-    return arr
-
-
-def _positive(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} = {value!r}: must be a finite number > 0") from None
-    if not math.isfinite(v) or v <= 0:
-        raise ValueError(f"{name} = {value!r}: must be a finite number > 0")
-    return v
-
-
-def _non_negative(name: str, value: Any) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} = {value!r}: must be a finite number >= 0") from None
-    if not math.isfinite(v) or v < 0:
-        raise ValueError(f"{name} = {value!r}: must be a finite number >= 0")
-    return v
-
-
 def _seed(seed: Any) -> int:
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed = {seed!r}: must be an int >= 0")
@@ -161,7 +133,7 @@ def planar_patch(normal: Sequence[float], p1: Sequence[float], p2: Sequence[floa
     Ground truth: slope from the tilt, height from ``height_amplitude``
     (SPEC §2). ``group`` (U, V), if given, must be in Table 4 and match.
     """
-    n_raw = _finite_vector("normal", normal, 3)
+    n_raw = value_vector("normal", normal, 3)
     if np.linalg.norm(n_raw) < 1e-12:
         raise ValueError(f"normal = {normal!r}: must have non-zero length")
     n_hat = n_raw / np.linalg.norm(n_raw)
@@ -170,8 +142,8 @@ def planar_patch(normal: Sequence[float], p1: Sequence[float], p2: Sequence[floa
                          "(tilt < 90 deg)")
     if n_hat[2] < 0:
         n_raw, n_hat = -n_raw, -n_hat
-    P1 = _finite_vector("p1", p1, 3)
-    P2 = _finite_vector("p2", p2, 3)
+    P1 = value_vector("p1", p1, 3)
+    P2 = value_vector("p2", p2, 3)
     try:
         out = np.asarray(outline, dtype=float)
     except (TypeError, ValueError):
@@ -179,9 +151,9 @@ def planar_patch(normal: Sequence[float], p1: Sequence[float], p2: Sequence[floa
     if out.ndim != 2 or out.shape[1] != 2 or out.shape[0] < 1 or not np.all(np.isfinite(out)):
         raise ValueError(f"outline: must be a finite (K, 2) array with K >= 1 (P3..PN in "
                          f"the surface frame), got shape {out.shape}")
-    V = _non_negative("V", V)
-    H = _non_negative("height_amplitude", height_amplitude)
-    res = _positive("resolution", resolution)
+    V = value_non_negative("V", V)
+    H = value_non_negative("height_amplitude", height_amplitude)
+    res = value_positive("resolution", resolution)
     sec = _sectors(sectors)
     seed = _seed(seed)
 
@@ -311,18 +283,18 @@ def arc_patch(a: float, b: float, length: float, cut: float, *,
     and ``height_amplitude`` classes. Table 4 allows only (2,2), (2,3): an arc
     without height differences is an error.
     """
-    a = _positive("a", a)
-    b = _positive("b", b)
-    length = _positive("length", length)
+    a = value_positive("a", a)
+    b = value_positive("b", b)
+    length = value_positive("length", length)
     try:
         cut = float(cut)
     except (TypeError, ValueError):
         raise ValueError(f"cut = {cut!r}: must be a number in [0, a)") from None
     if not math.isfinite(cut) or not (0.0 <= cut < a):
         raise ValueError(f"cut = {cut!r}: must lie in [0, a) = [0, {a})")
-    V = _non_negative("V", V)
-    H = _non_negative("height_amplitude", height_amplitude)
-    res = _positive("resolution", resolution)
+    V = value_non_negative("V", V)
+    H = value_non_negative("height_amplitude", height_amplitude)
+    res = value_positive("resolution", resolution)
     sec = _sectors(sectors)
     seed = _seed(seed)
     default = np.eye(4)
@@ -456,14 +428,14 @@ def stairs(direction: int, width: float, steps: int, step_height: float,
     if isinstance(direction, bool) or direction not in (1, -1):
         raise ValueError(f"direction = {direction!r}: must be +1 (up) or -1 (down)")
     d = int(direction)
-    w = _positive("width", width)
+    w = value_positive("width", width)
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise ValueError(f"steps = {steps!r}: must be an int >= 1")
     n = int(steps)
-    h = _positive("step_height", step_height)
-    D = _positive("step_depth", step_depth)
-    landing = D if landing_depth is None else _non_negative("landing_depth", landing_depth)
-    res = _positive("resolution", resolution)
+    h = value_positive("step_height", step_height)
+    D = value_positive("step_depth", step_depth)
+    landing = D if landing_depth is None else value_non_negative("landing_depth", landing_depth)
+    res = value_positive("resolution", resolution)
     default = np.eye(4)
     default[:3, :3] = _STAIRS_R
     X = _pose("pose", pose, default)

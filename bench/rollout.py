@@ -20,6 +20,11 @@ alike, and the best of ``--repeats`` is kept:
   the C++ set-point source and hold, the C++ logger — the Drake/SAP floor;
 * ``fraction_of_plant_only`` = cpu_realtime_factor / plant_only, and
   ``python_share`` = 1 − that fraction;
+* ``python_outside_advance_share`` (median over the repeats): within each
+  run, the share of its CPU time spent outside ``AdvanceTo`` — the Python
+  around the C++ loop; immune to the drift between runs, which makes single
+  ``python_share`` figures noisy on this machine (its speed swings by ±20 %
+  from run to run) (not for the closed loop, whose Python runs inside it);
 * ``closed_loop_cpu_realtime_factor``: the same rollout with the controller's
   Python update, probe and sink in the loop (``build(..., open_loop=False)``,
   what every rollout ran before), and ``bit_identical_to_closed_loop``;
@@ -59,20 +64,52 @@ CASES = {
 }
 
 
+class _AdvanceClock:
+    """CPU time spent inside ``Simulator.AdvanceTo`` (the C++ loop) while installed."""
+
+    def __init__(self) -> None:
+        self.cpu = 0.0
+        self._orig = Simulator.AdvanceTo
+
+    def __enter__(self):
+        orig, clock = self._orig, self
+
+        def timed(sim, t):
+            c = time.process_time()
+            try:
+                return orig(sim, t)
+            finally:
+                clock.cpu += time.process_time() - c
+
+        Simulator.AdvanceTo = timed
+        return self
+
+    def __exit__(self, *exc) -> None:
+        Simulator.AdvanceTo = self._orig
+
+
 def full_rollout(path: Path, duration: float, *, open_loop: bool = True,
                  time_step: float | None = None) -> dict:
-    """One ``simulate(build(...))``; CPU and wall time of the whole simulate call."""
+    """One ``simulate(build(...))``; CPU and wall time of the whole simulate call.
+
+    ``python_outside_advance_share``: the share of that CPU time spent outside
+    ``AdvanceTo`` (set-point generation, checks, centre of mass, validity,
+    score) — measured within the one run, so the machine's drift between runs
+    does not enter it.
+    """
     scenario = load_scenario(path)
     if time_step is not None:
         scenario.plant_config.time_step = time_step
     built = build(scenario, open_loop=open_loop)
-    cpu0, wall0 = time.process_time(), time.perf_counter()
-    result = simulate(built, duration, progress=False)
-    cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
+    with _AdvanceClock() as clock:
+        cpu0, wall0 = time.process_time(), time.perf_counter()
+        result = simulate(built, duration, progress=False)
+        cpu, wall = time.process_time() - cpu0, time.perf_counter() - wall0
     return {"time_step": scenario.plant_config.time_step,
             "distance": result.score.distance, "progress": result.progress(),
             "val": result.score.val, "realtime_factor": duration / wall,
-            "cpu_realtime_factor": duration / cpu, "state": result.state}
+            "cpu_realtime_factor": duration / cpu, "state": result.state,
+            "python_outside_advance_share": 1.0 - clock.cpu / cpu}
 
 
 def plant_only(path: Path, duration: float) -> float:
@@ -122,6 +159,8 @@ def bench_case(path: Path, duration: float, repeats: int) -> dict:
         "plant_only_runs": floors,
         "fraction_of_plant_only": cpu_rtf / floor,
         "python_share": 1.0 - cpu_rtf / floor,
+        "python_outside_advance_share": float(np.median(
+            [r["python_outside_advance_share"] for r in runs])),
         "closed_loop_cpu_realtime_factor": max(r["cpu_realtime_factor"] for r in closed),
         "closed_loop_python_share": 1.0 - max(r["cpu_realtime_factor"] for r in closed) / floor,
         "bit_identical_to_closed_loop": bool(np.array_equal(best["state"], closed[0]["state"])),

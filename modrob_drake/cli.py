@@ -66,6 +66,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         meshcat = Meshcat()  # a server, as pydrake's StartMeshcat() starts
     try:
+        _say_building(scenario, quiet=args.quiet)
         built = build(scenario, meshcat=meshcat)
         simulator = _live_simulator(built, args.realtime_rate) if args.meshcat else None
         if simulator is not None:
@@ -113,6 +114,20 @@ def _live_simulator(built, realtime_rate: float):
     simulator = Simulator(built.diagram)
     simulator.set_target_realtime_rate(realtime_rate)
     return simulator
+
+
+#: From this many modules on, ``modrob run`` says what it builds before it builds it.
+BUILD_NOTICE_MODULES = 16
+
+
+def _say_building(scenario, *, quiet: bool) -> None:
+    """One line on stderr before a large formation is built (a build takes seconds then)."""
+    from .builder import make_formation
+
+    formation = make_formation(scenario.formation)
+    if formation.num_modules >= BUILD_NOTICE_MODULES and not quiet:
+        print(f"modrob: building {formation.name}: {formation.num_modules} modules, "
+              f"{formation.num_joints} joints (a few seconds) ...", file=sys.stderr, flush=True)
 
 
 # ---------------------------------------------------------------- models

@@ -69,3 +69,12 @@ def test_console_script_entry_point(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "modrob_drake.cli", "run", "--list"],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and "snake_flat" in proc.stdout
+
+
+def test_run_says_what_it_builds_for_a_large_formation(tmp_path, capsys):
+    spec = tmp_path / "big.yaml"
+    spec.write_text("big:\n  formation:\n    preset: caterpillar-20\n  duration: 0.05\n")
+    assert main(["run", str(spec), "--no-recording", "--out", str(tmp_path / "o")]) == 0
+    assert "building caterpillar-20: 20 modules" in capsys.readouterr().err
+    assert main(["run", "--duration", "0.05", "--no-recording", "--out", str(tmp_path / "d")]) == 0
+    assert "building" not in capsys.readouterr().err  # the 6-module default: no notice

@@ -280,10 +280,8 @@ class IjspeertCore:
     amplitude and offset then converge smoothly (critically damped) to R and X.
     """
 
-    #: ``(params, (rhs, phase_rate))`` of the last parameter object seen (see ``_compiled``).
+    #: ``(params, (rhs, phase_rate, rhs_into))`` of the last parameter object seen (``_compiled``).
     _cache = None
-    #: ``(params, rhs_into)`` of the last parameter object seen (see ``_rhs_into``).
-    _into_cache = None
 
     @staticmethod
     def state_size(n: int) -> int:
@@ -351,7 +349,17 @@ class IjspeertCore:
         n = params.num_joints
         coupling, omega = self._phase_part(params)
         lin, const = self._linear_part(params)
-        sin, cos, concat, matvec = np.sin, np.cos, np.concatenate, np.dot
+        sin, cos, concat, matvec, mul = np.sin, np.cos, np.concatenate, np.dot, np.multiply
+        rs = np.empty(2 * n)
+
+        def rhs_into(y, out):
+            phi, r = y[:n], y[n:2 * n]
+            s, c = sin(phi), cos(phi)
+            mul(r, s, out=rs[:n])
+            mul(r, c, out=rs[n:])
+            pq = matvec(coupling, rs)
+            out[:n] = omega + c * pq[:n] - s * pq[n:]
+            out[n:] = matvec(lin, y[n:]) + const
 
         def phase_rate(phi, r):
             s, c = sin(phi), cos(phi)
@@ -361,8 +369,8 @@ class IjspeertCore:
         def rhs(y):
             return concat((phase_rate(y[:n], y[n:2 * n]), matvec(lin, y[n:]) + const))
 
-        self._cache = (params, (rhs, phase_rate))
-        return rhs, phase_rate
+        self._cache = (params, (rhs, phase_rate, rhs_into))
+        return rhs, phase_rate, rhs_into
 
     def _rhs_fn(self, params: IjspeertParams) -> Callable[[np.ndarray], np.ndarray]:
         return self._compiled(params)[0]
@@ -374,26 +382,7 @@ class IjspeertCore:
         bit), without the temporaries of ``concatenate`` — for the open-loop
         :meth:`output_sequence`, which calls it four times per period.
         """
-        cached = self._into_cache
-        if cached is not None and cached[0] is params:
-            return cached[1]
-        n = params.num_joints
-        coupling, omega = self._phase_part(params)
-        lin, const = self._linear_part(params)
-        sin, cos, dot, mul = np.sin, np.cos, np.dot, np.multiply
-        rs = np.empty(2 * n)
-
-        def rhs(y, out):
-            phi, r = y[:n], y[n:2 * n]
-            s, c = sin(phi), cos(phi)
-            mul(r, s, out=rs[:n])
-            mul(r, c, out=rs[n:])
-            pq = dot(coupling, rs)
-            out[:n] = omega + c * pq[:n] - s * pq[n:]
-            out[n:] = dot(lin, y[n:]) + const
-
-        self._into_cache = (params, rhs)
-        return rhs
+        return self._compiled(params)[2]
 
     def derivatives(self, state, params: IjspeertParams) -> np.ndarray:
         """d(state)/dt of SPEC §1 (Ijspeert 2007 / Sproewitz 2008), layout as the state."""

@@ -28,6 +28,12 @@ mixed_course_adaptive:
     enabled: true
     module: -1
     xyz: [0.055, 0.0, 0.15]
+    # No temporal fusion in the classifier here: the supervisor's memory
+    # already votes over where each class was seen, and fusing in front of it
+    # delays the switch onto the 6 cm stairs from t = 4.3 s to about 15 s
+    # (bench/adaptive.py, 10 seeds: adaptive Val mean 75.5 with fusion 10,
+    # lower than every fixed gait on 6 of 10 seeds; see the README).
+    fusion: 1
   supervisor:
     policy: systems/policies/caterpillar.yaml
     hold_time: 1.0

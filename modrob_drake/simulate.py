@@ -231,6 +231,8 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     playback = built.playback
     cpu_start = time.process_time()
     wall_start = time.perf_counter()
+    # One plant context for the open loop's centre-of-mass computations.
+    scratch = built.plant.CreateDefaultContext() if playback is not None else None
     if playback is not None:
         playback.start(context)
     prepare_cpu = time.process_time() - cpu_start
@@ -242,7 +244,6 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     wall = prepare_wall
     cpu = prepare_cpu
     t = 0.0
-    covered = -1.0
     bounds = world_bounds(built)
     next_world_check = WORLD_CHECK_PERIOD
     bodies = [built.plant.get_body(i) for i in built.plant.GetBodyIndices(built.model_instance)]
@@ -251,10 +252,8 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
             t_next = min(duration, t + chunk)
             start = time.perf_counter()
             start_cpu = time.process_time()
-            if playback is not None and t_next > covered - 1e-12:
-                # Set-points for PLAYBACK_WINDOW simulated seconds at a time.
-                covered = min(duration, max(t_next, t + PLAYBACK_WINDOW))
-                playback.ensure(covered, now=t)
+            if playback is not None:  # set-points for PLAYBACK_WINDOW seconds at a time
+                playback.ensure(t_next, now=t, prepare_until=min(duration, t + PLAYBACK_WINDOW))
             try:
                 sim.AdvanceTo(t_next)
             except RuntimeError as e:
@@ -280,7 +279,8 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
                 if playback is not None:
                     # The last sample of the state log: the one the closed
                     # loop's sink would hold (same stop, same figures).
-                    p_last = last_logged_com(built, built.metric_logger.FindLog(context))
+                    p_last = last_logged_com(built, built.metric_logger.FindLog(context),
+                                             scratch)
                     if p_last is not None and at_route_end(p_last, built.sink.route):
                         break
                 else:
@@ -297,7 +297,7 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
 
         tilted = tilt_bodies(built)
         com_log = com_from_state_log(built, built.metric_logger.FindLog(context),
-                                     bodies=tilted.values())
+                                     bodies=tilted.values(), scratch=scratch)
         built.sink.set_log(*com_log[:3])
         if built.metric_logger is built.state_logger:
             rotations = dict(zip(tilted, com_log[3]))
@@ -347,17 +347,21 @@ WORLD_CHECK_PERIOD = 1.0
 PLAYBACK_WINDOW = 2.0
 
 
-def last_logged_com(built: BuiltDiagram, log) -> np.ndarray | None:
-    """The formation's centre of mass at the last sample of a state log (None before the 2nd)."""
+def last_logged_com(built: BuiltDiagram, log, scratch=None) -> np.ndarray | None:
+    """The formation's centre of mass at the last sample of a state log (None before the 2nd).
+
+    ``scratch``: a plant context to compute in (overwritten), so a caller
+    checking every chunk does not make a new one each time.
+    """
     if log.num_samples() < 2:
         return None
     plant, mi = built.plant, built.model_instance
-    ctx = plant.CreateDefaultContext()
+    ctx = plant.CreateDefaultContext() if scratch is None else scratch
     plant.SetPositionsAndVelocities(ctx, mi, log.data()[:, -1])
     return np.asarray(plant.CalcCenterOfMassPositionInWorld(ctx, [mi]))
 
 
-def com_from_state_log(built: BuiltDiagram, log, bodies=()) -> tuple:
+def com_from_state_log(built: BuiltDiagram, log, bodies=(), scratch=None) -> tuple:
     """``(t, p_WScm, v_WScm, rotations)`` of the formation at the samples of a state log (SPEC §5).
 
     The robot's position is its centre of mass (SPEC §5), computed by the
@@ -367,9 +371,10 @@ def com_from_state_log(built: BuiltDiagram, log, bodies=()) -> tuple:
     same numbers. ``rotations``: for each of ``bodies``, the (N, 3, 3)
     rotation matrices R_WB at the samples, from the same pass (the tilts of
     :mod:`modrob_drake.validity`). A sample with a non-finite state gives NaN.
+    ``scratch``: a plant context to compute in (overwritten), else a new one.
     """
     plant, mi = built.plant, built.model_instance
-    ctx = plant.CreateDefaultContext()
+    ctx = plant.CreateDefaultContext() if scratch is None else scratch
     t = log.sample_times().copy()
     x = log.data().T
     bodies = list(bodies)

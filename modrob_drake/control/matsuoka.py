@@ -269,3 +269,20 @@ class MatsuokaCore:
         s = self._check(state, params)
         h = min(MAX_SUBSTEP, 0.1 * min(params.tau, params.tau_adapt))
         return rk4_integrate(lambda z: np.concatenate(self._rates(z, params)), s, dt, h)
+
+    def output_sequence(self, state, params: MatsuokaParams, dt: float,
+                        count: int) -> tuple[np.ndarray, np.ndarray]:
+        """``count`` control periods open loop: the set-points and the state after them.
+
+        Row k of the (count, 2n) result is ``[θ; θ̇]`` of :meth:`output` at
+        ``x_k``, with ``x_0 = state`` and ``x_{k+1} =`` :meth:`step` ``(x_k, dt)``
+        (SPEC §1): what the Drake system's periodic update writes, period by
+        period; the second result is ``x_count``.
+        """
+        x = np.array(state, dtype=float)
+        out = np.empty((int(count), 2 * params.num_joints))
+        for k in range(int(count)):
+            theta, dtheta = self.output(x, params)
+            out[k] = np.concatenate([theta, dtheta])
+            x = self.step(x, params, dt)
+        return out, x

@@ -371,6 +371,12 @@ def _check_resolution(resolution: Any) -> tuple[int, int]:
     return w, h
 
 
+def _check_count(name: str, value: Any, minimum: int) -> None:
+    """ValueError unless ``value`` is an int (not a bool) >= ``minimum``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name}: {value!r} must be an int ≥ {minimum}")
+
+
 def make_dataset(out_dir: str | os.PathLike, *, surfaces: int, seed: int,
                  resolution: Sequence[int] = (424, 240), progress: bool = True,
                  start: int = 0, force: bool = False) -> dict[str, Any]:
@@ -394,23 +400,19 @@ def make_dataset(out_dir: str | os.PathLike, *, surfaces: int, seed: int,
     holding files modrob did not write is refused unless ``force``.
     Returns the manifest.
     """
-    if isinstance(surfaces, bool) or not isinstance(surfaces, (int, np.integer)) or surfaces < 1:
-        raise ValueError(f"surfaces: {surfaces!r} must be an int ≥ 1")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed: {seed!r} must be an int ≥ 0")
-    if isinstance(start, bool) or not isinstance(start, (int, np.integer)) or start < 0:
-        raise ValueError(f"start: {start!r} must be an int ≥ 0")
+    _check_count("surfaces", surfaces, 1)
+    _check_count("seed", seed, 0)
+    _check_count("start", start, 0)
     w, h = _check_resolution(resolution)
     config = D435Config(width=w, height=h, seed=int(seed))
     from ..outdir import staged_dir
 
-    stage = staged_dir(out_dir, own=DATASET_OUTPUTS, force=force, command="perception dataset")
-    tmp = stage.__enter__()
     from tqdm.auto import tqdm
 
     entries, times = [], []
     t_all = time.perf_counter()
-    try:
+    with staged_dir(out_dir, own=DATASET_OUTPUTS, force=force,
+                    command="perception dataset") as tmp:
         work = tmp / ".work"
         work.mkdir()
         for k in tqdm(range(int(surfaces)), desc="render", disable=not progress):
@@ -455,10 +457,6 @@ def make_dataset(out_dir: str | os.PathLike, *, surfaces: int, seed: int,
             "surfaces": entries,
         }
         atomic_write_json(tmp / "manifest.json", manifest)
-    except BaseException as e:
-        stage.__exit__(type(e), e, e.__traceback__)
-        raise
-    stage.__exit__(None, None, None)
     return manifest
 
 

@@ -61,6 +61,13 @@ def _by_range(rng: np.ndarray, ok: np.ndarray, err_abs: np.ndarray) -> dict:
     return out
 
 
+def _check_choices(**given: tuple[str, tuple[str, ...]]) -> None:
+    """ValueError naming the first keyword whose value is not among its choices."""
+    for name, (value, choices) in given.items():
+        if value not in choices:
+            raise ValueError(f"{name}: {value!r} is not one of {choices}")
+
+
 def evaluate_dataset(data_dir: str | os.PathLike, *, model: str = "pinhole",
                      mask: str = "label", noisy: bool = True, rules: Any = None,
                      json_out: str | os.PathLike | None = None,
@@ -93,12 +100,7 @@ def evaluate_dataset(data_dir: str | os.PathLike, *, model: str = "pinhole",
     """
     from modrob_drake.perception.evaluation import evaluate, plot_confusion, plot_table2_bars
 
-    if model not in _MODELS:
-        raise ValueError(f"model: {model!r} is not one of {_MODELS}")
-    if method not in METHODS:
-        raise ValueError(f"method: {method!r} is not one of {METHODS}")
-    if mask not in _MASKS:
-        raise ValueError(f"mask: {mask!r} is not one of {_MASKS}")
+    _check_choices(model=(model, _MODELS), method=(method, METHODS), mask=(mask, _MASKS))
     r = load_rules(rules)
     files = list_samples(data_dir)
     if not files:
@@ -185,10 +187,7 @@ def calibrate(data_dir: str | os.PathLike, out_rules: str | os.PathLike | None =
     ``calibration`` entry the dataset's seed, size and folder name, and is
     written to ``out_rules`` (default: the package's ``rules_default.json``).
     """
-    if model not in _MODELS:
-        raise ValueError(f"model: {model!r} is not one of {_MODELS}")
-    if method not in METHODS:
-        raise ValueError(f"method: {method!r} is not one of {METHODS}")
+    _check_choices(model=(model, _MODELS), method=(method, METHODS))
     base = load_rules(base_rules)
     man = load_manifest(data_dir)
     from tqdm.auto import tqdm

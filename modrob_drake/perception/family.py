@@ -447,12 +447,11 @@ def make_family_dataset(out_dir: str | os.PathLike, *, surfaces: int, seed: int,
     from tqdm.auto import tqdm
 
     from modrob_drake.outdir import staged_dir
-    from modrob_drake.perception.dataset import DATASET_OUTPUTS, _check_resolution, _intrinsics
+    from modrob_drake.perception.dataset import (DATASET_OUTPUTS, _check_count,
+                                                 _check_resolution, _intrinsics)
 
-    if isinstance(surfaces, bool) or not isinstance(surfaces, (int, np.integer)) or surfaces < 1:
-        raise ValueError(f"surfaces: {surfaces!r} must be an int ≥ 1")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed: {seed!r} must be an int ≥ 0")
+    _check_count("surfaces", surfaces, 1)
+    _check_count("seed", seed, 0)
     w, h = _check_resolution(resolution)
     config = D435Config(width=w, height=h, seed=int(seed))
     entries, t_all = [], time.perf_counter()

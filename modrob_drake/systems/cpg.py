@@ -209,21 +209,9 @@ class _CpgSystemBase(LeafSystem):
         x = np.array(ctx.get_discrete_state(self._osc_group).get_value())
         core, h = self._core, self._h
 
-        if hasattr(core, "output_sequence"):
-            def next_samples(count: int) -> np.ndarray:
-                nonlocal x
-                out, x = core.output_sequence(x, p, h, count)
-                return out
-
-            return next_samples
-
-        def next_samples(count: int) -> np.ndarray:  # noqa: F811 (the generic loop)
+        def next_samples(count: int) -> np.ndarray:
             nonlocal x
-            out = np.empty((count, 2 * p.num_joints))
-            for k in range(count):
-                theta, dtheta = core.output(x, p)
-                out[k] = np.concatenate([theta, dtheta])
-                x = core.step(x, p, h)
+            out, x = core.output_sequence(x, p, h, count)
             return out
 
         return next_samples

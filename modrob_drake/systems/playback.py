@@ -74,8 +74,7 @@ class SetpointPlayback:
         builder.Connect(self._source.get_output_port(), self._hold.get_input_port())
         self._generator = None
         self._next_k = 0                      # index of the next sample to generate
-        self._buffer = np.zeros((0, size))    # the samples of the current window
-        self._window_end_k = -1               # last sample index the source covers
+        self._buffer = np.zeros((0, size))    # the samples of the current window (up to next_k - 1)
 
     @property
     def gait(self):
@@ -102,26 +101,28 @@ class SetpointPlayback:
         self._generator = self._gait.setpoint_generator(gait_context)
         self._next_k = 0
         self._buffer = np.zeros((0, self._size))
-        self._window_end_k = -1
         self._hold.SetVectorState(self._hold.GetMyMutableContextFromRoot(context),
                                   self._gait.held_desired_state(gait_context))
         self._source.UpdateTrajectory(PiecewisePolynomial(np.full((self._size, 1), np.nan)))
 
-    def ensure(self, t_end: float, now: float = 0.0) -> None:
+    def ensure(self, t_end: float, now: float = 0.0, prepare_until: float | None = None) -> None:
         """Make the source cover every control update in ``[now, t_end]`` [s].
 
         ``now`` is the simulator's current time (updates before it are
         done). If ``t_end`` is already covered, nothing happens; else the
-        samples after the last prepared one are generated up to ``t_end``
-        (one spare), and the source's trajectory is replaced by the samples
-        from the update at ``now`` (not yet run when ``AdvanceTo(now)``
-        returned) to the new end.
+        samples after the last prepared one are generated up to
+        ``max(t_end, prepare_until)`` (one spare) — ``prepare_until`` lets a
+        caller prepare a longer window at once — and the source's trajectory
+        is replaced by the samples from the update at ``now`` (not yet run
+        when ``AdvanceTo(now)`` returned) to the new end.
         """
         if self._generator is None:
             raise RuntimeError("SetpointPlayback.ensure before start(context)")
-        k_end = int(math.floor(t_end / self._h + 1e-9)) + 1
-        if k_end <= self._window_end_k:
+        if int(math.floor(t_end / self._h + 1e-9)) + 1 < self._next_k:
             return
+        if prepare_until is not None:
+            t_end = max(t_end, prepare_until)
+        k_end = int(math.floor(t_end / self._h + 1e-9)) + 1
         k_now = max(0, int(math.floor(now / self._h + 1e-9)) - 1)
         new = self._generator(k_end + 1 - self._next_k)       # samples next_k..k_end
         keep = min(len(self._buffer), max(0, self._next_k - k_now))  # old samples still needed
@@ -129,7 +130,6 @@ class SetpointPlayback:
         k_first = k_end + 1 - len(window)
         self._buffer = window
         self._next_k = k_end + 1
-        self._window_end_k = k_end
         # Sample k held on [(k - 1/2) h, (k + 1/2) h); NaN after the window.
         ks = np.arange(k_first, k_end + 2, dtype=float)
         breaks = np.append((ks - 0.5) * self._h, (k_end + 1.5) * self._h)

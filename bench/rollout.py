@@ -2,6 +2,7 @@
 
     python bench/rollout.py [--duration 30] [--repeats 3] [--cases snake_flat,caterpillar_flat,caterpillar_rough]
                             [--steps 0.0005,0.001,0.002,0.004] [--no-study] [--no-memory]
+                            [--time-step DT]
 
 A plain rollout (no camera, no supervisor) replays its gait's set-points from
 C++ systems (``modrob_drake.systems.playback``) and computes the centre of
@@ -112,9 +113,12 @@ def full_rollout(path: Path, duration: float, *, open_loop: bool = True,
             "python_outside_advance_share": 1.0 - clock.cpu / cpu}
 
 
-def plant_only(path: Path, duration: float) -> float:
+def plant_only(path: Path, duration: float, time_step: float | None = None) -> float:
     """CPU realtime factor of the same diagram with its set-points prepared beforehand."""
-    built = build(load_scenario(path), open_loop=True)
+    scenario = load_scenario(path)
+    if time_step is not None:
+        scenario.plant_config.time_step = time_step
+    built = build(scenario, open_loop=True)
     sim = Simulator(built.diagram)
     context = sim.get_mutable_context()
     built.playback.start(context)
@@ -139,13 +143,13 @@ def peak_rss_mib(path: Path, duration: float, open_loop: bool) -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
-def bench_case(path: Path, duration: float, repeats: int) -> dict:
+def bench_case(path: Path, duration: float, repeats: int, time_step: float | None = None) -> dict:
     """Interleaved repeats of the open-loop rollout, the closed-loop one and the floor."""
     runs, closed, floors = [], [], []
     for _ in range(max(1, repeats)):
-        runs.append(full_rollout(path, duration))
-        closed.append(full_rollout(path, duration, open_loop=False))
-        floors.append(plant_only(path, duration))
+        runs.append(full_rollout(path, duration, time_step=time_step))
+        closed.append(full_rollout(path, duration, open_loop=False, time_step=time_step))
+        floors.append(plant_only(path, duration, time_step))
     best = max(runs, key=lambda r: r["cpu_realtime_factor"])
     floor = max(floors)
     cpu_rtf = best["cpu_realtime_factor"]
@@ -176,6 +180,8 @@ def main() -> None:
                     help=f"comma-separated, of {', '.join(CASES)}")
     ap.add_argument("--no-study", action="store_true")
     ap.add_argument("--no-memory", action="store_true")
+    ap.add_argument("--time-step", type=float,
+                    help="plant time step [s] of the cases' runs (default: each scenario's)")
     ap.add_argument("--steps", default="0.0005,0.001,0.002,0.004",
                     help="time steps [s] of the snake's study, comma-separated (the smallest "
                     "is the reference; the scenario's default is always added)")
@@ -184,7 +190,8 @@ def main() -> None:
     unknown = sorted(set(names) - set(CASES))
     if unknown:
         ap.error(f"unknown case(s) {unknown}; choose from {sorted(CASES)}")
-    out = {"cases": {name: bench_case(CASES[name], args.duration, args.repeats)
+    out = {"cases": {name: bench_case(CASES[name], args.duration, args.repeats,
+                                     args.time_step)
                      for name in names}}
     if not args.no_memory:
         path = CASES[names[0]]

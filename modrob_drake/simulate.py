@@ -67,8 +67,12 @@ def check_in_world(plant, plant_context, bodies, bounds: tuple[float, np.ndarray
     message names the body, where it is and the simulated time ``t``.
     """
     z_min, lo, hi = bounds
-    for body in bodies:
-        p = plant.EvalBodyPoseInWorld(plant_context, body).translation()
+    pose = plant.EvalBodyPoseInWorld
+    p_all = np.array([pose(plant_context, body).translation() for body in bodies])
+    if len(p_all) == 0 or ((p_all[:, 2] >= z_min).all() and (p_all[:, :2] >= lo).all()
+                           and (p_all[:, :2] <= hi).all()):
+        return
+    for body, p in zip(bodies, p_all):
         if p[2] < z_min:
             raise LeftWorld(f"simulation failed at t = {t:.3f} s: body {body.name()} fell below "
                             f"the terrain (z = {p[2]:.3f} m < {z_min:.3f} m)")
@@ -266,7 +270,7 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
             wall += time.perf_counter() - start
             cpu += time.process_time() - start_cpu
             x = built.plant.GetPositionsAndVelocities(plant_context)
-            if not np.all(np.isfinite(x)):
+            if not np.isfinite(x).all():
                 raise SimulationDiverged(
                     f"simulation diverged between t = {t:.3f} s and t = {t_next:.3f} s: "
                     f"non-finite {_describe_nonfinite(built, x)}")
@@ -386,12 +390,21 @@ def com_from_state_log(built: BuiltDiagram, log, bodies=(), scratch=None) -> tup
     com_p = plant.CalcCenterOfMassPositionInWorld
     com_v = plant.CalcCenterOfMassTranslationalVelocityInWorld
     pose = plant.EvalBodyPoseInWorld
-    for k in np.flatnonzero(np.all(np.isfinite(x), axis=1)):
-        set_state(ctx, mi, x[k])
-        p[k] = com_p(ctx, instances)
-        v[k] = com_v(ctx, instances)
-        for r, body in zip(rot, bodies):
-            r[k] = pose(ctx, body).rotation().matrix()
+    ok = np.flatnonzero(np.isfinite(x).all(axis=1))
+    # Lists filled per sample and stacked once (fewer Python calls per
+    # sample than writing rows; the same values).
+    ps, vs, poses = [], [], [[] for _ in bodies]
+    for xk in np.ascontiguousarray(x[ok]):
+        set_state(ctx, mi, xk)
+        ps.append(com_p(ctx, instances))
+        vs.append(com_v(ctx, instances))
+        for lst, body in zip(poses, bodies):
+            lst.append(pose(ctx, body).GetAsMatrix34())
+    if len(ok):
+        p[ok] = ps
+        v[ok] = vs
+        for r, lst in zip(rot, poses):
+            r[ok] = np.array(lst)[:, :, :3]
     return t, p, v, rot
 
 

@@ -95,6 +95,35 @@ def test_output_sequence_is_the_core_stepped_period_by_period():
         np.testing.assert_array_equal(x_end, x)
 
 
+@pytest.mark.parametrize("dt", [0.02, 0.05])
+def test_output_sequence_phase_only_part_is_bit_identical(dt):
+    """Past the bitwise fixed point of [r, ṙ, x, ẋ] only the phases are stepped; same values."""
+    p = IjspeertParams.travelling_wave(6, 1.1, 0.5, 0.9, offset=0.1)
+    core = IjspeertCore()
+    n = p.num_joints
+    x, rows, fixed_at = np.zeros(5 * n), [], None
+    for k in range(400):
+        theta, dtheta = core.output(x, p)
+        rows.append(np.concatenate([theta, dtheta]))
+        x_next = core.step(x, p, dt)
+        if fixed_at is None and np.array_equal(x_next[n:], x[n:]):
+            fixed_at = k
+        x = x_next
+    # The fixed point is reached well inside the run, so most rows come from
+    # the phase-only loop (the check can fail if it were not).
+    assert fixed_at is not None and fixed_at < 300
+    out, x_end = core.output_sequence(np.zeros(5 * n), p, dt, 400)
+    np.testing.assert_array_equal(out, np.array(rows))
+    np.testing.assert_array_equal(x_end, x)
+    # Generated in pieces (the playback's windows), the same sequence.
+    parts, y = [], np.zeros(5 * n)
+    for count in (3, fixed_at, 0, 400 - 3 - fixed_at):
+        o, y = core.output_sequence(y, p, dt, count)
+        parts.append(o)
+    np.testing.assert_array_equal(np.vstack(parts), out)
+    np.testing.assert_array_equal(y, x)
+
+
 def test_advancing_past_the_prepared_horizon_fails_loudly():
     built = build(_scenario("snake_flat.yaml"))
     sim = Simulator(built.diagram)

@@ -280,7 +280,7 @@ class IjspeertCore:
     amplitude and offset then converge smoothly (critically damped) to R and X.
     """
 
-    #: ``(params, (rhs, phase_rate, rhs_into))`` of the last parameter object seen (``_compiled``).
+    #: ``(params, (rhs, phase_rate, rhs_into, phase_into))`` of the last parameter object seen (``_compiled``).
     _cache = None
 
     @staticmethod
@@ -369,8 +369,28 @@ class IjspeertCore:
         def rhs(y):
             return concat((phase_rate(y[:n], y[n:2 * n]), matvec(lin, y[n:]) + const))
 
-        self._cache = (params, (rhs, phase_rate, rhs_into))
-        return rhs, phase_rate, rhs_into
+        pq = np.empty(2 * n)
+        pq_a, pq_b, rs_a, rs_b = pq[:n], pq[n:], rs[:n], rs[n:]
+        tmp = np.empty(n)
+        add, sub = np.add, np.subtract
+
+        def phase_into(phi, r, s, c, out):
+            # rhs_into's phase part, the same operations on the same operands
+            # (so the same values bit for bit), into preallocated buffers;
+            # leaves sin φ, cos φ in s, c and r sin φ, r cos φ in rs.
+            sin(phi, out=s)
+            cos(phi, out=c)
+            mul(r, s, out=rs_a)
+            mul(r, c, out=rs_b)
+            matvec(coupling, rs, out=pq)
+            mul(c, pq_a, out=out)
+            add(omega, out, out=out)
+            mul(s, pq_b, out=tmp)
+            sub(out, tmp, out=out)
+
+        phase_into.r_sin, phase_into.r_cos = rs_a, rs_b
+        self._cache = (params, (rhs, phase_rate, rhs_into, phase_into))
+        return rhs, phase_rate, rhs_into, phase_into
 
     def _rhs_fn(self, params: IjspeertParams) -> Callable[[np.ndarray], np.ndarray]:
         return self._compiled(params)[0]
@@ -431,7 +451,9 @@ class IjspeertCore:
         out = np.empty((count, 2 * n))
         cos, sin = np.cos, np.sin
         k1, k2, k3, k4 = (np.empty(5 * n) for _ in range(4))
-        for k in range(count):
+        k = 0
+        fixed = False
+        while k < count and not fixed:
             rhs(y, k1)
             phi, r, dr, x, dx = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n], y[4 * n:]
             c, si = cos(phi), sin(phi)
@@ -443,5 +465,60 @@ class IjspeertCore:
                 rhs(y + 0.5 * h * k1, k2)
                 rhs(y + 0.5 * h * k2, k3)
                 rhs(y + h * k3, k4)
-                y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                y_next = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                # A substep that leaves [r, ṙ, x, ẋ] unchanged bit for bit
+                # leaves it unchanged forever (that part is autonomous).
+                fixed = fixed or np.array_equal(y_next[n:], y[n:])
+                y = y_next
+            k += 1
+        if k < count:
+            self._phase_only(y, params, h, m, out[k:])
         return out, y
+
+    def _phase_only(self, y, params: IjspeertParams, h: float, m: int, out: np.ndarray) -> None:
+        """:meth:`output_sequence` once ``[r, ṙ, x, ẋ]`` is a fixed point of the RK4 substep.
+
+        The amplitude and offset equations (SPEC §1) are linear and do not
+        depend on φ; RK4 on them is a map of ``[r, ṙ, x, ẋ]`` alone, which
+        reaches a bitwise fixed point a few seconds in (about 4 s for
+        ``a_r = a_x = 20``). From then on only the phases change: this runs
+        the same RK4 arithmetic on the φ entries alone (elementwise, so the
+        same values bit for bit, ``tests/test_cpg.py``), in preallocated
+        buffers, reusing RK4's first stage for θ and θ̇ (``r cos φ``,
+        ``r sin φ`` and φ̇ of :meth:`output`). Writes the rows of ``out`` and
+        the phases of ``y`` in place.
+        """
+        n = params.num_joints
+        phase = self._compiled(params)[3]
+        r_sin, r_cos = phase.r_sin, phase.r_cos
+        phi, r, dr, x, dx = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n], y[4 * n:]
+        k1, k2, k3, k4, s, c, arg, tmp, acc = (np.empty(n) for _ in range(9))
+        half, sixth = 0.5 * h, h / 6.0
+        add, sub, mul = np.add, np.subtract, np.multiply
+        for row in out:
+            theta, dtheta = row[:n], row[n:]
+            phase(phi, r, s, c, k1)
+            add(x, r_cos, out=theta)                  # x + r cos φ
+            mul(dr, c, out=tmp)
+            add(dx, tmp, out=dtheta)
+            mul(r_sin, k1, out=tmp)
+            sub(dtheta, tmp, out=dtheta)              # ẋ + ṙ cos φ − r sin φ · φ̇
+            for sub_k in range(m):
+                if sub_k:
+                    phase(phi, r, s, c, k1)
+                mul(k1, half, out=tmp)
+                add(phi, tmp, out=arg)
+                phase(arg, r, s, c, k2)
+                mul(k2, half, out=tmp)
+                add(phi, tmp, out=arg)
+                phase(arg, r, s, c, k3)
+                mul(k3, h, out=tmp)
+                add(phi, tmp, out=arg)
+                phase(arg, r, s, c, k4)
+                mul(k2, 2.0, out=tmp)
+                add(k1, tmp, out=acc)
+                mul(k3, 2.0, out=tmp)
+                add(acc, tmp, out=acc)
+                add(acc, k4, out=acc)
+                mul(acc, sixth, out=acc)
+                add(phi, acc, out=phi)

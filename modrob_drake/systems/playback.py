@@ -9,7 +9,7 @@ be computed ahead of the plant, in chunks of simulated time, with the same
 numpy core the closed-loop :class:`~modrob_drake.systems.cpg.IjspeertCpgSystem`
 steps (bit-identical values), and replayed by C++ systems:
 
-    TrajectorySource (zero-order hold of the samples) → ZeroOrderHold → plant
+    TrajectorySource (the samples at t_k) → ZeroOrderHold → plant
 
 The hold, Drake's ``ZeroOrderHold`` with period ``h`` and offset 0, samples
 the source at exactly the times the closed-loop system's periodic update
@@ -19,8 +19,13 @@ is seen on ``(t_k, t_{k+1}]``; before the first update the hold's state,
 which :meth:`SetpointPlayback.start` sets to the gait system's held
 ``desired_state``). (A discrete ``LinearSystem`` ``x⁺ = u`` does the same but
 measured 0.7 MiB more resident memory per rollout.) The
-source's breaks sit half a control period before each ``t_k``, so the sample
-read at ``t_k`` never depends on rounding of the event time.
+source's trajectory is a ``DiscreteTimeTrajectory`` (the samples at the
+times ``t_k``, matched to a quarter control period, so the sample read at
+``t_k`` never depends on rounding of the event time): measured about 8×
+cheaper to build and 40× cheaper to hand to the source than the
+``PiecewisePolynomial.ZeroOrderHold`` of the same samples, whose every entry
+is a polynomial object. The hold is the only reader of the source, and only
+at its update times ``t_k``.
 
 The gait system itself stays in the diagram (built with
 ``periodic_update=False``: no event, so no Python per control period) as the
@@ -31,8 +36,8 @@ built diagram is re-run with new gaits exactly as before
 Python runs once per chunk (:meth:`SetpointPlayback.ensure`, called by
 :func:`modrob_drake.simulate.simulate` before each ``AdvanceTo``), never per
 plant step or per control period. Past the prepared horizon the source
-outputs NaN, so a simulation advanced beyond it without ``ensure`` fails
-loudly instead of holding the last set-point.
+throws (no sample at that time), so a simulation advanced beyond it
+without ``ensure`` fails loudly instead of holding the last set-point.
 
 The playback state (the generator of the next samples) lives on this object,
 not in the Context, as the metric sink's log does: one simulation at a time per
@@ -46,7 +51,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import Context, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import TrajectorySource, ZeroOrderHold
-from pydrake.trajectories import PiecewisePolynomial
+from pydrake.trajectories import DiscreteTimeTrajectory, PiecewisePolynomial
 
 __all__ = ["SetpointPlayback"]
 
@@ -130,8 +135,7 @@ class SetpointPlayback:
         k_first = k_end + 1 - len(window)
         self._buffer = window
         self._next_k = k_end + 1
-        # Sample k held on [(k - 1/2) h, (k + 1/2) h); NaN after the window.
-        ks = np.arange(k_first, k_end + 2, dtype=float)
-        breaks = np.append((ks - 0.5) * self._h, (k_end + 1.5) * self._h)
-        data = np.hstack([window.T, np.full((self._size, 2), np.nan)])
-        self._source.UpdateTrajectory(PiecewisePolynomial.ZeroOrderHold(breaks, data))
+        # Sample k at t_k = k h (matched within h / 4); none after the window.
+        times = np.arange(k_first, k_end + 1, dtype=float) * self._h
+        self._source.UpdateTrajectory(DiscreteTimeTrajectory(
+            times, list(window.reshape(len(window), self._size, 1)), 0.25 * self._h))

@@ -369,26 +369,27 @@ class IjspeertCore:
         def rhs(y):
             return concat((phase_rate(y[:n], y[n:2 * n]), matvec(lin, y[n:]) + const))
 
-        pq = np.empty(2 * n)
-        pq_a, pq_b, rs_a, rs_b = pq[:n], pq[n:], rs[:n], rs[n:]
+        pq, sc, rs2 = np.empty(2 * n), np.empty(2 * n), np.empty(2 * n)
+        pq_a, pq_b, s_, c_ = pq[:n], pq[n:], sc[:n], sc[n:]
         tmp = np.empty(n)
-        add, sub = np.add, np.subtract
+        add, sub, coupling_dot = np.add, np.subtract, coupling.dot
 
-        def phase_into(phi, r, s, c, out):
-            # rhs_into's phase part, the same operations on the same operands
-            # (so the same values bit for bit), into preallocated buffers;
-            # leaves sin φ, cos φ in s, c and r sin φ, r cos φ in rs.
-            sin(phi, out=s)
-            cos(phi, out=c)
-            mul(r, s, out=rs_a)
-            mul(r, c, out=rs_b)
-            matvec(coupling, rs, out=pq)
-            mul(c, pq_a, out=out)
-            add(omega, out, out=out)
-            mul(s, pq_b, out=tmp)
-            sub(out, tmp, out=out)
+        def phase_into(phi, r2, out):
+            # rhs_into's phase part with r2 = [r; r]: the same operations on
+            # the same operands elementwise (so the same values bit for bit),
+            # in preallocated buffers, the two products r sin φ, r cos φ in
+            # one call; leaves [sin φ; cos φ] in phase_into.sc and
+            # [r sin φ; r cos φ] in phase_into.rs.
+            sin(phi, s_)
+            cos(phi, c_)
+            mul(r2, sc, rs2)
+            coupling_dot(rs2, pq)
+            mul(c_, pq_a, out)
+            add(omega, out, out)
+            mul(s_, pq_b, tmp)
+            sub(out, tmp, out)
 
-        phase_into.r_sin, phase_into.r_cos = rs_a, rs_b
+        phase_into.sc, phase_into.rs = sc, rs2
         self._cache = (params, (rhs, phase_rate, rhs_into, phase_into))
         return rhs, phase_rate, rhs_into, phase_into
 
@@ -468,7 +469,7 @@ class IjspeertCore:
                 y_next = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
                 # A substep that leaves [r, ṙ, x, ẋ] unchanged bit for bit
                 # leaves it unchanged forever (that part is autonomous).
-                fixed = fixed or np.array_equal(y_next[n:], y[n:])
+                fixed = fixed or bool((y_next[n:] == y[n:]).all())
                 y = y_next
             k += 1
         if k < count:
@@ -490,35 +491,37 @@ class IjspeertCore:
         """
         n = params.num_joints
         phase = self._compiled(params)[3]
-        r_sin, r_cos = phase.r_sin, phase.r_cos
+        s, c = phase.sc[:n], phase.sc[n:]
+        r_sin, r_cos = phase.rs[:n], phase.rs[n:]
         phi, r, dr, x, dx = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n], y[4 * n:]
-        k1, k2, k3, k4, s, c, arg, tmp, acc = (np.empty(n) for _ in range(9))
+        r2 = np.concatenate([r, r])
+        k1, k2, k3, k4, arg, tmp, acc = (np.empty(n) for _ in range(7))
         half, sixth = 0.5 * h, h / 6.0
         add, sub, mul = np.add, np.subtract, np.multiply
         for row in out:
+            phase(phi, r2, k1)
             theta, dtheta = row[:n], row[n:]
-            phase(phi, r, s, c, k1)
-            add(x, r_cos, out=theta)                  # x + r cos φ
-            mul(dr, c, out=tmp)
-            add(dx, tmp, out=dtheta)
-            mul(r_sin, k1, out=tmp)
-            sub(dtheta, tmp, out=dtheta)              # ẋ + ṙ cos φ − r sin φ · φ̇
+            add(x, r_cos, theta)                 # x + r cos φ
+            mul(dr, c, tmp)
+            add(dx, tmp, dtheta)
+            mul(r_sin, k1, tmp)
+            sub(dtheta, tmp, dtheta)             # ẋ + ṙ cos φ − r sin φ · φ̇
             for sub_k in range(m):
                 if sub_k:
-                    phase(phi, r, s, c, k1)
-                mul(k1, half, out=tmp)
-                add(phi, tmp, out=arg)
-                phase(arg, r, s, c, k2)
-                mul(k2, half, out=tmp)
-                add(phi, tmp, out=arg)
-                phase(arg, r, s, c, k3)
-                mul(k3, h, out=tmp)
-                add(phi, tmp, out=arg)
-                phase(arg, r, s, c, k4)
-                mul(k2, 2.0, out=tmp)
-                add(k1, tmp, out=acc)
-                mul(k3, 2.0, out=tmp)
-                add(acc, tmp, out=acc)
-                add(acc, k4, out=acc)
-                mul(acc, sixth, out=acc)
-                add(phi, acc, out=phi)
+                    phase(phi, r2, k1)
+                mul(k1, half, tmp)
+                add(phi, tmp, arg)
+                phase(arg, r2, k2)
+                mul(k2, half, tmp)
+                add(phi, tmp, arg)
+                phase(arg, r2, k3)
+                mul(k3, h, tmp)
+                add(phi, tmp, arg)
+                phase(arg, r2, k4)
+                mul(k2, 2.0, tmp)
+                add(k1, tmp, acc)
+                mul(k3, 2.0, tmp)
+                add(acc, tmp, acc)
+                add(acc, k4, acc)
+                mul(acc, sixth, acc)
+                add(phi, acc, phi)

@@ -35,6 +35,11 @@ alike, and the best of ``--repeats`` is kept:
 * with memory: peak resident set size [MiB] of one rollout in a fresh process,
   open and closed loop.
 
+Every run starts with an empty set-point cache
+(:func:`modrob_drake.systems.playback.clear_setpoint_cache`), so each
+rollout generates its gait's set-points itself, as a first rollout of a gait
+does (repeats of one scenario in one process would otherwise reuse them).
+
 Prints one JSON object. Issue targets: full ≥ 0.95 × plant-only
 (python_share ≤ 0.05) in every case.
 """
@@ -57,6 +62,7 @@ from pydrake.systems.analysis import Simulator  # noqa: E402
 from modrob_drake.builder import build  # noqa: E402
 from modrob_drake.scenario import load_scenario  # noqa: E402
 from modrob_drake.simulate import simulate  # noqa: E402
+from modrob_drake.systems.playback import clear_setpoint_cache  # noqa: E402
 
 CASES = {
     "snake_flat": ROOT / "systems" / "snake_flat.yaml",
@@ -102,6 +108,7 @@ def full_rollout(path: Path, duration: float, *, open_loop: bool = True,
     if time_step is not None:
         scenario.plant_config.time_step = time_step
     built = build(scenario, open_loop=open_loop)
+    clear_setpoint_cache()
     with _AdvanceClock() as clock:
         cpu0, wall0 = time.process_time(), time.perf_counter()
         result = simulate(built, duration, progress=False)
@@ -121,6 +128,7 @@ def plant_only(path: Path, duration: float, time_step: float | None = None) -> f
     built = build(scenario, open_loop=True)
     sim = Simulator(built.diagram)
     context = sim.get_mutable_context()
+    clear_setpoint_cache()
     built.playback.start(context)
     built.playback.ensure(duration)
     sim.Initialize()

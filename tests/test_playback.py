@@ -169,3 +169,74 @@ def test_open_loop_is_refused_where_perception_drives_the_gait():
     assert not open_loop_possible(s)
     with pytest.raises(ValueError, match="open_loop"):
         build(s, open_loop=True)
+
+
+def _cached_run(built, duration: float, vector=None):
+    sim = Simulator(built.diagram)
+    if vector is None:
+        return simulate(built, duration, progress=False, simulator=sim)
+    return simulate_gait(built, vector, simulator=sim, duration=duration)
+
+
+def test_cached_setpoints_are_the_freshly_generated_ones():
+    from modrob_drake.systems import playback as pb
+
+    pb.clear_setpoint_cache()
+    s = _scenario("caterpillar_flat.yaml")
+    first, second = build(s), build(s)
+    r1 = _cached_run(first, 1.0)
+    seq = first.playback._sequence
+    r2 = _cached_run(second, 1.0)
+    assert second.playback._sequence is seq          # the second diagram reused them
+    np.testing.assert_array_equal(r2.state, r1.state)
+    # The cached samples are the core's sequence from the initial state.
+    gait = first.playback.gait
+    ctx = gait.CreateDefaultContext()
+    x0 = np.array(ctx.get_discrete_state(gait.oscillator_state_group).get_value())
+    expected, _ = IjspeertCore().output_sequence(x0, gait.get_parameters(ctx),
+                                                 gait.update_period, len(seq))
+    np.testing.assert_array_equal(seq.upto(len(seq) - 1), expected)
+    # A longer re-run extends the cached sequence; the same as a fresh run.
+    r3 = _cached_run(second, 2.5)
+    assert second.playback._sequence is seq and len(seq) > len(expected)
+    pb.clear_setpoint_cache()
+    fresh = _cached_run(build(s), 2.5)
+    np.testing.assert_array_equal(r3.state, fresh.state)
+
+
+def test_a_changed_parameter_or_oscillator_state_misses_the_cache():
+    from modrob_drake.systems import playback as pb
+
+    pb.clear_setpoint_cache()
+    s = _scenario("caterpillar_flat.yaml")
+    built = build(s)
+    gait = built.playback.gait
+    vec = gait.params.to_vector()
+    other = vec.copy()
+    other[1] *= 0.9                                   # one amplitude
+    a = _cached_run(built, 1.0, vec)
+    seq_a = built.playback._sequence
+    b = _cached_run(built, 1.0, other)
+    seq_b = built.playback._sequence
+    assert seq_b is not seq_a
+    assert not np.array_equal(seq_b.upto(10), seq_a.upto(10))
+    assert not np.array_equal(a.state, b.state)
+    again = _cached_run(built, 1.0, vec)             # back to the first gait: its sequence
+    assert built.playback._sequence is seq_a
+    np.testing.assert_array_equal(again.state, a.state)
+    # The oscillator state is part of the key.
+    ctx = gait.CreateDefaultContext()
+    key = gait.setpoint_key(ctx)
+    x = np.array(ctx.get_discrete_state(gait.oscillator_state_group).get_value())
+    x[0] += 0.1
+    ctx.SetDiscreteState(gait.oscillator_state_group, x)
+    assert gait.setpoint_key(ctx) != key
+    # Only the most recent sequences are kept.
+    for k in range(pb.SEQUENCE_CACHE_SIZE + 1):
+        v = vec.copy()
+        v[0] *= 1.0 + 0.01 * (k + 1)                  # frequency
+        _cached_run(built, 0.1, v)
+    assert len(pb._SEQUENCES) == pb.SEQUENCE_CACHE_SIZE
+    _cached_run(built, 0.1, vec)
+    assert built.playback._sequence is not seq_a     # evicted: generated afresh
+    pb.clear_setpoint_cache()

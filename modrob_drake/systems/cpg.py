@@ -193,6 +193,24 @@ class _CpgSystemBase(LeafSystem):
         ctx = self._own_context(context)
         return np.array(ctx.get_discrete_state(self._desired_group).get_value())
 
+    def setpoint_key(self, context: Context) -> tuple:
+        """What :meth:`setpoint_generator`'s sequence depends on, as a hashable key.
+
+        The system's type, the control period, every field of the parameters
+        in ``context`` (the numeric Parameter and the fixed structure: shape
+        and bytes of each) and the oscillator state: equal keys, equal
+        sequences (the cache of :mod:`modrob_drake.systems.playback`).
+        """
+        ctx = self._own_context(context)
+        p = self.get_parameters(ctx)
+        x = np.asarray(ctx.get_discrete_state(self._osc_group).get_value(), dtype=float)
+        fields = []
+        for f in dataclasses.fields(p):
+            v = np.asarray(getattr(p, f.name), dtype=float)
+            fields.append((f.name, v.shape, v.tobytes()))
+        return (type(self).__module__, type(self).__qualname__, self._h, x.tobytes(),
+                tuple(fields))
+
     def setpoint_generator(self, context: Context):
         """The open-loop set-point sequence from the state and parameters in ``context``.
 

@@ -42,18 +42,81 @@ without ``ensure`` fails loudly instead of holding the last set-point.
 The playback state (the generator of the next samples) lives on this object,
 not in the Context, as the metric sink's log does: one simulation at a time per
 built diagram.
+
+Re-runs of one gait reuse its set-points: a gait system that offers
+``setpoint_key(context)`` (the CPG systems: everything the sequence depends
+on — the system's type, control period, every parameter field and the
+initial oscillator state) has its generated samples kept in a small
+process-wide cache (:data:`SEQUENCE_CACHE_SIZE` most recent sequences,
+:func:`clear_setpoint_cache`), so the same gait on several built diagrams
+(rescores on several terrain instances, the study's cross-evaluation) or
+re-run on one computes them once. A cached sequence is extended by its own
+generator when a later run needs more of it; its values are the generator's,
+so a cached run is the fresh run bit for bit (``tests/test_playback.py``).
 """
 
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 
 import numpy as np
 from pydrake.systems.framework import Context, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import TrajectorySource, ZeroOrderHold
 from pydrake.trajectories import DiscreteTimeTrajectory, PiecewisePolynomial
 
-__all__ = ["SetpointPlayback"]
+__all__ = ["SetpointPlayback", "clear_setpoint_cache", "SEQUENCE_CACHE_SIZE"]
+
+#: How many set-point sequences the process keeps (most recently started first).
+SEQUENCE_CACHE_SIZE = 4
+
+_SEQUENCES: OrderedDict = OrderedDict()
+
+
+def clear_setpoint_cache() -> None:
+    """Forget every cached set-point sequence (the next runs generate theirs afresh)."""
+    _SEQUENCES.clear()
+
+
+class _Sequence:
+    """Samples ``0 … len − 1`` of one gait's set-point sequence and the generator of the next."""
+
+    def __init__(self, generator, size: int) -> None:
+        self._generator = generator
+        self._data = np.empty((0, size))
+        self._len = 0
+
+    def __len__(self) -> int:
+        return self._len
+
+    def upto(self, k_end: int) -> np.ndarray:
+        """Samples ``0 … k_end`` (generating the missing ones; the storage doubles as it grows)."""
+        need = k_end + 1
+        if need > self._len:
+            new = self._generator(need - self._len)
+            if need > len(self._data):
+                data = np.empty((max(need, 2 * len(self._data)), self._data.shape[1]))
+                data[:self._len] = self._data[:self._len]
+                self._data = data
+            self._data[self._len:need] = new
+            self._len = need
+        return self._data[:need]
+
+
+def _sequence_for(gait, gait_context, size: int) -> _Sequence:
+    """The cached sequence of the gait in ``gait_context``, or a new one (cached if it has a key)."""
+    key_fn = getattr(gait, "setpoint_key", None)
+    key = None if key_fn is None else key_fn(gait_context)
+    seq = None if key is None else _SEQUENCES.get(key)
+    if seq is None:
+        seq = _Sequence(gait.setpoint_generator(gait_context), size)
+        if key is not None:
+            _SEQUENCES[key] = seq
+    if key is not None:
+        _SEQUENCES.move_to_end(key, last=False)
+        while len(_SEQUENCES) > SEQUENCE_CACHE_SIZE:
+            _SEQUENCES.popitem()
+    return seq
 
 
 class SetpointPlayback:
@@ -77,9 +140,8 @@ class SetpointPlayback:
         self._hold = builder.AddSystem(ZeroOrderHold(self._h, size))
         self._hold.set_name("setpoint_hold")
         builder.Connect(self._source.get_output_port(), self._hold.get_input_port())
-        self._generator = None
-        self._next_k = 0                      # index of the next sample to generate
-        self._buffer = np.zeros((0, size))    # the samples of the current window (up to next_k - 1)
+        self._sequence: _Sequence | None = None
+        self._next_k = 0                      # index of the first sample not yet in the source
 
     @property
     def gait(self):
@@ -103,9 +165,8 @@ class SetpointPlayback:
         system's held ``desired_state``, the generator at its oscillator state.
         """
         gait_context = self._gait.GetMyContextFromRoot(context)
-        self._generator = self._gait.setpoint_generator(gait_context)
+        self._sequence = _sequence_for(self._gait, gait_context, self._size)
         self._next_k = 0
-        self._buffer = np.zeros((0, self._size))
         self._hold.SetVectorState(self._hold.GetMyMutableContextFromRoot(context),
                                   self._gait.held_desired_state(gait_context))
         self._source.UpdateTrajectory(PiecewisePolynomial(np.full((self._size, 1), np.nan)))
@@ -121,7 +182,7 @@ class SetpointPlayback:
         is replaced by the samples from the update at ``now`` (not yet run
         when ``AdvanceTo(now)`` returned) to the new end.
         """
-        if self._generator is None:
+        if self._sequence is None:
             raise RuntimeError("SetpointPlayback.ensure before start(context)")
         if int(math.floor(t_end / self._h + 1e-9)) + 1 < self._next_k:
             return
@@ -129,11 +190,8 @@ class SetpointPlayback:
             t_end = max(t_end, prepare_until)
         k_end = int(math.floor(t_end / self._h + 1e-9)) + 1
         k_now = max(0, int(math.floor(now / self._h + 1e-9)) - 1)
-        new = self._generator(k_end + 1 - self._next_k)       # samples next_k..k_end
-        keep = min(len(self._buffer), max(0, self._next_k - k_now))  # old samples still needed
-        window = np.vstack([self._buffer[len(self._buffer) - keep:], new])
-        k_first = k_end + 1 - len(window)
-        self._buffer = window
+        k_first = min(k_now, self._next_k)    # the samples still needed, from the update at now
+        window = self._sequence.upto(k_end)[k_first:]
         self._next_k = k_end + 1
         # Sample k at t_k = k h (matched within h / 4); none after the window.
         times = np.arange(k_first, k_end + 1, dtype=float) * self._h

@@ -77,6 +77,16 @@ def test_open_loop_is_bit_identical_to_closed_loop(file, name):
     assert opened.score.val == closed.score.val
 
 
+def _stepped(core, p, x0, dt: float, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """The core's ``output`` and ``step`` in turn: the rows the periodic update writes, and x_count."""
+    x, rows = np.array(x0, dtype=float), []
+    for _ in range(count):
+        theta, dtheta = core.output(x, p)
+        rows.append(np.concatenate([theta, dtheta]))
+        x = core.step(x, p, dt)
+    return np.array(rows), x
+
+
 def test_output_sequence_is_the_core_stepped_period_by_period():
     rng = np.random.default_rng(3)
     p = IjspeertParams.travelling_wave(5, 0.8, rng.uniform(0.1, 0.6, 5), 0.7,
@@ -84,14 +94,10 @@ def test_output_sequence_is_the_core_stepped_period_by_period():
     core = IjspeertCore()
     x0 = rng.normal(size=25)
     for dt in (0.02, 0.05):  # one RK4 substep, and three
-        x, rows = x0.copy(), []
-        for _ in range(120):
-            theta, dtheta = core.output(x, p)
-            rows.append(np.concatenate([theta, dtheta]))
-            x = core.step(x, p, dt)
+        rows, x = _stepped(core, p, x0, dt, 120)
         out, x_end = core.output_sequence(x0, p, dt, 120)
-        np.testing.assert_allclose(out, np.array(rows), rtol=0, atol=1e-9)
-        np.testing.assert_array_equal(out, np.array(rows))
+        np.testing.assert_allclose(out, rows, rtol=0, atol=1e-9)
+        np.testing.assert_array_equal(out, rows)
         np.testing.assert_array_equal(x_end, x)
 
 
@@ -122,6 +128,21 @@ def test_output_sequence_phase_only_part_is_bit_identical(dt):
         parts.append(o)
     np.testing.assert_array_equal(np.vstack(parts), out)
     np.testing.assert_array_equal(y, x)
+
+
+@pytest.mark.parametrize("dt", [0.02, 0.05])
+def test_matsuoka_output_sequence_is_the_core_stepped_period_by_period(dt):
+    from modrob_drake.control.matsuoka import MatsuokaCore, MatsuokaParams
+
+    rng = np.random.default_rng(4)
+    p = MatsuokaParams(gain=rng.uniform(-0.6, 0.6, 4), offset=rng.uniform(-0.2, 0.2, 4),
+                       coupling=0.8)
+    core = MatsuokaCore()
+    x0 = core.default_state(p)
+    rows, x = _stepped(core, p, x0, dt, 150)
+    out, x_end = core.output_sequence(x0, p, dt, 150)
+    np.testing.assert_array_equal(out, rows)
+    np.testing.assert_array_equal(x_end, x)
 
 
 def test_advancing_past_the_prepared_horizon_fails_loudly():

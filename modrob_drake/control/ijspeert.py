@@ -46,6 +46,7 @@ __all__ = [
     "rk4_integrate",
     "chain_adjacency",
     "MAX_SUBSTEP",
+    "sequence_arguments",
 ]
 
 #: Largest RK4 substep [s] used by the ``step`` methods of the CPG cores.
@@ -100,6 +101,15 @@ def rk4_integrate(fun: Callable[[np.ndarray], np.ndarray], y0: np.ndarray, dt: f
         k4 = fun(y + h * k3)
         y = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     return y
+
+
+def sequence_arguments(state: np.ndarray, dt: float, count: int) -> tuple[np.ndarray, float, int]:
+    """``(copy of state, dt, count)`` of the cores' ``output_sequence``, checked (ValueError names them)."""
+    dt = _positive("dt", dt)
+    count = int(count)
+    if count < 0:
+        raise ValueError(f"count must be >= 0, got {count}")
+    return np.array(state, dtype=float), dt, count
 
 
 # ----------------------------------------------------------------------------
@@ -436,15 +446,12 @@ class IjspeertCore:
         ``x_k``, with ``x_0 = state`` and ``x_{k+1} =`` :meth:`step` ``(x_k, dt)``
         (SPEC §1); the second result is ``x_count``. The same arithmetic as
         ``output`` and ``step`` called in turn, so the same values bit for bit
-        (``tests/test_cpg.py``), validated once instead of at every period
-        (θ̇'s phase rate is RK4's first stage, the same function of the same
-        state).
+        (``tests/test_playback.py``), validated once instead of at every
+        period (θ̇'s phase rate is RK4's first stage, the same function of
+        the same state). Once ``[r, ṙ, x, ẋ]`` stops changing bit for bit
+        only the phases are stepped (:meth:`_phase_only`).
         """
-        y = np.array(self._check(state, params), dtype=float)
-        dt = _positive("dt", dt)
-        count = int(count)
-        if count < 0:
-            raise ValueError(f"count must be >= 0, got {count}")
+        y, dt, count = sequence_arguments(self._check(state, params), dt, count)
         n = params.num_joints
         rhs = self._rhs_into(params)
         m = max(1, int(math.ceil(dt / MAX_SUBSTEP - 1e-9)))
@@ -484,7 +491,7 @@ class IjspeertCore:
         reaches a bitwise fixed point a few seconds in (about 4 s for
         ``a_r = a_x = 20``). From then on only the phases change: this runs
         the same RK4 arithmetic on the φ entries alone (elementwise, so the
-        same values bit for bit, ``tests/test_cpg.py``), in preallocated
+        same values bit for bit, ``tests/test_playback.py``), in preallocated
         buffers, reusing RK4's first stage for θ and θ̇ (``r cos φ``,
         ``r sin φ`` and φ̇ of :meth:`output`). Writes the rows of ``out`` and
         the phases of ``y`` in place.

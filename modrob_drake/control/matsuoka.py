@@ -57,7 +57,7 @@ from .._checks import nonnegative as _nonnegative
 from .._checks import positive as _positive
 from .._checks import state as _state
 from .._checks import vector as _vector
-from .ijspeert import MAX_SUBSTEP, rk4_integrate
+from .ijspeert import MAX_SUBSTEP, rk4_integrate, sequence_arguments
 
 __all__ = ["MatsuokaParams", "MatsuokaCore", "descending_chain_adjacency"]
 
@@ -277,12 +277,45 @@ class MatsuokaCore:
         Row k of the (count, 2n) result is ``[θ; θ̇]`` of :meth:`output` at
         ``x_k``, with ``x_0 = state`` and ``x_{k+1} =`` :meth:`step` ``(x_k, dt)``
         (SPEC §1): what the Drake system's periodic update writes, period by
-        period; the second result is ``x_count``.
+        period; the second result is ``x_count``. The same arithmetic as
+        ``output`` and ``step`` called in turn, so the same values bit for bit
+        (``tests/test_playback.py``), validated once instead of at every
+        period, with ``c·A`` formed once and RK4's first stage reused for θ̇
+        (``output``'s rates at ``x_k`` are that stage).
         """
-        x = np.array(state, dtype=float)
-        out = np.empty((int(count), 2 * params.num_joints))
-        for k in range(int(count)):
-            theta, dtheta = self.output(x, params)
-            out[k] = np.concatenate([theta, dtheta])
-            x = self.step(x, params, dt)
+        x, dt, count = sequence_arguments(self._check(state, params), dt, count)
+        n = params.num_joints
+        cw = params.coupling * params.adjacency
+        b, w, s = params.beta, params.inhibition, params.tonic
+        tau, tau_a, gain, offset = params.tau, params.tau_adapt, params.gain, params.offset
+        maximum, where, concat = np.maximum, np.where, np.concatenate
+
+        def rates(z):
+            # _rates (SPEC §1), the same expressions; also returns y1, y2.
+            u1, u2, v1, v2 = z[:n], z[n:2 * n], z[2 * n:3 * n], z[3 * n:]
+            y1, y2 = maximum(u1, 0.0), maximum(u2, 0.0)
+            du1 = (-u1 - b * v1 - w * y2 - cw @ y2 + s) / tau
+            du2 = (-u2 - b * v2 - w * y1 - cw @ y1 + s) / tau
+            dv1 = (-v1 + y1) / tau_a
+            dv2 = (-v2 + y2) / tau_a
+            return concat((du1, du2, dv1, dv2)), y1, y2
+
+        # step's substeps: rk4_integrate with max_substep min(MAX_SUBSTEP, min(τ, τ')/10).
+        max_substep = min(MAX_SUBSTEP, 0.1 * min(tau, tau_a))
+        m = max(1, int(math.ceil(dt / max_substep - 1e-9)))
+        h = dt / m
+        out = np.empty((count, 2 * n))
+        for k in range(count):
+            k1, y1, y2 = rates(x)
+            u1, u2 = x[:n], x[n:2 * n]
+            dy1, dy2 = where(u1 > 0.0, k1[:n], 0.0), where(u2 > 0.0, k1[n:2 * n], 0.0)
+            out[k, :n] = offset + gain * (y1 - y2)
+            out[k, n:] = gain * (dy1 - dy2)
+            for sub in range(m):
+                if sub:
+                    k1 = rates(x)[0]
+                k2 = rates(x + 0.5 * h * k1)[0]
+                k3 = rates(x + 0.5 * h * k2)[0]
+                k4 = rates(x + h * k3)[0]
+                x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         return out, x

@@ -243,7 +243,8 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     prepare_wall = time.perf_counter() - wall_start
     sim.Initialize()
     # No bar object without progress: tqdm's constructor takes its lock and
-    # starts its monitor thread even when disabled (measured ~10 ms CPU).
+    # starts its monitor thread even when disabled (measured 7.8 ms CPU for
+    # a process's first bar).
     bar = tqdm(total=round(duration, 6), unit="s", desc=built.formation.name,
                disable=None, leave=False,
                bar_format="{desc}: {n:.2f}/{total:.2f} s sim |{bar}| {elapsed} [{rate_fmt}]"

@@ -3,6 +3,8 @@ support plane found by consensus (SPEC §2 stage 2)."""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 __all__ = ["fit_plane_lsq", "fit_plane_l1", "fit_support_plane"]
@@ -39,6 +41,33 @@ def fit_plane_lsq(points: np.ndarray, weights: np.ndarray | None = None) -> np.n
     return _orient(n, -float(n @ (c + o)))
 
 
+def _moments(P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean o of the (N, 3) points, their centred coordinates as rows
+    Q = (P − o)ᵀ (3, N) and their second moments as rows
+    S = (Qx, Qy, Qz, Qx², QxQy, QxQz, Qy², QyQz, Qz²) (9, N): a weighted
+    scatter is then one product S @ w (:func:`_weighted_tls`)."""
+    o = np.ones(len(P)) @ P / len(P)
+    S = np.empty((9, len(P)))
+    np.subtract(P.T, o[:, None], out=S[:3])
+    x, y, z = S[:3]
+    for k, (a, b) in enumerate(((x, x), (x, y), (x, z), (y, y), (y, z), (z, z)), start=3):
+        np.multiply(a, b, out=S[k])
+    return o, S[:3], S
+
+
+def _weighted_tls(S: np.ndarray, o: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The weighted total-least-squares plane of :func:`fit_plane_lsq` from the
+    moments of :func:`_moments`: the same minimiser of Σ w_i·dist_i², with
+    M = Σ w q qᵀ − W c cᵀ (c = Σ w q / W, W = Σ w)."""
+    m = S @ w
+    W = float(w.sum())
+    c = m[:3] / W
+    sxx, sxy, sxz, syy, syz, szz = m[3:]
+    M = np.array([[sxx, sxy, sxz], [sxy, syy, syz], [sxz, syz, szz]]) - W * np.outer(c, c)
+    n = np.linalg.eigh(M)[1][:, 0]
+    return _orient(n, -float(n @ (c + o)))
+
+
 def fit_plane_l1(points: np.ndarray, *, max_iter: int = 50, rel_tol: float = 1e-5,
                  eps: float = 1e-7, warm_start_points: int = 2048,
                  final_iter: int = 2) -> np.ndarray:
@@ -46,15 +75,17 @@ def fit_plane_l1(points: np.ndarray, *, max_iter: int = 50, rel_tol: float = 1e-
     distance, report eq. (3)–(4) (an L1 fit, robust to outliers).
 
     Start: total least squares (:func:`fit_plane_lsq`). Refinement:
-    iteratively reweighted least squares with weights 1/max(|r_i|, eps) —
-    each step is a weighted total-least-squares fit, which minimises the
-    majoriser Σ r_i²/(2·max(|r_i|, eps)) of Σ |r_i| exactly, so the mean
-    absolute distance never increases (a step that would increase it is
-    rejected). The iterations run on a deterministic stride subsample of at
-    most ``warm_start_points`` points until the relative decrease is below
-    ``rel_tol`` (or ``max_iter`` steps), then ``final_iter`` more steps on all
-    points. ``eps`` [m] regularises zero residuals. Returns (A, B, C, D) with
-    a unit normal and C ≥ 0.
+    iteratively reweighted least squares with weights 1/max(|r_i|, eps) — each step is a weighted
+    total-least-squares fit, which minimises the majoriser
+    Σ r_i²/(2·max(|r_i|, eps)) of Σ |r_i| exactly, so the mean absolute
+    distance never increases (a step that would increase it is rejected;
+    the weighted scatter of each step is one product with the points'
+    precomputed second moments, :func:`_weighted_tls`). The iterations run
+    on a deterministic stride subsample of at most ``warm_start_points``
+    points until the relative decrease is below ``rel_tol`` (or ``max_iter``
+    steps), then ``final_iter`` more steps on all points. ``eps`` [m]
+    regularises zero residuals. Returns (A, B, C, D) with a unit normal and
+    C ≥ 0.
     """
     P_all = np.asarray(points, dtype=np.float64)
     n_all = len(P_all)
@@ -63,36 +94,48 @@ def fit_plane_l1(points: np.ndarray, *, max_iter: int = 50, rel_tol: float = 1e-
     else:
         P = P_all
 
-    def step(Pts: np.ndarray, plane: np.ndarray, f: float) -> tuple[np.ndarray, float, bool]:
-        r = np.abs(Pts @ plane[:3] + plane[3])
-        new = fit_plane_lsq(Pts, 1.0 / np.maximum(r, eps))
-        f_new = float(np.mean(np.abs(Pts @ new[:3] + new[3])))
-        if f_new > f:
-            return plane, f, True
-        return new, f_new, f - f_new <= rel_tol * max(f, eps)
-
-    plane = fit_plane_lsq(P)
-    f = float(np.mean(np.abs(P @ plane[:3] + plane[3])))
-    for _ in range(max_iter):
-        plane, f, done = step(P, plane, f)
-        if done:
-            break
-    if P is not P_all:
-        f = float(np.mean(np.abs(P_all @ plane[:3] + plane[3])))
-        for _ in range(final_iter):
-            plane, f, done = step(P_all, plane, f)
+    def iterate(moments: tuple, plane: np.ndarray, steps: int) -> np.ndarray:
+        o, Q, S = moments
+        r = np.abs(plane[:3] @ Q + (o @ plane[:3] + plane[3]))
+        f = float(r.mean())
+        for _ in range(steps):
+            new = _weighted_tls(S, o, 1.0 / np.maximum(r, eps))
+            r_new = np.abs(new[:3] @ Q + (o @ new[:3] + new[3]))
+            f_new = float(r_new.mean())
+            if f_new > f:
+                break
+            done = f - f_new <= rel_tol * max(f, eps)
+            plane, r, f = new, r_new, f_new
             if done:
                 break
+        return plane
+
+    mom = _moments(P)
+    plane = _weighted_tls(mom[2], mom[0], np.ones(len(P)))
+    plane = iterate(mom, plane, max_iter)
+    if P is not P_all:
+        plane = iterate(_moments(P_all), plane, final_iter)
     return plane
 
 
 def _grid_cells(xy: np.ndarray, size: float) -> tuple[np.ndarray, int]:
     """Cell index of each xy point on a square grid of side ``size`` [m]
     spanning the points (cells numbered 0..n−1, row-major), and n."""
-    lo = xy.min(axis=0)
-    ij = ((xy - lo) / size).astype(np.int64)
-    n_j = int(ij[:, 1].max()) + 1
-    return ij[:, 0] * n_j + ij[:, 1], (int(ij[:, 0].max()) + 1) * n_j
+    x, y = xy[:, 0], xy[:, 1]
+    i = ((x - x.min()) / size).astype(np.int64)
+    j = ((y - y.min()) / size).astype(np.int64)
+    n_j = int(j.max()) + 1
+    return i * n_j + j, (int(i.max()) + 1) * n_j
+
+
+@functools.lru_cache(maxsize=1024)
+def _triples(seed: int, M: int, hypotheses: int) -> np.ndarray:
+    """The MSAC draws of :func:`fit_support_plane`: ``hypotheses`` triples of
+    cell indices in [0, M) from ``numpy.random.default_rng(seed)`` (cached:
+    the same arguments draw the same triples; read-only)."""
+    idx = np.random.default_rng(seed).integers(0, M, size=(hypotheses, 3))
+    idx.setflags(write=False)
+    return idx
 
 
 def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *, cell_m: float,
@@ -152,8 +195,7 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
     ray /= np.maximum(np.linalg.norm(ray, axis=1), 1e-12)[:, None]
     sig_c = np.sqrt(var / cnt[use])
     M = len(cent)
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, M, size=(hypotheses, 3))        # repeated cells: no normal, dropped
+    idx = _triples(int(seed), M, int(hypotheses))        # repeated cells: no normal, dropped
     a, b, c = cent[idx[:, 0]], cent[idx[:, 1]], cent[idx[:, 2]]
     nrm = np.cross(b - a, c - a)
     length = np.linalg.norm(nrm, axis=1)
@@ -162,10 +204,17 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
         return None
     nrm = nrm[ok] / length[ok, None]
     d = -np.einsum("ij,ij->i", nrm, a[ok])
-    res = np.abs(nrm @ cent.T + d[:, None])                  # (H, M)
-    tau = np.maximum(tau_min_m, tau_sigmas * sig_c * np.abs(nrm @ ray.T))
-    cost = np.minimum((res / tau) ** 2, 1.0).sum(axis=1)
-    best = int(np.argmin(cost))
+    # MSAC cost of every hypothesis (H, M), in place: (r/τ)² capped at 1.
+    res = nrm @ cent.T
+    res += d[:, None]
+    np.abs(res, out=res)
+    tau = nrm @ ray.T
+    np.abs(tau, out=tau)
+    tau *= tau_sigmas * sig_c
+    np.maximum(tau, tau_min_m, out=tau)
+    q = res / tau
+    np.square(q, out=q)
+    best = int(np.argmin(np.minimum(q, 1.0, out=q).sum(axis=1)))
     inl = res[best] <= tau[best]
     if float(np.mean(inl)) < min_fraction:      # no dominant plane: spare the L1 fit
         return None

@@ -17,7 +17,7 @@ import numpy as np
 from modrob_drake.perception.edges import _center, _patch_axes, edge_points, profiles
 from modrob_drake.perception.geometry import d435_depth_sigma
 from modrob_drake.perception.plane import _orient, fit_plane_l1, fit_support_plane
-from modrob_drake.perception.rules import METHODS, MIN_POINTS, load_rules
+from modrob_drake.perception.rules import METHODS, MIN_POINTS, _rules_for_reading
 
 __all__ = ["SurfaceGeometry", "surface_features", "point_sigma", "MAX_PLANE_SLOPE_DEG"]
 
@@ -250,7 +250,7 @@ def surface_features(points_W: Any, K: int = 10, *, rules: Any = None, method: s
     fewer than 12 qualify). Raises ValueError for degenerate input (see
     :func:`estimate_surface`).
     """
-    return _surface_features(points_W, K, load_rules(rules), method=method,
+    return _surface_features(points_W, K, _rules_for_reading(rules), method=method,
                              camera_position_W=camera_position_W)
 
 
@@ -272,15 +272,16 @@ def point_sigma(points_W: np.ndarray, camera_position_W: Any = None, *,
     the camera position to judge far points fairly)."""
     P = np.asarray(points_W, dtype=np.float64)
     if camera_position_W is None:
-        c = P.mean(axis=0) + np.array([0.0, 0.0, camera_height_m])
+        c = np.ones(len(P)) @ P / len(P) + np.array([0.0, 0.0, camera_height_m])
     else:
         c = np.asarray(camera_position_W, dtype=np.float64).reshape(-1)
         if c.shape != (3,) or not np.all(np.isfinite(c)):
             raise ValueError(f"camera_position_W: {camera_position_W!r} must be 3 finite numbers")
-    ray = P - c
-    r = np.linalg.norm(ray, axis=1)
-    ray /= np.maximum(r, 1e-9)[:, None]
-    return d435_depth_sigma(r, sigma_scale=sigma_scale), ray
+    ray = np.subtract(P.T, c[:, None], order="C")         # rows x, y, z: contiguous
+    x, y, z = ray
+    r = np.sqrt(x * x + y * y + z * z)
+    ray /= np.maximum(r, 1e-9)
+    return d435_depth_sigma(r, sigma_scale=sigma_scale), ray.T
 
 
 def _surface_features(points_W: Any, K: int, r: dict, *, method: str = "robust",
@@ -303,7 +304,8 @@ def _surface_features(points_W: Any, K: int, r: dict, *, method: str = "robust",
             tau_min_m=fp["support_tau_min_m"], tau_sigmas=fp["support_tau_sigmas"],
             min_fraction=fp["support_min_fraction"], max_trend_r2=fp["support_max_trend_r2"],
             max_profile_r2=fp["support_max_profile_r2"],
-            hypotheses=int(fp["support_hypotheses"]), rel_tol=fp["l1_rel_tol"])
+            hypotheses=int(fp["support_hypotheses"]), rel_tol=fp["l1_rel_tol"],
+            confidence=fp["support_confidence"])
     plane = support[0] if support is not None else fit_plane_l1(P, rel_tol=fp["l1_rel_tol"])
     geo = _Geo(P, axes, hull_area, sigma, rays, support is not None)
     feats, geom, chain = _features_with_plane(geo, K, fp, plane)

@@ -128,14 +128,34 @@ def _grid_cells(xy: np.ndarray, size: float) -> tuple[np.ndarray, int]:
     return i * n_j + j, (int(i.max()) + 1) * n_j
 
 
-@functools.lru_cache(maxsize=1024)
-def _triples(seed: int, M: int, hypotheses: int) -> np.ndarray:
-    """The MSAC draws of :func:`fit_support_plane`: ``hypotheses`` triples of
-    cell indices in [0, M) from ``numpy.random.default_rng(seed)`` (cached:
-    the same arguments draw the same triples; read-only)."""
-    idx = np.random.default_rng(seed).integers(0, M, size=(hypotheses, 3))
-    idx.setflags(write=False)
-    return idx
+@functools.lru_cache(maxsize=16)
+def _draws(seed: int, hypotheses: int) -> np.ndarray:
+    """The MSAC draws of :func:`fit_support_plane`: (``hypotheses``, 3)
+    uniform numbers in [0, 1) from ``numpy.random.default_rng(seed)``; cell
+    k of M is ⌊u·M⌋ (cached: independent of M, so one draw serves every
+    patch; read-only)."""
+    u = np.random.default_rng(seed).random((hypotheses, 3))
+    u.setflags(write=False)
+    return u
+
+
+def _msac_block(nrm: np.ndarray, d: np.ndarray, cent: np.ndarray, ray: np.ndarray,
+                sig_c: np.ndarray, tau_min_m: float, tau_sigmas: float
+                ) -> tuple[int, float, np.ndarray, np.ndarray]:
+    """MSAC cost Σ_c min((r_c/τ_c)², 1) of the planes (nrm, d) (one row each)
+    over the cells: (index of the cheapest, its cost, its |r_c| and τ_c)."""
+    res = nrm @ cent.T
+    res += d[:, None]
+    np.abs(res, out=res)
+    tau = nrm @ ray.T
+    np.abs(tau, out=tau)
+    tau *= tau_sigmas * sig_c
+    np.maximum(tau, tau_min_m, out=tau)
+    q = res / tau
+    np.square(q, out=q)
+    cost = np.minimum(q, 1.0, out=q).sum(axis=1)
+    k = int(np.argmin(cost))
+    return k, float(cost[k]), res[k], tau[k]
 
 
 def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *, cell_m: float,
@@ -143,7 +163,8 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
                       min_fraction: float = 0.5, max_trend_r2: float = 0.7,
                       max_profile_r2: float = 0.65, profile_min_slope_deg: float = 3.0,
                       min_cell_points: int = 3,
-                      hypotheses: int = 128, rel_tol: float = 1e-4, seed: int = 0
+                      hypotheses: int = 128, rel_tol: float = 1e-4, seed: int = 0,
+                      confidence: float = 0.99, block: int = 32
                       ) -> tuple[np.ndarray, float] | None:
     """The plane the robot walks on, found by consensus (SPEC §2 stage 2,
     issue 15): MSAC on cell centroids, then the eq. (4) L1 fit on the inliers.
@@ -157,13 +178,17 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
     point's range) and ū_c the cell's mean unit ray (``rays``: the noise
     moves a point along its ray). A cell is an inlier of a plane when its
     centroid lies within τ_c = max(``tau_min_m``, ``tau_sigmas``·σ_c) of it.
-    ``hypotheses`` planes through three random cells (drawn with
-    replacement from ``numpy.random.default_rng(seed)``: deterministic; a
+    Up to ``hypotheses`` planes through three random cells (drawn with
+    replacement, from ``numpy.random.default_rng(seed)``: deterministic; a
     triple with a repeated cell is dropped) are scored by the MSAC cost
-    Σ_c min((r_c/τ_c)², 1) (Torr & Zisserman 2000); when the best one's
-    inlier cells are at least ``min_fraction`` of all, their points are what
-    the L1 plane of eq. (3)–(4) (:func:`fit_plane_l1`) is fitted to, and that
-    plane's inlier cells are counted again.
+    Σ_c min((r_c/τ_c)², 1) (Torr & Zisserman 2000), ``block`` at a time,
+    stopping once the best one's inlier share w gives (1 − w³)^k ≤
+    1 − ``confidence`` after k hypotheses (the adaptive RANSAC bound: a
+    triple of inliers has then been drawn with that probability; 1 = all of
+    them); when the best one's inlier cells are at least ``min_fraction`` of
+    all, their points are what the L1 plane of eq. (3)–(4)
+    (:func:`fit_plane_l1`) is fitted to, and that plane's inlier cells are
+    counted again.
 
     Returns (plane (A, B, C, D), inlier fraction of the cells) when the
     inliers cover at least ``min_fraction`` of the cells — a dominant support
@@ -195,27 +220,27 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
     ray /= np.maximum(np.linalg.norm(ray, axis=1), 1e-12)[:, None]
     sig_c = np.sqrt(var / cnt[use])
     M = len(cent)
-    idx = _triples(int(seed), M, int(hypotheses))        # repeated cells: no normal, dropped
+    idx = (_draws(int(seed), int(hypotheses)) * M).astype(np.int64)   # cells 0..M-1
     a, b, c = cent[idx[:, 0]], cent[idx[:, 1]], cent[idx[:, 2]]
-    nrm = np.cross(b - a, c - a)
+    nrm = np.cross(b - a, c - a)         # repeated cells: no normal, dropped
     length = np.linalg.norm(nrm, axis=1)
     ok = length > 1e-12
     if not ok.any():
         return None
     nrm = nrm[ok] / length[ok, None]
     d = -np.einsum("ij,ij->i", nrm, a[ok])
-    # MSAC cost of every hypothesis (H, M), in place: (r/τ)² capped at 1.
-    res = nrm @ cent.T
-    res += d[:, None]
-    np.abs(res, out=res)
-    tau = nrm @ ray.T
-    np.abs(tau, out=tau)
-    tau *= tau_sigmas * sig_c
-    np.maximum(tau, tau_min_m, out=tau)
-    q = res / tau
-    np.square(q, out=q)
-    best = int(np.argmin(np.minimum(q, 1.0, out=q).sum(axis=1)))
-    inl = res[best] <= tau[best]
+    # Blocks of hypotheses until the best one's inlier share w makes a
+    # better all-inlier triple unlikely to be still undrawn: (1 − w³)^k ≤
+    # 1 − confidence after k hypotheses (the usual RANSAC bound).
+    best_cost, inl = np.inf, None
+    for start in range(0, len(nrm), block):
+        k, cost, r_k, tau_k = _msac_block(nrm[start:start + block], d[start:start + block],
+                                          cent, ray, sig_c, tau_min_m, tau_sigmas)
+        if cost < best_cost:
+            best_cost, inl = cost, r_k <= tau_k
+        w = float(np.mean(inl))
+        if (1.0 - w ** 3) ** min(start + block, len(nrm)) <= 1.0 - confidence:
+            break
     if float(np.mean(inl)) < min_fraction:      # no dominant plane: spare the L1 fit
         return None
     in_cell = np.zeros(n_cells, dtype=bool)

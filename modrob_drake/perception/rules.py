@@ -72,6 +72,7 @@ _PARAM_DEFAULTS = {
     "support_max_trend_r2": 0.7,
     "support_max_profile_r2": 0.65,
     "support_hypotheses": 128,
+    "support_confidence": 0.99,
     "camera_height_m": 0.25,
     "noise_sigma_scale": 1.0,
 }
@@ -126,6 +127,8 @@ def _validate_rules(rules: Mapping[str, Any]) -> dict:
                          f"≥ {MIN_POINTS}")
     if params["cell_min_m"] > params["cell_max_m"]:
         raise ValueError("rules.feature_params.cell_min_m: must be ≤ cell_max_m")
+    if params["support_confidence"] > 1:
+        raise ValueError("rules.feature_params.support_confidence: must be ≤ 1")
     if params["amplitude_percentile"] >= 50:
         raise ValueError("rules.feature_params.amplitude_percentile: must be < 50")
     out["feature_params"] = params
@@ -155,6 +158,35 @@ def load_rules(rules: Mapping[str, Any] | str | os.PathLike | None = None) -> di
     return _validate_rules(rules)
 
 
+@functools.lru_cache(maxsize=1)
+def _validated_default(text: str) -> dict:
+    return _validate_rules(json.loads(text))
+
+
+#: (source mapping, a deep copy of it, its validated rules) of the last
+#: :func:`_rules_for_reading` call with a mapping.
+_READ_CACHE: list = [None, None, None]
+
+
+def _rules_for_reading(rules: Mapping[str, Any] | str | os.PathLike | None) -> dict:
+    """:func:`load_rules` for a caller that only reads the result
+    (:func:`~.surface.estimate_surface`, once per frame): the package
+    defaults are validated once per ``rules_default.json`` text, and a
+    mapping passed again unchanged (the same object, equal to the copy kept
+    of it) returns the rules validated the last time. The result is shared:
+    never modify it (:func:`load_rules` returns a private copy)."""
+    if rules is None:
+        return _validated_default(_default_rules_text())
+    if isinstance(rules, Mapping):
+        src, snapshot, validated = _READ_CACHE
+        if src is rules and snapshot == rules:
+            return validated
+        validated = _validate_rules(rules)
+        _READ_CACHE[:] = [rules, copy.deepcopy(dict(rules)), validated]
+        return validated
+    return load_rules(rules)
+
+
 def save_rules(rules: Mapping[str, Any], path: str | os.PathLike) -> Path:
     """Validate ``rules`` and write them as JSON, whole (temporary file + replace)."""
     return atomic_write_json(path, _validate_rules(rules))
@@ -180,7 +212,7 @@ def _effective_height(features: Mapping[str, float], variable: bool) -> float:
 def classify(features: Mapping[str, float], rules: Any = None) -> tuple[str, str]:
     """(slope_type, height_type) from :func:`surface_features` and a rules dict
     (SPEC §2 stage 3; the rules are stated in this module's docstring)."""
-    return _classify(features, load_rules(rules))
+    return _classify(features, _rules_for_reading(rules))
 
 
 def _classify_slope(features: Mapping[str, float], r: Mapping[str, Any]) -> str:

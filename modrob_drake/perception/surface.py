@@ -80,7 +80,8 @@ from modrob_drake.perception.features import (MAX_PLANE_SLOPE_DEG, SurfaceGeomet
                                               _surface_features, surface_features)
 from modrob_drake.perception.plane import fit_plane_l1, fit_plane_lsq
 from modrob_drake.perception.rules import (HEIGHT_TYPES, METHODS, MIN_POINTS, RULES_VERSION,
-                                           SLOPE_TYPES, _classify, calibrate_rules, classify,
+                                           SLOPE_TYPES, _classify, _rules_for_reading,
+                                           calibrate_rules, classify,
                                            group_of, load_rules, save_rules)
 
 __all__ = [
@@ -155,7 +156,7 @@ def estimate_surface(points_W: Any, *, K: int = 10, rules: Any = None, method: s
     the fit's squares overflow) are a ValueError too.
     """
     _check_magnitude(points_W)
-    r = load_rules(rules)
+    r = _rules_for_reading(rules)
     feats, g = _surface_features(points_W, K, r, method=method,
                                  camera_position_W=camera_position_W)
     slope, height = _classify(feats, r)

@@ -57,8 +57,8 @@ def _clean_points(points_W: Any, max_points: int) -> np.ndarray:
         # Deterministic stride: indices floor(i·n/m), i = 0..m−1 (evenly spread
         # over the input order, e.g. the image's row-major pixel order).
         P = P[(np.arange(max_points, dtype=np.int64) * n) // max_points]
-    Q = P - (np.ones(len(P)) @ P) / len(P)
-    M = Q.T @ Q / len(P)
+    Q = np.subtract(P.T, (np.ones(len(P)) @ P)[:, None] / len(P), order="C")   # rows
+    M = Q @ Q.T / len(P)
     ev = np.linalg.eigvalsh(M)                    # ascending variances
     if ev[2] <= 1e-24 or ev[1] <= 1e-8 * ev[2]:
         raise ValueError("points_W: the points are (nearly) all equal or collinear; "

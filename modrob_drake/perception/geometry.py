@@ -156,15 +156,20 @@ def points_from_depth(depth: Any, camera_info: Any, X_WC: Any, *, model: str = "
         raise ValueError(
             f"depth: shape (H, W) = {(H, W)} does not match camera_info "
             f"(height, width) = {(intr['height'], intr['width'])}")
-    valid = np.isfinite(z_img) & (z_img > 0)
     if mask is not None:
         mask = np.asarray(mask)
         if mask.shape != (H, W) or mask.dtype != bool:
             raise ValueError(f"mask: expected a bool array of shape {(H, W)}, "
                              f"got {mask.dtype} {mask.shape}")
-        valid &= mask
-    v_idx, u_idx = np.nonzero(valid)
-    z = z_img[v_idx, u_idx].astype(np.float64)
+        # The mask's pixels first, then their validity (the same pixels, in
+        # the same row-major order, without testing the whole image).
+        v_idx, u_idx = np.nonzero(mask)
+        z = z_img[v_idx, u_idx]
+        ok = np.isfinite(z) & (z > 0)
+        v_idx, u_idx, z = v_idx[ok], u_idx[ok], z[ok].astype(np.float64)
+    else:
+        v_idx, u_idx = np.nonzero(np.isfinite(z_img) & (z_img > 0))
+        z = z_img[v_idx, u_idx].astype(np.float64)
     if model == "pinhole":
         x = (u_idx - intr["center_x"]) * (z / intr["focal_x"])
         y = (v_idx - intr["center_y"]) * (z / intr["focal_y"])

@@ -128,15 +128,14 @@ def _grid_cells(xy: np.ndarray, size: float) -> tuple[np.ndarray, int]:
     return i * n_j + j, (int(i.max()) + 1) * n_j
 
 
-@functools.lru_cache(maxsize=16)
-def _draws(seed: int, hypotheses: int) -> np.ndarray:
-    """The MSAC draws of :func:`fit_support_plane`: (``hypotheses``, 3)
-    uniform numbers in [0, 1) from ``numpy.random.default_rng(seed)``; cell
-    k of M is ⌊u·M⌋ (cached: independent of M, so one draw serves every
-    patch; read-only)."""
-    u = np.random.default_rng(seed).random((hypotheses, 3))
-    u.setflags(write=False)
-    return u
+@functools.lru_cache(maxsize=2048)
+def _triples(seed: int, M: int, hypotheses: int) -> np.ndarray:
+    """The MSAC draws of :func:`fit_support_plane`: ``hypotheses`` triples of
+    cell indices in [0, M) from ``numpy.random.default_rng(seed)`` (cached:
+    the same arguments draw the same triples; read-only)."""
+    idx = np.random.default_rng(seed).integers(0, M, size=(hypotheses, 3))
+    idx.setflags(write=False)
+    return idx
 
 
 def _msac_block(nrm: np.ndarray, d: np.ndarray, cent: np.ndarray, ray: np.ndarray,
@@ -220,7 +219,7 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
     ray /= np.maximum(np.linalg.norm(ray, axis=1), 1e-12)[:, None]
     sig_c = np.sqrt(var / cnt[use])
     M = len(cent)
-    idx = (_draws(int(seed), int(hypotheses)) * M).astype(np.int64)   # cells 0..M-1
+    idx = _triples(int(seed), M, int(hypotheses))
     a, b, c = cent[idx[:, 0]], cent[idx[:, 1]], cent[idx[:, 2]]
     nrm = np.cross(b - a, c - a)         # repeated cells: no normal, dropped
     length = np.linalg.norm(nrm, axis=1)

@@ -70,6 +70,7 @@ that command; the rendered evaluation frames take a few ms each.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -128,7 +129,14 @@ class SurfaceEstimate:
 def _check_magnitude(points_W: Any) -> None:
     """ValueError when a finite coordinate exceeds 1e6 m (a unit error, not a surface)."""
     P = np.asarray(points_W, dtype=np.float64)
-    if P.size and float(np.max(np.abs(P), initial=0.0, where=np.isfinite(P))) > 1e6:
+    if not P.size:
+        return
+    lo, hi = float(P.min()), float(P.max())     # two reductions, no temporary array
+    if math.isfinite(lo) and math.isfinite(hi):
+        big = max(-lo, hi)
+    else:                                       # non-finite entries: look at the finite ones
+        big = float(np.max(np.abs(P), initial=0.0, where=np.isfinite(P)))
+    if big > 1e6:
         raise ValueError("points_W: coordinates beyond 1e6 m (wrong units?)")
 
 

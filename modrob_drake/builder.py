@@ -240,6 +240,7 @@ def _add_perception(builder: DiagramBuilder, plant: MultibodyPlant, scene_graph,
         X_BC=X_BC_horizontal(cam.xyz, math.radians(cam.yaw_deg)), config=config,
         classifier_kwargs={"period": cam.period, "model": cam.model, "mask_source": cam.mask,
                            "fusion": cam.fusion,
+                           "lookahead_m": cam.lookahead or None,
                            **({"meshcat": meshcat} if meshcat is not None else {})})
     out = {"camera": handles}
     period = min(cam.period, 0.1)

@@ -192,6 +192,13 @@ class CameraSpec:
     # Estimates of the same patch voted over for the group the classifier
     # outputs (10 = the last 2 s at 5 Hz; 1 = no fusion, the latest frame's).
     fusion: int = 10
+    # Look-ahead distance [m] (issue 15): the patch looked at is the one seen
+    # at this depth ahead of the camera (kept until another has twice its
+    # pixels there), and the group reported is fused over the estimates of
+    # the place holding the point this far ahead of the camera's mean pose
+    # over the last second; 0 = off (the patch covering most of the
+    # lower-central image region, the latest estimate's place).
+    lookahead: float = 0.0
 
 def _check_camera(s: "Scenario", formation) -> None:
     """``camera`` (when enabled): its module, pose, image and classifier settings."""
@@ -213,6 +220,7 @@ def _check_camera(s: "Scenario", formation) -> None:
     if cam.mask not in ("label", "none"):
         _fail("camera.mask", cam.mask, "must be 'label' or 'none'")
     _int_at_least("camera.fusion", cam.fusion, 1)
+    _non_negative("camera.lookahead", cam.lookahead)
 
 @dataclass
 class SupervisorSpec:

@@ -28,12 +28,14 @@ mixed_course_adaptive:
     enabled: true
     module: -1
     xyz: [0.055, 0.0, 0.15]
-    # No temporal fusion in the classifier here: the supervisor's memory
-    # already votes over where each class was seen, and fusing in front of it
-    # delays the switch onto the 6 cm stairs from t = 4.3 s to about 15 s
-    # (bench/adaptive.py, 10 seeds: adaptive Val mean 75.5 with fusion 10,
-    # lower than every fixed gait on 6 of 10 seeds; see the README).
-    fusion: 1
+    # Temporal fusion keyed by place (issue 15): the classifier reports the
+    # place holding the look-ahead point (camera.lookahead, 0.5 m ahead of the
+    # camera's mean pose over the last second) and votes over the last 20
+    # estimates of that place only. Measured over seeds 0-4 (README): the seen
+    # group changes 4-5 times against 3 true changes (58-67 with fusion 1),
+    # adaptive Val not worse than with fusion 1.
+    fusion: 20
+    lookahead: 0.5
   supervisor:
     policy: systems/policies/caterpillar.yaml
     hold_time: 1.0

@@ -96,6 +96,53 @@ def test_camera_position_decides_the_noise_allowance():
         sf.estimate_surface(P, camera_position_W=(0.0, np.nan, 0.0))
 
 
+def test_irls_step_from_moments_is_the_weighted_total_least_squares_plane():
+    from modrob_drake.perception import plane as pl
+
+    P, _, _ = _cloud("ramp_14@+15")
+    w = np.random.default_rng(1).uniform(0.1, 10.0, len(P))
+    o, Q, S = pl._moments(P)
+    np.testing.assert_allclose(Q.T + o, P, atol=1e-12)
+    np.testing.assert_allclose(pl._weighted_tls(S, o, w), pl.fit_plane_lsq(P, w), atol=1e-9)
+    np.testing.assert_allclose(pl._weighted_tls(S, o, np.ones(len(P))), pl.fit_plane_lsq(P),
+                               atol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["blocks_8cm@+0", "ramp_25_far@+15", "floor@+0"])
+def test_msac_early_exit_finds_the_plane_of_all_hypotheses(name):
+    # The adaptive bound stops the consensus early; the support plane it finds
+    # is the one all 128 hypotheses give, within the L1 fit's tolerance.
+    from modrob_drake.perception import features as ft
+    from modrob_drake.perception import plane as pl
+    from modrob_drake.perception.edges import _patch_axes
+
+    P, cam, _ = _cloud(name)
+    P = ft._clean_points(P, 8192)
+    sigma, rays = ft.point_sigma(P, cam)
+    cell = ft._cell_side(_patch_axes(P[:, :2])[1], 1.0, len(P), np.inf,
+                         sf.load_rules()["feature_params"])
+    early = pl.fit_support_plane(P, sigma, rays, cell_m=cell)
+    full = pl.fit_support_plane(P, sigma, rays, cell_m=cell, confidence=1.0)
+    assert early is not None and full is not None
+    assert math.degrees(math.acos(min(1.0, abs(early[0][:3] @ full[0][:3])))) < 0.2
+    assert abs(early[1] - full[1]) < 0.05
+
+
+def test_rules_passed_again_are_revalidated_when_changed():
+    P, cam, _ = _cloud("blocks_2cm@+0")
+    rules = sf.load_rules()
+    first = sf.estimate_surface(P, rules=rules, camera_position_W=cam)
+    assert sf.estimate_surface(P, rules=rules, camera_position_W=cam).height_type \
+        == first.height_type
+    rules["small_min_m"] = first.features["height_m"] + 0.001    # now below the threshold
+    assert sf.estimate_surface(P, rules=rules, camera_position_W=cam).height_type == "flat"
+    rules["small_min_m"] = "x"
+    with pytest.raises(ValueError, match="small_min_m"):
+        sf.estimate_surface(P, rules=rules, camera_position_W=cam)
+    with pytest.raises(ValueError, match="support_confidence"):
+        sf.load_rules({**sf.load_rules(), "feature_params": {"support_confidence": 1.5}})
+
+
 def test_method_is_validated_and_huge_coordinates_are_a_value_error():
     P, cam, _ = _cloud("floor@+0")
     with pytest.raises(ValueError, match="method"):
@@ -139,21 +186,45 @@ def test_family_is_seeded_and_covers_its_table(tmp_path):
     assert saved["config"]["family"] == "independent" and saved["config"]["method"] == "robust"
 
 
-def test_fuse_group_votes_over_the_same_patch_and_keeps_the_nearest():
+def test_fuse_group_votes_only_among_estimates_of_the_same_place():
     from modrob_drake.systems.surface_classifier import fuse_group
 
     a, b = (1.0, -0.5, 1.6, 0.5), (3.0, -0.5, 3.6, 0.5)        # two patches
     hist = [(a, (1, 3)), (a, (1, 1)), (a, (1, 3)), (a, (1, 2)), (a, (1, 3))]
     assert fuse_group(hist) == (1, 3)                            # flicker voted away
     assert fuse_group(hist[:2], previous=(1, 1)) == (1, 1)       # a tie keeps the previous
-    assert fuse_group(hist[:2]) == (1, 1)                        # ... else the anchor's
-    # A far patch seen for one frame does not replace the nearest one ...
-    far = hist + [(b, (2, 2))]
-    assert fuse_group(far, camera_xy=(0.5, 0.0)) == (1, 3)
-    # ... without a camera position the latest frame's patch is reported.
-    assert fuse_group(far) == (2, 2)
+    assert fuse_group(hist[:2]) == (1, 1)                        # ... else the latest's
+    # A new place is reported from its first estimate: the five estimates of
+    # the other patch do not vote, however many they are ...
+    new = hist + [(b, (2, 2))]
+    assert fuse_group(new, previous=(1, 3)) == (2, 2)
+    # ... and its own estimates vote among themselves (a shifted box of the
+    # same patch is the same place).
+    b2 = (3.1, -0.5, 3.7, 0.5)
+    assert fuse_group(new + [(b2, (2, 3)), (b, (2, 2))]) == (2, 2)
+    assert fuse_group(new + [(b2, (2, 3))], previous=(2, 2)) == (2, 2)   # tie: kept
+    # Back on the first patch: its old estimates vote again, b's do not.
+    assert fuse_group(new + [(b, (2, 2)), (a, (1, 1))]) == (1, 3)
     with pytest.raises(ValueError, match="history"):
         fuse_group([])
+
+
+def test_fusion_keyed_by_the_look_ahead_point():
+    from modrob_drake.systems.surface_classifier import fuse_place, lookahead_point
+
+    a, b = (1.0, -0.5, 1.6, 0.5), (1.6, -0.5, 2.2, 0.5)        # adjacent patches
+    # The camera sways: frames alternate between the two patches ...
+    hist = [(a, (1, 3)), (b, (1, 2)), (a, (1, 3)), (b, (2, 2)), (a, (1, 1)), (b, (1, 2))]
+    # ... the look-ahead point decides the place: only its estimates vote.
+    assert fuse_place(hist, point_xy=(1.3, 0.0)) == ((1, 3), 4)
+    assert fuse_place(hist, point_xy=(1.9, 0.0)) == ((1, 2), 5)
+    # Without a look-ahead point (or none of the boxes holds it): the latest's place.
+    assert fuse_place(hist) == ((1, 2), 5)
+    assert fuse_place(hist, point_xy=(5.0, 0.0)) == ((1, 2), 5)
+    # The look-ahead point: mean pose + distance along the mean heading (the
+    # sway of the camera averages out).
+    poses = [(0.5, 0.1, 1.0, 0.2), (0.7, -0.1, 1.0, -0.2)]
+    np.testing.assert_allclose(lookahead_point(poses, 0.5), (1.1, 0.0))
 
 
 def test_flicker_report_counts_changes_against_the_surface_ahead(tmp_path):

@@ -84,6 +84,8 @@ def test_live_output_ports_give_the_same_trajectory():
      "  supervisor: {policy: p.yaml, switch_on: heard}\n", "supervisor.switch_on"),
     ("a:\n  camera: {enabled: true}\n  controller: !IjspeertCpg {}\n"
      "  supervisor: {policy: p.yaml, margin: -1}\n", "supervisor.margin"),
+    ("a:\n  camera: {enabled: true, lookahead: -0.5}\n  controller: !IjspeertCpg {}\n",
+     "camera.lookahead"),
 ])
 def test_bad_scenarios_name_the_key(text, key):
     with pytest.raises(ValueError, match=key.replace(".", r"\.")):

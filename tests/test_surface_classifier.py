@@ -134,9 +134,21 @@ def test_select_target_label_and_validation():
     lab[220:, 200:220] = 5                                # the robot
     assert select_target_label(lab) == 1002
     assert select_target_label(np.full((240, 424), 1000, dtype=np.int16)) is None
+    # A consistent look-ahead patch: the one seen at the look-ahead depth,
+    # not the one that happens to cover most pixels.
+    lab[120:150, 106:318] = 1003                          # a farther patch, fewer pixels
+    depth = np.full((240, 424), 3.0)
+    depth[120:150], depth[150:] = 1.2, 0.5
+    assert select_target_label(lab, depth=depth) == 1002  # no look-ahead: most pixels
+    assert select_target_label(lab, depth=depth, lookahead_m=0.5) == 1002
+    assert select_target_label(lab, depth=depth, lookahead_m=1.1) == 1003
+    assert select_target_label(lab, depth=depth, lookahead_m=2.5) == 1003   # nearest to it
+    with pytest.raises(ValueError, match="depth"):
+        select_target_label(lab, depth=depth[:100], lookahead_m=0.5)
     info = cam.D435Config().camera_info()
     for bad in ({"period": 0.0}, {"K": 0}, {"model": "fisheye"}, {"mask_source": "depth"},
-                {"target_label": 40000}, {"noise": "yes"}, {"mask_source": "net"}):
+                {"target_label": 40000}, {"noise": "yes"}, {"mask_source": "net"},
+                {"lookahead_m": 0.0}, {"lookahead_m": float("nan")}):
         with pytest.raises(ValueError):
             SurfaceClassifier(info, **bad)
 

@@ -30,8 +30,8 @@ from modrob_drake.perception.surface import (HEIGHT_TYPES, SLOPE_TYPES, SurfaceE
                                              estimate_surface, load_rules)
 
 __all__ = ["SurfaceClassifier", "ClassifierState", "add_camera_and_classifier",
-           "draw_estimate", "select_target_label", "fuse_group", "MASK_SOURCES", "GROUND_LABEL",
-           "SLOPE_DEG", "U", "V", "PLANE"]
+           "draw_estimate", "select_target_label", "fuse_group", "fuse_place",
+           "lookahead_point", "MASK_SOURCES", "GROUND_LABEL", "SLOPE_DEG", "U", "V", "PLANE"]
 
 MASK_SOURCES = ("label", "net", "none")
 #: Render label of the course's ground (``Course.label_base``); patch i has 1001 + i.
@@ -48,11 +48,14 @@ class ClassifierState:
     (degenerate frames: too few points, no target, a wall, ...), the
     ``last_error`` text and ``time`` of the latest valid estimate."""
 
-    __slots__ = ("estimate", "updates", "failures", "last_error", "time", "history", "fused")
+    __slots__ = ("estimate", "updates", "failures", "last_error", "time", "history", "fused",
+                 "target", "place", "poses")
 
     def __init__(self, estimate: SurfaceEstimate | None = None, updates: int = 0,
                  failures: int = 0, last_error: str = "", time: float = float("nan"),
-                 history: tuple = (), fused: tuple[int, int] | None = None) -> None:
+                 history: tuple = (), fused: tuple[int, int] | None = None,
+                 target: int | None = None, place: SurfaceEstimate | None = None,
+                 poses: tuple = ()) -> None:
         self.estimate = estimate
         self.updates = updates
         self.failures = failures
@@ -62,10 +65,17 @@ class ClassifierState:
         self.history = history
         #: the group fused over the estimates of the same patch (:func:`fuse_group`)
         self.fused = fused
+        #: the label chosen by :func:`select_target_label` at the latest update (or None)
+        self.target = target
+        #: the estimate whose place the fused group is of (its box is ``extent``)
+        self.place = place
+        #: the camera's (x, y, heading x, heading y) at the latest updates, oldest first
+        self.poses = poses
 
     def __deepcopy__(self, memo):   # estimates and history tuples are immutable: share them
         return ClassifierState(self.estimate, self.updates, self.failures, self.last_error,
-                               self.time, self.history, self.fused)
+                               self.time, self.history, self.fused, self.target, self.place,
+                               self.poses)
 
     def __repr__(self) -> str:
         cls = None if self.estimate is None else self.estimate.group
@@ -74,27 +84,66 @@ class ClassifierState:
 
 
 def select_target_label(label: np.ndarray, *, ground_label: int = GROUND_LABEL,
-                        min_pixels: int = 50) -> int | None:
-    """The patch label covering most of the lower-central image region.
+                        min_pixels: int = 50, depth: np.ndarray | None = None,
+                        lookahead_m: float | None = None, band_m: float = 0.15,
+                        previous: int | None = None, keep_ratio: float = 2.0) -> int | None:
+    """The patch label the classifier looks at (SPEC §2 stage 1: the surface ahead).
 
     Region: the lower half of the rows and the central half of the columns
     (where a horizontal camera sees the surface ahead of the robot). Labels
     considered: above ``ground_label`` (patches 1001, 1002, ...) and below
-    Drake's reserved labels (sky/empty 32766 etc.); the ground (1000) and the
-    robot's own geometries (labels < 1000: MultibodyPlant's default label is
-    the body index) are excluded. None when no label has ``min_pixels``.
+    Drake's reserved labels (sky/empty 32766 etc.) with at least
+    ``min_pixels`` pixels there; the ground (1000) and the robot's own
+    geometries (labels < 1000: MultibodyPlant's default label is the body
+    index) are excluded. None when no label qualifies.
+
+    Without ``lookahead_m`` (or ``depth``): the label covering most of the
+    region. With them (issue 15: a consistent look-ahead patch): the label
+    with most region pixels whose depth (the z-depth image, m) lies within
+    ``band_m`` of ``lookahead_m`` — the patch at a fixed distance ahead, so
+    a camera that pitches with the gait does not alternate between a near
+    and a far patch whose pixel counts are close; when no candidate pixel
+    lies in that band, the label whose pixels come nearest to it. With
+    ``previous`` (the label chosen at the last update) that label is kept
+    until another one has more than ``keep_ratio`` times its pixels in the
+    band (hysteresis: the look-ahead depth crossing a patch boundary switches
+    the target once, not at every pitch of the camera).
     """
     lab = np.asarray(label)
     if lab.ndim == 3:
         lab = lab[:, :, 0]
     H, W = lab.shape
-    region = lab[H // 2:, W // 4: W - W // 4].ravel().astype(np.int64)
-    region = region[(region > ground_label) & (region < _RESERVED_LABEL)]
+    rows, cols = slice(H // 2, None), slice(W // 4, W - W // 4)
+    region = lab[rows, cols].ravel().astype(np.int64)
+    keep = (region > ground_label) & (region < _RESERVED_LABEL)
+    region = region[keep] - (ground_label + 1)
     if region.size == 0:
         return None
-    values, counts = np.unique(region, return_counts=True)
-    k = int(np.argmax(counts))
-    return int(values[k]) if counts[k] >= min_pixels else None
+    counts = np.bincount(region)
+    cand = counts >= min_pixels
+    if not cand.any():
+        return None
+    if lookahead_m is None or depth is None:
+        return int(np.argmax(counts)) + ground_label + 1
+    d = np.asarray(depth, dtype=np.float64)
+    if d.ndim == 3:
+        d = d[:, :, 0]
+    if d.shape != (H, W):
+        raise ValueError(f"depth: shape {d.shape} does not match the label image's {(H, W)}")
+    off = np.abs(d[rows, cols].ravel()[keep] - float(lookahead_m))
+    off[~np.isfinite(off)] = np.inf
+    in_band = np.bincount(region, weights=off <= band_m, minlength=len(counts))
+    in_band[~cand] = -1.0
+    if in_band.max() > 0:
+        best = int(np.argmax(in_band))
+        k = -1 if previous is None else int(previous) - (ground_label + 1)
+        if 0 <= k < len(in_band) and in_band[k] > 0 and in_band[best] <= keep_ratio * in_band[k]:
+            best = k
+        return best + ground_label + 1
+    nearest = np.full(len(counts), np.inf)
+    np.minimum.at(nearest, region, off)
+    nearest[~cand] = np.inf
+    return int(np.argmin(nearest)) + ground_label + 1 if np.isfinite(nearest.min()) else None
 
 
 #: Named entries of the ``surface`` output vector.
@@ -116,47 +165,82 @@ def _box(est: SurfaceEstimate) -> np.ndarray:
     return np.concatenate([xy.min(axis=0), xy.max(axis=0)])
 
 
-def fuse_group(history: Any, previous: tuple[int, int] | None = None, *,
-               camera_xy: Any = None, min_overlap: float = 0.5) -> tuple[int, int]:
-    """The group of the patch seen now, fused over successive estimates (issue 15).
-
-    ``history``: (box, group) pairs, oldest first, box = the world xy box
-    (x_min, y_min, x_max, y_max) of an estimate's edge points P1..P4. The
-    patch reported is the one nearest the camera: the anchor is the entry
-    whose box is closest to ``camera_xy`` (the latest one without it, or on
-    a tie) — a camera that pitches up with the robot's gait and sees a
-    farther patch for a frame does not switch the surface ahead. The
-    estimates of the *same patch* are those whose box overlaps the anchor's
-    by at least ``min_overlap`` of the smaller box's area (where each
-    estimate lies tells which ones saw the same ground). Their plurality
-    vote is the group; a tie keeps ``previous`` (the fused group of the last
-    update) if it is among the tied, else the anchor's group. Flicker
-    between frames of one patch is voted away; a patch passed leaves the
-    history after ``len(history)`` updates."""
-    boxes = np.array([b for b, _ in history], dtype=float).reshape(-1, 4)
-    groups = [tuple(int(x) for x in g) for _, g in history]
-    if not groups:
-        raise ValueError("history: at least one (box, group) pair is needed")
-    a = len(groups) - 1
-    if camera_xy is not None:
-        c = np.asarray(camera_xy, dtype=float).reshape(2)
-        dx = np.maximum(np.maximum(boxes[:, 0] - c[0], c[0] - boxes[:, 2]), 0.0)
-        dy = np.maximum(np.maximum(boxes[:, 1] - c[1], c[1] - boxes[:, 3]), 0.0)
-        d = np.hypot(dx, dy)
-        a = int(np.flatnonzero(d <= d.min() + 1e-9)[-1])
-    anchor = boxes[a]
-    w = np.clip(np.minimum(boxes[:, 2], anchor[2]) - np.maximum(boxes[:, 0], anchor[0]), 0, None)
-    h = np.clip(np.minimum(boxes[:, 3], anchor[3]) - np.maximum(boxes[:, 1], anchor[1]), 0, None)
+def _overlaps(boxes: np.ndarray, box: np.ndarray, min_overlap: float) -> np.ndarray:
+    """Which ``boxes`` overlap ``box`` by at least ``min_overlap`` of the smaller's area."""
+    w = np.clip(np.minimum(boxes[:, 2], box[2]) - np.maximum(boxes[:, 0], box[0]), 0, None)
+    h = np.clip(np.minimum(boxes[:, 3], box[3]) - np.maximum(boxes[:, 1], box[1]), 0, None)
     area = (boxes[:, 2] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 1])
-    small = np.maximum(np.minimum(area, area[a]), 1e-12)
-    same = (w * h) / small >= min_overlap
+    small = np.maximum(np.minimum(area, (box[2] - box[0]) * (box[3] - box[1])), 1e-12)
+    return (w * h) / small >= min_overlap
+
+
+def fuse_place(history: Any, previous: tuple[int, int] | None = None, *,
+               point_xy: Any = None, previous_box: Any = None,
+               min_overlap: float = 0.5) -> tuple[tuple[int, int], int]:
+    """The group of one place on the course, fused over the estimates of
+    that place (issue 15: a vote over the estimates of the same patch,
+    knowing where each lies); returns (group, index of the place's latest
+    estimate in ``history``).
+
+    ``history``: (box, group, ...) entries, oldest first, box = the world xy
+    box (x_min, y_min, x_max, y_max) of an estimate's edge points P1..P4 —
+    where on the course the estimate lies. Two estimates are of the *same
+    place* when their boxes overlap by at least ``min_overlap`` of the
+    smaller box's area. The place reported:
+
+    - with ``point_xy`` (the look-ahead point) held by some boxes: that of
+      the latest of them — of the latest of them of the place reported last
+      time (``previous_box``) while there is one (the place changes once
+      the look-ahead point has left it, not at every sway of the camera);
+    - otherwise the place reported last time while it has estimates, else
+      the latest estimate's.
+
+    Only the estimates of that place vote: a new surface is reported from
+    its first estimate on, and the vote only removes the flicker between
+    frames of one place. Their plurality vote is the group; a tie keeps
+    ``previous`` (the fused group of the last update) if it is among the
+    tied, else the place's latest estimate's group."""
+    entries = list(history)
+    if not entries:
+        raise ValueError("history: at least one (box, group) pair is needed")
+    boxes = np.array([e[0] for e in entries], dtype=float).reshape(-1, 4)
+    groups = [tuple(int(x) for x in e[1]) for e in entries]
+    last = (np.zeros(len(boxes), dtype=bool) if previous_box is None
+            else _overlaps(boxes, np.asarray(previous_box, dtype=float).reshape(4), min_overlap))
+    holds = np.zeros(len(boxes), dtype=bool)
+    if point_xy is not None:
+        px, py = (float(v) for v in np.asarray(point_xy, dtype=float).reshape(2))
+        holds = ((boxes[:, 0] <= px) & (px <= boxes[:, 2])
+                 & (boxes[:, 1] <= py) & (py <= boxes[:, 3]))
+    for cand in (holds & last, holds, last):
+        if cand.any():
+            a = int(np.flatnonzero(cand)[-1])
+            break
+    else:
+        a = len(groups) - 1
+    same = _overlaps(boxes, boxes[a], min_overlap)
     same[a] = True
     votes = Counter(g for g, s in zip(groups, same) if s)
     top = max(votes.values())
     best = [g for g, n in votes.items() if n == top]
     if previous is not None and tuple(previous) in best:
-        return tuple(previous)
-    return groups[a] if groups[a] in best else best[0]
+        return tuple(previous), a
+    return (groups[a] if groups[a] in best else best[0]), a
+
+
+def fuse_group(history: Any, previous: tuple[int, int] | None = None, *,
+               point_xy: Any = None, min_overlap: float = 0.5) -> tuple[int, int]:
+    """The fused group of :func:`fuse_place` (without the place's index)."""
+    return fuse_place(history, previous, point_xy=point_xy, min_overlap=min_overlap)[0]
+
+
+def lookahead_point(poses: Any, distance: float) -> np.ndarray:
+    """The look-ahead point of the camera poses (x, y, heading x, heading y):
+    their mean position plus ``distance`` along their mean horizontal
+    heading (averaged over the gait's sway of the camera; issue 15)."""
+    p = np.asarray(poses, dtype=float).reshape(-1, 4).mean(axis=0)
+    h = p[2:] / max(float(np.hypot(p[2], p[3])), 1e-12)
+    return p[:2] + distance * h
 
 
 class SurfaceClassifier(LeafSystem):
@@ -176,17 +260,22 @@ class SurfaceClassifier(LeafSystem):
       plant and works for any camera source;
     - output ``estimate`` (abstract): the latest valid
       :class:`~modrob_drake.perception.SurfaceEstimate`, or None before the first;
-    - output ``surface`` (vector 7): (slope_deg, U, V, A, B, C, D) of that
-      estimate — NaN before the first valid one — where (U, V) is the group
-      fused over the last ``fusion`` (10: 2 s at the default period)
-      estimates of the same patch (:func:`fuse_group`; ``fusion=1``: the
-      latest estimate's own group); entries named by ``SLOPE_DEG``, ``U``,
-      ``V``, ``PLANE``;
+    - output ``surface`` (vector 7): (slope_deg, U, V, A, B, C, D) of the
+      estimate of the place reported — NaN before the first valid one —
+      where (U, V) is the group fused over those of the last ``fusion`` (10:
+      2 s at the default period) estimates that lie on that place
+      (:func:`fuse_place`; ``fusion=1``: the latest estimate's own group).
+      The place: without ``lookahead_m`` the latest estimate's; with it, the
+      one holding the look-ahead point — the camera's mean position over the
+      last second plus ``lookahead_m`` along its mean horizontal heading
+      (:func:`lookahead_point`) — kept until that point has left it (issue
+      15: fusion keyed by where each estimate lies). Entries named by
+      ``SLOPE_DEG``, ``U``, ``V``, ``PLANE``;
     - output ``status`` (vector 3): (updates, failures, num_points of the
       latest estimate or 0);
     - output ``extent`` (vector 4): (x_min, y_min, x_max, y_max) of that
-      estimate's edge points P1..P4 (eq. 5–8) in the world frame — where the
-      classified surface is, for
+      place's latest estimate's edge points P1..P4 (eq. 5–8) in the world
+      frame — where the classified surface is, for
       :class:`~modrob_drake.systems.supervisor.GaitSupervisor`'s surface
       memory — NaN before the first.
 
@@ -204,7 +293,8 @@ class SurfaceClassifier(LeafSystem):
     previous estimate, counts a failure and never stops the simulation.
 
     Mask (``mask_source``): "label" — pixels of ``target_label``, or, when
-    None, of the patch label covering most of the lower-central region
+    None, of the patch label covering most of the lower-central region, or
+    with ``lookahead_m`` [m] the patch seen at that depth ahead there
     (:func:`select_target_label`); "net" — the segmentation net ``segnet`` (a
     :class:`~modrob_drake.perception.segnet.SegNet` or a weights path) on
     RGB + depth; "none" — every valid pixel (the scene must be the surface).
@@ -218,8 +308,16 @@ class SurfaceClassifier(LeafSystem):
                  target_label: int | None = None, noise: D435Config | None = None,
                  segnet: Any = None, ground_label: int = GROUND_LABEL,
                  meshcat: Any = None, meshcat_path: str = "surface_estimate",
-                 fusion: int = 10) -> None:
+                 fusion: int = 10, lookahead_m: float | None = None) -> None:
         super().__init__()
+        if lookahead_m is not None and (isinstance(lookahead_m, bool)
+                                        or not isinstance(lookahead_m, numbers.Real)
+                                        or not math.isfinite(lookahead_m) or not lookahead_m > 0):
+            raise ValueError(f"lookahead_m: {lookahead_m!r} must be None or a finite number "
+                             "> 0 [m]")
+        self._lookahead = None if lookahead_m is None else float(lookahead_m)
+        # The look-ahead point averages the camera's poses over the last second
+        # (the gait's sway; a longer mean would lag behind the robot).
         if isinstance(fusion, bool) or not isinstance(fusion, (int, np.integer)) or fusion < 1:
             raise ValueError(f"fusion: {fusion!r} must be an int ≥ 1 (1 = no fusion)")
         self._fusion = int(fusion)
@@ -243,6 +341,7 @@ class SurfaceClassifier(LeafSystem):
         if noise is not None and not isinstance(noise, D435Config):
             raise ValueError(f"noise: expected None or a D435Config, got {type(noise).__name__}")
         self._period = float(period)
+        self._pose_window = max(1, int(round(1.0 / self._period)))
         self._K = int(K)
         self._rules = load_rules(rules)
         self._model = model
@@ -331,48 +430,68 @@ class SurfaceClassifier(LeafSystem):
         return context.get_abstract_state(self._state_index).get_value()
 
     # ------------------------------------------------------------------ core
-    def _mask(self, context, depth: np.ndarray) -> np.ndarray | None:
+    def _mask(self, context, depth: np.ndarray, previous: int | None
+              ) -> tuple[np.ndarray | None, int | None]:
+        """The mask of the surface's pixels and the label it is of (None if not by label)."""
         if self._mask_source == "none":
-            return None
+            return None, None
         if self._mask_source == "label":
             lab = np.asarray(self._label_port.Eval(context).data)[:, :, 0]
             target = self._target if self._target is not None else select_target_label(
-                lab, ground_label=self._ground)
+                lab, ground_label=self._ground, depth=depth, lookahead_m=self._lookahead,
+                previous=previous)
             if target is None:
                 raise ValueError("no surface label in the lower-central image region")
-            return lab == target
+            return lab == target, target
         from modrob_drake.perception import segnet as sn
         rgb = np.asarray(self._color_port.Eval(context).data)[:, :, :3]
-        return sn.segment(self._net, rgb, depth)
+        return sn.segment(self._net, rgb, depth), None
 
-    def estimate_frame(self, context) -> SurfaceEstimate:
-        """Run the pipeline on the current inputs (no state change); raises
-        ValueError on a degenerate frame."""
+    def _estimate(self, context, previous: int | None, chosen: list) -> SurfaceEstimate:
         depth = np.asarray(self._depth_port.Eval(context).data)[:, :, 0]
         if self._noise is not None:
             rng = np.random.default_rng(
                 [self._noise.seed, max(0, int(round(context.get_time() * 1e6)))])
             depth = d435_depth_noise(depth, rng, **self._noise.noise_kwargs())
-        mask = self._mask(context, depth)
+        mask, target = self._mask(context, depth, previous)
+        chosen.append(target)
         X_WC = self._pose_port.Eval(context)
         P = points_from_depth(depth, self._info, X_WC, model=self._model, mask=mask)
         return estimate_surface(P, K=self._K, rules=self._rules,
                                 camera_position_W=X_WC.translation())
 
+    def estimate_frame(self, context) -> SurfaceEstimate:
+        """Run the pipeline on the current inputs (no state change; the
+        target label's hysteresis starts from the state's latest target);
+        raises ValueError on a degenerate frame."""
+        return self._estimate(context, self.get_state(context).target, [])
+
     def _Update(self, context, state) -> EventStatus:
         old = context.get_abstract_state(self._state_index).get_value()
         new = ClassifierState(old.estimate, old.updates + 1, old.failures, old.last_error,
-                              old.time, old.history, old.fused)
+                              old.time, old.history, old.fused, old.target, old.place,
+                              old.poses)
+        X_WC = self._pose_port.Eval(context)
+        axis = X_WC.rotation().matrix()[:, 2]                # optical axis in the world
+        new.poses = (old.poses + ((*X_WC.translation()[:2], axis[0], axis[1]),))[
+            -self._pose_window:]
+        chosen: list = []
         try:
-            new.estimate = self.estimate_frame(context)
+            new.estimate = self._estimate(context, old.target, chosen)
             new.time = float(context.get_time())
-            new.history = (old.history + ((_box(new.estimate), new.estimate.group),))[
-                -self._fusion:]
-            new.fused = fuse_group(new.history, old.fused,
-                                   camera_xy=self._pose_port.Eval(context).translation()[:2])
+            new.history = (old.history + ((_box(new.estimate), new.estimate.group,
+                                           new.estimate),))[-self._fusion:]
+            point = (None if self._lookahead is None
+                     else lookahead_point(new.poses, self._lookahead))
+            new.fused, k = fuse_place(
+                new.history, old.fused, point_xy=point,
+                previous_box=None if point is None or old.place is None else _box(old.place))
+            new.place = new.history[k][2]
         except Exception as exc:  # noqa: BLE001 - a bad frame must never stop the simulation
             new.failures += 1
             new.last_error = f"{type(exc).__name__}: {exc}"
+        if chosen and chosen[0] is not None:
+            new.target = chosen[0]
         state.get_mutable_abstract_state(self._state_index).set_value(new)
         return EventStatus.Succeeded()
 
@@ -386,10 +505,11 @@ class SurfaceClassifier(LeafSystem):
 
     def _CalcVector(self, context, output) -> None:
         st = self.get_state(context)
-        output.SetFromVector(_estimate_vector(st.estimate, st.fused))
+        output.SetFromVector(_estimate_vector(st.place or st.estimate, st.fused))
 
     def _CalcExtent(self, context, output) -> None:
-        est = self.get_state(context).estimate
+        st = self.get_state(context)
+        est = st.place or st.estimate
         output.SetFromVector(np.full(4, np.nan) if est is None else _box(est))
 
     def _CalcStatus(self, context, output) -> None:

@@ -70,6 +70,7 @@ that command; the rendered evaluation frames take a few ms each.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -80,7 +81,8 @@ from modrob_drake.perception.features import (MAX_PLANE_SLOPE_DEG, SurfaceGeomet
                                               _surface_features, surface_features)
 from modrob_drake.perception.plane import fit_plane_l1, fit_plane_lsq
 from modrob_drake.perception.rules import (HEIGHT_TYPES, METHODS, MIN_POINTS, RULES_VERSION,
-                                           SLOPE_TYPES, _classify, calibrate_rules, classify,
+                                           SLOPE_TYPES, _classify, _rules_for_reading,
+                                           calibrate_rules, classify,
                                            group_of, load_rules, save_rules)
 
 __all__ = [
@@ -127,7 +129,14 @@ class SurfaceEstimate:
 def _check_magnitude(points_W: Any) -> None:
     """ValueError when a finite coordinate exceeds 1e6 m (a unit error, not a surface)."""
     P = np.asarray(points_W, dtype=np.float64)
-    if P.size and float(np.max(np.abs(P), initial=0.0, where=np.isfinite(P))) > 1e6:
+    if not P.size:
+        return
+    lo, hi = float(P.min()), float(P.max())     # two reductions, no temporary array
+    if math.isfinite(lo) and math.isfinite(hi):
+        big = max(-lo, hi)
+    else:                                       # non-finite entries: look at the finite ones
+        big = float(np.max(np.abs(P), initial=0.0, where=np.isfinite(P)))
+    if big > 1e6:
         raise ValueError("points_W: coordinates beyond 1e6 m (wrong units?)")
 
 
@@ -155,7 +164,7 @@ def estimate_surface(points_W: Any, *, K: int = 10, rules: Any = None, method: s
     the fit's squares overflow) are a ValueError too.
     """
     _check_magnitude(points_W)
-    r = load_rules(rules)
+    r = _rules_for_reading(rules)
     feats, g = _surface_features(points_W, K, r, method=method,
                                  camera_position_W=camera_position_W)
     slope, height = _classify(feats, r)

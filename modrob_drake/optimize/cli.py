@@ -25,6 +25,8 @@ def _cli():
 def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``optimize`` subcommand to ``subparsers`` (from ``add_subparsers``)."""
     from .executors import default_workers
+    from .fidelity import FIDELITIES
+    from .optimizers import OPTIMIZERS
     from .space import SPACES
 
     p = subparsers.add_parser(
@@ -34,9 +36,18 @@ def register(subparsers) -> argparse.ArgumentParser:
                     "history.csv, convergence.png, best_recording.html and result.json.")
     p.add_argument("file", metavar="SCENARIO", help="scenario YAML file, or a name in systems/")
     p.add_argument("--name", help="which scenario of the file")
-    p.add_argument("--optimizer", choices=("powell", "cmaes", "ga"), default="cmaes",
-                   help="powell (scipy), cmaes (pycma) or ga (scipy differential evolution); "
+    p.add_argument("--optimizer", choices=OPTIMIZERS, default="cmaes",
+                   help="powell (scipy), cmaes (pycma), ipop / bipop (pycma's CMA-ES with "
+                        "IPOP / BIPOP restarts) or ga (scipy differential evolution); "
                         "default cmaes")
+    p.add_argument("--fidelity", choices=FIDELITIES, default="full",
+                   help="full: every evaluation on the whole horizon and all instances; "
+                        "halving: each batch first on a short horizon and one instance, the "
+                        "best share promoted to full fidelity (default full)")
+    p.add_argument("--low-fraction", type=float, default=1.0 / 3.0,
+                   help="halving: the low rung's share of --duration (default 1/3)")
+    p.add_argument("--promote", type=float, default=1.0 / 3.0,
+                   help="halving: the share of each batch promoted (default 1/3)")
     p.add_argument("--objective", choices=("speed", "val"), default="speed",
                    help="speed: mean forward speed along the route (maximised); val: the "
                         "report's score Val (minimised). Default speed")
@@ -133,7 +144,8 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         resume=args.resume, duration=args.duration, instances=args.instances,
         progress=not args.quiet, params=params, bounds=bounds, address=args.address,
         popsize=args.popsize, gait_space=args.space, holdout_instances=args.holdout,
-        record=not args.no_recording, label=f"{label}_optimized", force=args.force)
+        record=not args.no_recording, label=f"{label}_optimized", force=args.force,
+        fidelity=args.fidelity, low_fraction=args.low_fraction, promote=args.promote)
     try:
         result = optimize(scenario, settings)
     except ValueError as e:

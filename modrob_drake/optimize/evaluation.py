@@ -251,11 +251,15 @@ class RolloutWorker:
             self._instances[int(seed)] = inst
         return inst
 
-    def rollout(self, vector, seed: int) -> dict:
-        """One rollout of controller vector ``vector`` on instance ``seed``: figures + ``f``."""
+    def rollout(self, vector, seed: int, config: EvalConfig | None = None) -> dict:
+        """One rollout of controller vector ``vector`` on instance ``seed``: figures + ``f``.
+
+        ``config``: run and score it with this :class:`EvalConfig` instead of the
+        worker's (e.g. a multi-fidelity rung's shorter horizon; the diagram is
+        the same)."""
         from ..simulate import SimulationDiverged
 
-        cfg = self.config
+        cfg = self.config if config is None else config
         inst = self._instance(seed)
         controller = inst.built.controller
         vec = np.asarray(vector, dtype=float)
@@ -275,8 +279,11 @@ class RolloutWorker:
         out.update(classify(r, cfg, inst.built.formation.module.size))
         return out
 
-    def evaluate(self, vector, seeds=None) -> dict:
+    def evaluate(self, vector, seeds=None, config: EvalConfig | None = None) -> dict:
         """Evaluate a controller vector on ``seeds`` (default the config's).
+
+        ``config`` replaces the worker's :class:`EvalConfig` for this evaluation
+        (its seeds are the default ``seeds`` then).
 
         Returns ``{"objective", "status", "figures", "wall_s"}``: ``objective``
         is the mean ``f`` over the instances, ``status`` the worst instance
@@ -285,9 +292,10 @@ class RolloutWorker:
         (over instances that produced them) plus ``instances`` (each one's
         figures). ``wall_s`` is not deterministic and stays out of journals.
         """
-        seeds = tuple(self.config.seeds if seeds is None else seeds)
+        cfg = self.config if config is None else config
+        seeds = tuple(cfg.seeds if seeds is None else seeds)
         start = time.perf_counter()
-        rows = [self.rollout(vector, s) for s in seeds]
+        rows = [self.rollout(vector, s, cfg) for s in seeds]
         wall = time.perf_counter() - start
         return summarize(rows) | {"wall_s": wall}
 
@@ -342,7 +350,9 @@ def classify(r, cfg: EvalConfig, module_size: float) -> dict:
     ``fall_drop`` → fallen; an invalid gait (``r.validity["valid"]`` false,
     with ``cfg.validity``) → flipped or airborne; displacement <
     ``stuck_speed · duration`` → stuck;
-    else ok with ``f = −speed`` or ``f = Val``.
+    else ok with ``f = −speed`` or ``f = Val``. The figures include
+    ``sim_time`` (simulated seconds: the run stops early at the route's end)
+    and ``route_completed`` (it reached the route's end).
     """
     out: dict[str, Any] = {}
     progress = route_progress(r.route_W, r.com_p[0], r.com_p[-1])
@@ -361,7 +371,8 @@ def classify(r, cfg: EvalConfig, module_size: float) -> dict:
                val=_finite_or_none(r.score.val), val_to_route_end=_finite_or_none(val_end),
                distance=_finite_or_none(r.score.distance),
                mean_speed=_finite_or_none(r.score.mean_speed),
-               displacement=_finite_or_none(displacement), com_drop=_finite_or_none(drop))
+               displacement=_finite_or_none(displacement), com_drop=_finite_or_none(drop),
+               sim_time=run_time, route_completed=bool(getattr(r, "route_completed", False)))
     validity = getattr(r, "validity", None) or {}
     out.update({k: validity[k] for k in VALIDITY_KEYS if k in validity})
     if not all(math.isfinite(v) for v in (speed, r.score.val, val_end, drop, displacement)):

@@ -3,7 +3,9 @@
 Every executor holds :class:`~modrob_drake.optimize.evaluation.RolloutWorker`
 objects — one per process or actor — that build their diagrams once and
 reset the context per rollout. ``run(tasks)`` takes ``(index, vector,
-seeds)`` tuples and yields ``(index, result)`` as evaluations finish (in any
+seeds)`` tuples, or ``(index, vector, seeds, config)`` where an
+:class:`~modrob_drake.optimize.evaluation.EvalConfig` replaces the worker's
+for that task (a multi-fidelity rung's shorter horizon), and yields ``(index, result)`` as evaluations finish (in any
 order); the caller orders them by index. Because a rollout is a deterministic
 function of (vector, seed), the three executors give the same results.
 
@@ -42,7 +44,14 @@ __all__ = ["EXECUTORS", "default_workers", "make_executor", "SerialExecutor",
 #: Executor names.
 EXECUTORS = ("serial", "process", "ray")
 
-Task = tuple[int, np.ndarray, Sequence[int] | None]
+Task = tuple  # (index, vector, seeds) or (index, vector, seeds, config)
+
+
+def _task(task) -> tuple:
+    """``(index, vector, seeds, config)`` of a 3- or 4-tuple task (config None = the worker's)."""
+    i, v, s, *rest = task
+    return i, np.asarray(v, dtype=float), None if s is None else tuple(s), \
+        rest[0] if rest else None
 
 
 def default_workers() -> int:
@@ -61,8 +70,9 @@ class SerialExecutor:
 
     def run(self, tasks: Iterable[Task]) -> Iterator[tuple[int, dict]]:
         """Yield ``(index, result)`` for each task, in order."""
-        for index, vector, seeds in tasks:
-            yield index, self._worker.evaluate(vector, seeds)
+        for task in tasks:
+            index, vector, seeds, config = _task(task)
+            yield index, self._worker.evaluate(vector, seeds, config)
 
     def close(self) -> None:
         """Nothing to release."""
@@ -82,9 +92,9 @@ def _init_process_worker(scenario_yaml: str, config: EvalConfig) -> None:
     _PROCESS_WORKER = RolloutWorker(scenario_yaml, config, build_now=True)
 
 
-def _process_evaluate(vector, seeds) -> dict:
+def _process_evaluate(vector, seeds, config=None) -> dict:
     assert _PROCESS_WORKER is not None, "worker process was not initialised"
-    return _PROCESS_WORKER.evaluate(vector, seeds)
+    return _PROCESS_WORKER.evaluate(vector, seeds, config)
 
 
 class ProcessExecutor:
@@ -100,9 +110,8 @@ class ProcessExecutor:
         """Submit every task; yield ``(index, result)`` as they finish."""
         from concurrent.futures import as_completed
 
-        futures = {self._pool.submit(_process_evaluate, np.asarray(v, dtype=float),
-                                     None if s is None else tuple(s)): i
-                   for i, v, s in tasks}
+        futures = {self._pool.submit(_process_evaluate, v, s, c): i
+                   for i, v, s, c in map(_task, tasks)}
         from ..cli_common import raise_if_signalled
 
         try:
@@ -135,8 +144,8 @@ class _RayWorker:
         """Answers once the actor is placed and its diagrams are built."""
         return True
 
-    def evaluate(self, vector, seeds) -> dict:
-        return self._worker.evaluate(vector, seeds)
+    def evaluate(self, vector, seeds, config=None) -> dict:
+        return self._worker.evaluate(vector, seeds, config)
 
 
 #: How long :meth:`RayExecutor.run` waits for a replacement actor when no
@@ -227,9 +236,8 @@ class RayExecutor:
                 while idle and queue:
                     a = idle.pop(0)
                     task = queue.popleft()
-                    i, v, s = task
-                    ref = a.evaluate.remote(np.asarray(v, dtype=float),
-                                            None if s is None else tuple(s))
+                    i, v, s, c = _task(task)
+                    ref = a.evaluate.remote(v, s, c)
                     pending[ref] = (task, a)
                 if not pending:  # every actor lost: wait for a replacement to come up
                     if not starting:

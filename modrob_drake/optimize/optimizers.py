@@ -1,7 +1,8 @@
-"""Three derivative-free optimisers behind one batch-evaluate interface (SPEC §1).
+"""Derivative-free optimisers behind one batch-evaluate interface (SPEC §1, issue 14 §4).
 
 SPEC §1 names Powell's method (Sproewitz 2008), a genetic algorithm
-(Kamimura 2003) and — ours — CMA-ES. All three come from kept libraries and
+(Kamimura 2003) and — ours — CMA-ES; issue 14 §4 adds CMA-ES with
+increasing-population restarts (IPOP, BIPOP). All come from kept libraries and
 are driven the same way: :func:`minimize` hands them a *batch objective*
 ``f(U) -> values`` over points ``U`` (m, d) of the unit cube ``[0, 1]^d``
 (minimised), a budget of evaluations and a seed.
@@ -16,6 +17,21 @@ are driven the same way: :func:`minimize` hands them a *batch objective*
   reports a termination. pycma draws from numpy's *global* generator; it is
   seeded from the run's seed and swapped in and out around every pycma call,
   so nothing else in the process perturbs it (or is perturbed by it).
+* ``ipop`` / ``bipop``: pycma's own restart strategies, ``cma.fmin2(None, x0,
+  0.25, opts, restarts=9, incpopsize=2, bipop=False/True,
+  parallel_objective=...)`` — each generation is one batch. IPOP-CMA-ES
+  (Auger & Hansen 2005) doubles λ at every restart; BIPOP-CMA-ES (Hansen
+  2009) interleaves those large-population runs with small-population,
+  small-σ local runs whose λ and σ0 pycma draws at random, so the
+  budget of each regime stays about equal. The first run starts at ``x0``,
+  every restart at a uniformly random point of the cube (drawn from the
+  run's seeded generator, as in IPOP's uniform restarts); after pycma's 9
+  restarts a fresh schedule (λ back to the default) starts from a random
+  point. A run stops (and restarts) on pycma's criteria with ``tolx = 1e-4``
+  (unit coordinates) and ``tolfun = 1e-6``, Powell's tolerances here, not
+  pycma's 1e-11. pycma seeds each restart with ``seed + 1``; its global-generator
+  draws (BIPOP's λ and σ factor, the samples) run on a generator state of
+  their own as for ``cmaes``, and the objective runs on the caller's.
 * ``ga``: the evolutionary option is ``scipy.optimize.differential_evolution``
   (an evolutionary algorithm: mutation, crossover, selection over a
   population), with ``updating="deferred"`` and a ``workers=`` map callback
@@ -25,7 +41,7 @@ are driven the same way: :func:`minimize` hands them a *batch objective*
   population is ``max(5, popsize·d)``, so budgets of a few hundred still
   give about ten generations). pygad/pymoo are not dependencies.
 
-Budget and caching (shared by all three): a point whose exact coordinates
+Budget and caching (shared by all): a point whose exact coordinates
 were evaluated before (e.g. Powell's and DE's ``x0``, which is also the run's
 evaluation 0) is answered from a cache and costs nothing; each new point
 costs one evaluation. When a batch would exceed the budget, only its first
@@ -46,10 +62,22 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-__all__ = ["OPTIMIZERS", "OptimizerTrace", "minimize", "BudgetExhausted"]
+__all__ = ["OPTIMIZERS", "POPULATION_OPTIMIZERS", "OptimizerTrace", "minimize", "BudgetExhausted"]
 
 #: The optimiser names :func:`minimize` accepts.
-OPTIMIZERS = ("powell", "cmaes", "ga")
+OPTIMIZERS = ("powell", "cmaes", "ipop", "bipop", "ga")
+
+#: The optimisers that evaluate populations (batches of more than one point).
+POPULATION_OPTIMIZERS = ("cmaes", "ipop", "bipop", "ga")
+
+#: pycma's restarts per ``cma.fmin2`` schedule (its default when restarts are on).
+_CMA_RESTARTS = 9
+#: IPOP/BIPOP stop a run (and restart) when the steps fall below this in unit
+#: coordinates, or the values vary by less than ``_CMA_TOLFUN``: Powell's
+#: ``xtol`` / ``ftol`` here, instead of pycma's 1e-11 (which a gait search never
+#: reaches within hundreds of evaluations, so it would never restart).
+_CMA_TOLX = 1e-4
+_CMA_TOLFUN = 1e-6
 
 #: Consecutive batches with no new point after which a run counts as stalled.
 _MAX_IDLE_BATCHES = 10_000
@@ -155,6 +183,42 @@ def _swapped_global_random(holder: dict) -> Iterator[None]:
         np.random.set_state(outer)
 
 
+class _OwnGlobalRandom:
+    """numpy's global generator as pycma's own while it runs, the caller's around it.
+
+    ``inside()`` switches to pycma's state (seeded with ``seed``) and back;
+    ``outside()``, used within ``inside()`` (the objective called by
+    ``cma.fmin2``), switches to the caller's state and back.
+    """
+
+    def __init__(self, seed: int) -> None:
+        outer = np.random.get_state()
+        np.random.seed(seed)
+        self.state = np.random.get_state()
+        np.random.set_state(outer)
+        self._outer = None
+
+    @contextlib.contextmanager
+    def inside(self) -> Iterator[None]:
+        self._outer = np.random.get_state()
+        np.random.set_state(self.state)
+        try:
+            yield
+        finally:
+            self.state = np.random.get_state()
+            np.random.set_state(self._outer)
+
+    @contextlib.contextmanager
+    def outside(self) -> Iterator[None]:
+        mine = np.random.get_state()
+        np.random.set_state(self._outer)
+        try:
+            yield
+        finally:
+            self._outer = np.random.get_state()
+            np.random.set_state(mine)
+
+
 def _powell(ledger: _Ledger, x0: np.ndarray, rng: np.random.Generator, popsize) -> None:
     from scipy.optimize import minimize as sp_minimize
 
@@ -195,6 +259,51 @@ def _cmaes(ledger: _Ledger, x0: np.ndarray, rng: np.random.Generator, popsize) -
         ledger.restarts += 1
 
 
+def _cma_restarts(ledger: _Ledger, x0: np.ndarray, rng: np.random.Generator, popsize, *,
+                  bipop: bool) -> None:
+    import cma
+
+    d = ledger.dim
+    first = [True]
+
+    def start() -> np.ndarray:  # x0 of each (re)start: x0 once, then uniform random points
+        if first[0]:
+            first[0] = False
+            return x0.copy()
+        return rng.uniform(size=d)
+
+    starts = [0]
+
+    def count_start(es) -> None:
+        starts[0] += 1
+        if starts[0] > 1:
+            ledger.restarts += 1
+
+    while True:
+        seed = int(rng.integers(1, 2**31 - 1))
+        own = _OwnGlobalRandom(seed)
+        opts = {"bounds": [0.0, 1.0], "seed": seed, "verbose": -9, "verb_log": 0,
+                "verb_disp": 0, "maxfevals": math.inf, "tolx": _CMA_TOLX, "tolfun": _CMA_TOLFUN}
+        if popsize is not None:
+            opts["popsize"] = int(popsize)
+
+        def objective(X):
+            with own.outside():
+                return [float(v) for v in ledger(np.array(X, dtype=float))]
+
+        with own.inside():
+            cma.fmin2(None, start, 0.25, opts, restarts=_CMA_RESTARTS, incpopsize=2,
+                      bipop=bipop, parallel_objective=objective, init_callback=count_start)
+
+
+def _ipop(ledger, x0, rng, popsize) -> None:
+    _cma_restarts(ledger, x0, rng, popsize, bipop=False)
+
+
+def _bipop(ledger, x0, rng, popsize) -> None:
+    _cma_restarts(ledger, x0, rng, popsize, bipop=True)
+
+
 def _ga(ledger: _Ledger, x0: np.ndarray, rng: np.random.Generator, popsize) -> None:
     from scipy.optimize import differential_evolution
 
@@ -213,7 +322,7 @@ def _ga(ledger: _Ledger, x0: np.ndarray, rng: np.random.Generator, popsize) -> N
         ledger.restarts += 1
 
 
-_RUNNERS = {"powell": _powell, "cmaes": _cmaes, "ga": _ga}
+_RUNNERS = {"powell": _powell, "cmaes": _cmaes, "ipop": _ipop, "bipop": _bipop, "ga": _ga}
 
 
 def minimize(optimizer: str, fun: BatchObjective, x0, budget: int, *, seed: int = 0,
@@ -221,14 +330,15 @@ def minimize(optimizer: str, fun: BatchObjective, x0, budget: int, *, seed: int 
     """Minimise ``fun`` over ``[0, 1]^d`` with ``budget`` evaluations (SPEC §1 optimisers).
 
     Args:
-        optimizer: "powell", "cmaes" or "ga" (see the module docstring).
+        optimizer: "powell", "cmaes", "ipop", "bipop" or "ga" (module docstring).
         fun: batch objective, ``fun(U (m, d)) -> (m,)`` values to minimise;
             called only with points never evaluated before, in order.
         x0: start point (d,) in [0, 1] (clipped), e.g. the preset gait.
         budget: number of evaluations, >= 1.
         seed: seeds every random choice (``numpy.random.Generator``); same
             seed and same values → same points.
-        popsize: CMA-ES λ or the GA's population multiplier; ignored by Powell.
+        popsize: CMA-ES λ (IPOP/BIPOP: the first run's λ) or the GA's
+            population multiplier; ignored by Powell.
         evaluate_start: evaluate ``x0`` first (evaluation 0), so the result is
             never worse than the start point.
 
@@ -246,7 +356,7 @@ def minimize(optimizer: str, fun: BatchObjective, x0, budget: int, *, seed: int 
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer; got {seed!r}")
     if popsize is not None and (isinstance(popsize, bool) or not isinstance(
-            popsize, (int, np.integer)) or popsize < (2 if optimizer == "cmaes" else 1)):
+            popsize, (int, np.integer)) or popsize < (1 if optimizer == "ga" else 2)):
         raise ValueError(f"popsize must be an integer >= 2 (CMA-ES) or >= 1 (GA); "
                          f"got {popsize!r}")
     x0 = np.asarray(x0, dtype=float)

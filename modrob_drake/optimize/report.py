@@ -43,12 +43,16 @@ def history_csv(entries: Sequence[Mapping], names: Sequence[str], objective: str
     (running minimum), ``value`` / ``best_value`` (the same in natural units:
     speed m/s or Val), ``status``, the figures ``speed, val, progress,
     displacement`` (empty where a rollout produced none), then the named
-    parameters.
+    parameters. A multi-fidelity journal (:mod:`.fidelity`) adds ``fidelity``
+    and ``measured`` (the objective at that fidelity; ``objective`` is the value
+    the optimiser got) after ``status``; the figures are those of its fidelity.
     """
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(["index", "objective", "best_objective", "value", "best_value", "status",
-                "speed", "val", "progress", "displacement"] + list(names))
+    multi = any("fidelity" in e for e in entries)
+    w.writerow(["index", "objective", "best_objective", "value", "best_value", "status"]
+               + (["fidelity", "measured"] if multi else [])
+               + ["speed", "val", "progress", "displacement"] + list(names))
     f = np.array([e["objective"] for e in entries], dtype=float)
     best = np.minimum.accumulate(f) if f.size else f
     nat, nat_best = natural(objective, f), natural(objective, best)
@@ -56,6 +60,8 @@ def history_csv(entries: Sequence[Mapping], names: Sequence[str], objective: str
         fig = e["figures"]
         row = [e["index"], repr(float(f[k])), repr(float(best[k])), repr(float(nat[k])),
                repr(float(nat_best[k])), e["status"]]
+        if multi:
+            row += [e.get("fidelity", "full"), repr(float(e.get("measured", e["objective"])))]
         row += ["" if fig.get(key) is None else repr(float(fig[key]))
                 for key in ("speed", "val", "progress", "displacement")]
         row += [repr(float(e["parameters"][n])) for n in names]

@@ -34,6 +34,7 @@ from .. import scenario as sc
 from .._io import atomic_write_json, atomic_write_text
 from .evaluation import OBJECTIVES, EvalConfig, check_objective
 from .executors import EXECUTORS, default_workers, make_executor
+from .fidelity import check_fidelity, low_config, simulated_seconds
 from .journal import FORMAT, Journal, JournalError, scenario_hash
 from .optimizers import OPTIMIZERS, minimize
 from .report import best_so_far, history_csv, natural, plot_convergence
@@ -101,6 +102,10 @@ class OptimizeResult:
     eval_wall_s: float
     startup_s: float
     files: dict[str, Path] = field(default_factory=dict)
+    #: "full" or "halving" (:mod:`.fidelity`).
+    fidelity: str = "full"
+    #: Simulated seconds of every evaluation in ``history`` (both rungs).
+    simulated_s: float = 0.0
     #: The named gait space searched (:data:`~.space.SPACES`, or "custom").
     space: str = "default"
     reproduced_objective: float | None = None
@@ -130,7 +135,7 @@ class OptimizeResult:
             "optimizer": self.optimizer, "objective": self.objective, "seed": self.seed,
             "evaluations": self.evaluations, "simulated": self.simulated,
             "replayed": self.replayed, "stopped": self.stopped, "restarts": self.restarts,
-            "space": self.space,
+            "space": self.space, "fidelity": self.fidelity, "simulated_s": self.simulated_s,
             "names": list(self.names), "lower": [float(x) for x in self.lower],
             "upper": [float(x) for x in self.upper],
             "best_index": self.best_index, "best_objective": self.best_objective,
@@ -155,9 +160,13 @@ class _Engine:
 
     def __init__(self, space: ParameterSpace, executor, journal: Journal, s_hash: str,
                  budget: int, objective: str, progress: bool, desc: str,
-                 on_evaluation: Callable[[dict], None] | None) -> None:
+                 on_evaluation: Callable[[dict], None] | None,
+                 halving: tuple[EvalConfig, float] | None = None) -> None:
+        """``halving``: (the low rung's :class:`EvalConfig`, the promoted share) for
+        successive halving (:mod:`.fidelity`); None = every evaluation at full fidelity."""
         from tqdm import tqdm
 
+        self.halving = halving
         self.space, self.executor, self.journal = space, executor, journal
         self.s_hash, self.objective = s_hash, objective
         self.on_evaluation = on_evaluation
@@ -186,16 +195,15 @@ class _Engine:
         U = np.asarray(U, dtype=float)
         first = self.next_index
         indices = list(range(first, first + len(U)))
+        if self.halving is not None:
+            out = self._halving_batch(U, indices)
+            self.next_index += len(U)
+            return out
         values: dict[int, float] = {}
         tasks, units = [], {}
         for i, u in zip(indices, U):
             if i < len(self.replay):
-                e = self.replay[i]
-                if e["u"] != [float(x) for x in u]:
-                    raise JournalError(
-                        f"the journal diverges from this run at evaluation {i}: it holds "
-                        f"u = {e['u']}, the optimiser asks for {[float(x) for x in u]}")
-                values[i] = float(e["objective"])
+                values[i] = float(self._check_replay(i, u)["objective"])
                 self.replayed += 1
             else:
                 tasks.append((i, self.space.controller_vector(u), None))
@@ -213,19 +221,79 @@ class _Engine:
         self.next_index += len(U)
         return np.array([values[i] for i in indices])
 
+    def _check_replay(self, i: int, u: np.ndarray) -> dict:
+        e = self.replay[i]
+        if e["u"] != [float(x) for x in u]:
+            raise JournalError(
+                f"the journal diverges from this run at evaluation {i}: it holds "
+                f"u = {e['u']}, the optimiser asks for {[float(x) for x in u]}")
+        return e
+
+    def _run_all(self, tasks: list) -> dict[int, dict]:
+        start = time.perf_counter()
+        got = dict(self.executor.run(tasks))
+        self.wall += time.perf_counter() - start
+        return got
+
+    def _halving_batch(self, U: np.ndarray, indices: list[int]) -> np.ndarray:
+        """One batch in two rungs (:mod:`.fidelity`); journaled whole once both are done.
+
+        A batch wholly in the journal is replayed. A batch only partly in it
+        (a kill while its lines were written) is simulated again whole — its
+        values depend on every candidate of the batch — and its journaled
+        lines must come out identical.
+        """
+        from .fidelity import promoted, rung_values
+        from .journal import _canonical
+
+        n_replay = len(self.replay)
+        checked = [self._check_replay(i, u) for i, u in zip(indices, U) if i < n_replay]
+        if len(checked) == len(indices):
+            self.replayed += len(indices)
+            return np.array([float(e["objective"]) for e in checked])
+        low_cfg, share = self.halving
+        vec = {i: self.space.controller_vector(u) for i, u in zip(indices, U)}
+        low = self._run_all([(i, vec[i], None, low_cfg) for i in indices])
+        f_low = np.array([float(low[i]["objective"]) for i in indices])
+        prom = promoted(f_low, share)
+        full = self._run_all([(indices[k], vec[indices[k]], None) for k in prom])
+        values = rung_values(f_low, prom, [float(full[indices[k]]["objective"]) for k in prom])
+        for k, (i, u) in enumerate(zip(indices, U)):
+            res = full.get(i, low[i])
+            entry = {"kind": "evaluation", "index": i, "u": [float(x) for x in u],
+                     "parameters": self.space.named(u), "objective": float(values[k]),
+                     "fidelity": "full" if i in full else "low",
+                     "measured": float(res["objective"]), "batch": indices[0],
+                     "status": res["status"], "figures": res["figures"],
+                     "scenario_hash": self.s_hash}
+            if i in full:
+                entry["low"] = {"objective": float(low[i]["objective"]),
+                                "status": low[i]["status"], "figures": low[i]["figures"]}
+            if i < n_replay:
+                if _canonical(entry) != self.replay[i]:
+                    raise JournalError(f"the journal diverges from this run at evaluation {i}: "
+                                       "its batch simulated again gave another record")
+                self.simulated += 1
+                continue
+            self._append(entry)
+        return values
+
     def _record(self, i: int, u: np.ndarray, res: dict, values: dict) -> None:
         entry = {"kind": "evaluation", "index": i, "u": [float(x) for x in u],
                  "parameters": self.space.named(u), "objective": float(res["objective"]),
                  "status": res["status"], "figures": res["figures"],
                  "scenario_hash": self.s_hash}
+        values[i] = self._append(entry)["objective"]
+
+    def _append(self, entry: dict) -> dict:
         entry = self.journal.append(entry)
-        values[i] = entry["objective"]
         self.simulated += 1
         self.best = min(self.best, entry["objective"])
         self.bar.update(1)
         self._postfix()
         if self.on_evaluation is not None:
             self.on_evaluation(entry)
+        return entry
 
 
 def _check_int(name: str, value: Any, minimum: int) -> int:
@@ -240,8 +308,10 @@ class OptimizeSettings:
     :class:`~modrob_drake.study.settings.StudySettings` is for a study.
 
     Fields (the journal header records ``optimizer``, ``seed``, ``popsize``,
-    the gait space and the evaluation settings):
-        optimizer: "powell", "cmaes" or "ga" (scipy differential evolution).
+    the gait space, the evaluation settings and, for halving, the fidelity):
+        optimizer: "powell", "cmaes", "ipop", "bipop" (CMA-ES with pycma's
+            IPOP / BIPOP restarts) or "ga" (scipy differential evolution);
+            see :mod:`.optimizers`.
         objective: "speed" (mean forward speed along the route, maximised) or
             "val" (the report's Val, eq. 21, minimised).
         budget: evaluations (>= 1), evaluation 0 (the preset) included.
@@ -269,6 +339,11 @@ class OptimizeSettings:
         stuck_speed, fall_drop, penalty: see :mod:`.evaluation`.
         force: write into an ``out`` holding files modrob did not write (they
             are kept; see :mod:`modrob_drake.outdir`).
+        fidelity: "full" (every evaluation on the full horizon and all K
+            instances) or "halving" (successive halving per batch, issue 14 §4:
+            see :mod:`.fidelity`); the budget counts evaluations either way.
+        low_fraction: halving's low rung horizon, a share of ``duration``.
+        promote: the share of each batch promoted to full fidelity.
     """
 
     optimizer: str = "cmaes"
@@ -294,6 +369,9 @@ class OptimizeSettings:
     fall_drop: float | None = None
     penalty: float | None = None
     force: bool = False
+    fidelity: str = "full"
+    low_fraction: float = 1.0 / 3.0
+    promote: float = 1.0 / 3.0
 
 
 def optimize(scenario: sc.Scenario, settings: OptimizeSettings | None = None, *,
@@ -351,7 +429,8 @@ def optimize(scenario: sc.Scenario, settings: OptimizeSettings | None = None, *,
         warnings.append("preset value outside the bounds, start clipped into them: "
                         + ", ".join(space.clipped))
     if popsize is not None:
-        _check_int("popsize", popsize, 2 if optimizer == "cmaes" else 1)
+        _check_int("popsize", popsize, 1 if optimizer == "ga" else 2)
+    check_fidelity(st.fidelity, st.low_fraction, st.promote, optimizer)
     train_seeds = tuple(base.random_seed + k for k in range(instances))
     holdout_seeds = tuple(base.random_seed + instances + j for j in range(holdout))
     config = EvalConfig(objective=objective, duration=base.duration, seeds=train_seeds,
@@ -361,6 +440,12 @@ def optimize(scenario: sc.Scenario, settings: OptimizeSettings | None = None, *,
     header = {"kind": "header", "format": FORMAT, "scenario_hash": s_hash, "config": {
         "optimizer": optimizer, "seed": seed, "popsize": popsize,
         "space": space.describe(), "evaluation": config.to_dict()}}
+    halving = None
+    if st.fidelity == "halving":  # full runs keep the header they always had
+        halving = (low_config(config, st.low_fraction), float(st.promote))
+        header["config"]["fidelity"] = {
+            "mode": "halving", "low_fraction": float(st.low_fraction),
+            "promote": float(st.promote), "low_evaluation": halving[0].to_dict()}
     out_dir = None if out is None else Path(out)
     if out_dir is not None:
         from ..outdir import check_dir, claim_dir
@@ -382,12 +467,14 @@ def optimize(scenario: sc.Scenario, settings: OptimizeSettings | None = None, *,
     try:
         journal.ensure_header()
         engine = _Engine(space, ex, journal, s_hash, budget, objective, st.progress,
-                         f"{optimizer} {objective}", on_evaluation)
+                         f"{optimizer} {objective}", on_evaluation, halving=halving)
         trace = minimize(optimizer, engine, space.start_unit(), budget, seed=seed,
                          popsize=popsize)
         engine.close()
         entries = journal.entries[:len(trace.f)]
         best = entries[trace.best_index]
+        if best.get("fidelity", "full") != "full":  # pragma: no cover - fidelity.rung_values
+            raise RuntimeError(f"the best evaluation {trace.best_index} is not full-fidelity")
         start = entries[0]
         holdout_result = None
         if holdout_seeds:
@@ -416,7 +503,8 @@ def optimize(scenario: sc.Scenario, settings: OptimizeSettings | None = None, *,
         simulated=engine.simulated, replayed=engine.replayed, objective=objective,
         optimizer=optimizer, seed=seed, names=space.names, lower=space.lower.copy(),
         upper=space.upper.copy(), space=space.space, stopped=trace.stopped, restarts=trace.restarts,
-        eval_wall_s=engine.wall, startup_s=startup, warnings=warnings)
+        eval_wall_s=engine.wall, startup_s=startup, warnings=warnings, fidelity=st.fidelity,
+        simulated_s=simulated_seconds(entries))
     if out_dir is not None:
         _write_outputs(result, out_dir, st.label, st.record, config)
     return result

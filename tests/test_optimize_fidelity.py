@@ -143,7 +143,7 @@ class _FakeExecutor:
             self.calls.append((i, cfg.duration))
             yield i, {"objective": f, "status": "ok", "wall_s": 0.0,
                       "figures": {"speed": -f, "instances": [
-                          {"seed": int(s), "sim_time": cfg.duration} for s in cfg.seeds]}}
+                          {"seed": int(s), "sim_s": cfg.duration} for s in cfg.seeds]}}
 
 
 def _halving_search(path, budget, *, resume=False, on_evaluation=None):
@@ -248,7 +248,7 @@ def test_real_halving_run_writes_fidelity_and_resumes(tmp_path):
     assert fids[0] == "full" and "low" in fids
     assert r.history[r.best_index]["fidelity"] == "full"
     lows = [e for e in r.history if e["fidelity"] == "low"]
-    assert all(row["sim_time"] <= 0.3 + 1e-9 for e in lows for row in e["figures"]["instances"])
+    assert all(row["sim_s"] <= 0.3 + 1e-9 for e in lows for row in e["figures"]["instances"])
     assert r.simulated_s == pytest.approx(simulated_seconds(r.history)) and r.simulated_s > 0
     assert json.loads((tmp_path / "run" / "result.json").read_text())["fidelity"] == "halving"
     again = optimize(s, **args, resume=True)

@@ -351,7 +351,7 @@ def classify(r, cfg: EvalConfig, module_size: float) -> dict:
     with ``cfg.validity``) → flipped or airborne; displacement <
     ``stuck_speed · duration`` → stuck;
     else ok with ``f = −speed`` or ``f = Val``. The figures include
-    ``sim_time`` (simulated seconds: the run stops early at the route's end)
+    ``sim_s`` (simulated seconds: the run stops early at the route's end)
     and ``route_completed`` (it reached the route's end).
     """
     out: dict[str, Any] = {}
@@ -372,7 +372,7 @@ def classify(r, cfg: EvalConfig, module_size: float) -> dict:
                distance=_finite_or_none(r.score.distance),
                mean_speed=_finite_or_none(r.score.mean_speed),
                displacement=_finite_or_none(displacement), com_drop=_finite_or_none(drop),
-               sim_time=run_time, route_completed=bool(getattr(r, "route_completed", False)))
+               sim_s=run_time, route_completed=bool(getattr(r, "route_completed", False)))
     validity = getattr(r, "validity", None) or {}
     out.update({k: validity[k] for k in VALIDITY_KEYS if k in validity})
     if not all(math.isfinite(v) for v in (speed, r.score.val, val_end, drop, displacement)):

@@ -5,9 +5,10 @@ objects — one per process or actor — that build their diagrams once and
 reset the context per rollout. ``run(tasks)`` takes ``(index, vector,
 seeds)`` tuples, or ``(index, vector, seeds, config)`` where an
 :class:`~modrob_drake.optimize.evaluation.EvalConfig` replaces the worker's
-for that task (a multi-fidelity rung's shorter horizon), and yields ``(index, result)`` as evaluations finish (in any
-order); the caller orders them by index. Because a rollout is a deterministic
-function of (vector, seed), the three executors give the same results.
+for that task (a multi-fidelity rung's shorter horizon), and yields
+``(index, result)`` as evaluations finish (in any order); the caller orders
+them by index. Because a rollout is a deterministic function of (vector,
+seed, config), the three executors give the same results.
 
 * ``serial``: one worker in this process.
 * ``process``: :func:`modrob_drake.workers.spawned_pool` with ``workers``

@@ -122,11 +122,11 @@ def rung_values(f_low, promoted_idx, f_full) -> np.ndarray:
 
 def simulated_seconds(entries: Iterable[Mapping]) -> float:
     """Simulated seconds spent on journal ``entries`` (both rungs), from each instance's
-    ``sim_time`` (a rollout stops early at the route's end; an invalid gait
+    ``sim_s`` (a rollout stops early at the route's end; an invalid gait
     simulates nothing)."""
     total = 0.0
     for e in entries:
         for figures in (e.get("figures"), (e.get("low") or {}).get("figures")):
             for row in (figures or {}).get("instances", ()):
-                total += float(row.get("sim_time") or 0.0)
+                total += float(row.get("sim_s") or 0.0)
     return total

@@ -62,13 +62,16 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-__all__ = ["OPTIMIZERS", "POPULATION_OPTIMIZERS", "OptimizerTrace", "minimize", "BudgetExhausted"]
+__all__ = ["OPTIMIZERS", "POPULATION_OPTIMIZERS", "CMA_OPTIMIZERS", "OptimizerTrace", "minimize",
+           "BudgetExhausted"]
 
 #: The optimiser names :func:`minimize` accepts.
 OPTIMIZERS = ("powell", "cmaes", "ipop", "bipop", "ga")
 
 #: The optimisers that evaluate populations (batches of more than one point).
 POPULATION_OPTIMIZERS = ("cmaes", "ipop", "bipop", "ga")
+#: The CMA-ES variants (their popsize is λ, at least 2).
+CMA_OPTIMIZERS = ("cmaes", "ipop", "bipop")
 
 #: pycma's restarts per ``cma.fmin2`` schedule (its default when restarts are on).
 _CMA_RESTARTS = 9
@@ -356,7 +359,7 @@ def minimize(optimizer: str, fun: BatchObjective, x0, budget: int, *, seed: int 
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer; got {seed!r}")
     if popsize is not None and (isinstance(popsize, bool) or not isinstance(
-            popsize, (int, np.integer)) or popsize < (1 if optimizer == "ga" else 2)):
+            popsize, (int, np.integer)) or popsize < (2 if optimizer in CMA_OPTIMIZERS else 1)):
         raise ValueError(f"popsize must be an integer >= 2 (CMA-ES) or >= 1 (GA); "
                          f"got {popsize!r}")
     x0 = np.asarray(x0, dtype=float)

@@ -16,6 +16,12 @@ it asks for, in order, instead of simulating it — brings a killed run back
 to where it stopped; from there it continues, and it ends exactly where an
 uninterrupted run ends. A replayed point must equal the journaled one
 bit for bit, otherwise the run stops with a :class:`JournalError`.
+
+With successive halving (``fidelity="halving"``, :mod:`.fidelity`) a batch's
+values depend on all of its candidates, so a batch is journaled once both of
+its rungs are done; a batch the journal holds only in part (killed while its
+lines were written) is simulated again whole on resume and its journaled
+lines must come out identical.
 """
 
 from __future__ import annotations
@@ -36,7 +42,7 @@ from .evaluation import OBJECTIVES, EvalConfig, check_objective
 from .executors import EXECUTORS, default_workers, make_executor
 from .fidelity import check_fidelity, low_config, simulated_seconds
 from .journal import FORMAT, Journal, JournalError, scenario_hash
-from .optimizers import OPTIMIZERS, minimize
+from .optimizers import CMA_OPTIMIZERS, OPTIMIZERS, minimize
 from .report import best_so_far, history_csv, natural, plot_convergence
 from .space import ParameterSpace, short_names
 
@@ -429,7 +435,7 @@ def optimize(scenario: sc.Scenario, settings: OptimizeSettings | None = None, *,
         warnings.append("preset value outside the bounds, start clipped into them: "
                         + ", ".join(space.clipped))
     if popsize is not None:
-        _check_int("popsize", popsize, 1 if optimizer == "ga" else 2)
+        _check_int("popsize", popsize, 2 if optimizer in CMA_OPTIMIZERS else 1)
     check_fidelity(st.fidelity, st.low_fraction, st.promote, optimizer)
     train_seeds = tuple(base.random_seed + k for k in range(instances))
     holdout_seeds = tuple(base.random_seed + instances + j for j in range(holdout))

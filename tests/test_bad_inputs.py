@@ -323,6 +323,12 @@ ROWS = [
                                      "frequency=2:1"], 2, "lower bound", absent=("o",)),
     Row("optimize-unknown-param", OPT + ["--budget", "2", "--out", "{tmp}/o", "--params",
                                          "wobble"], 2, "wobble", absent=("o",)),
+    Row("optimize-halving-powell", OPT + ["--budget", "2", "--out", "{tmp}/o", "--optimizer",
+                                          "powell", "--fidelity", "halving"], 2,
+        "needs a population optimiser", absent=("o",)),
+    Row("optimize-promote-one", OPT + ["--budget", "2", "--out", "{tmp}/o", "--fidelity",
+                                       "halving", "--promote", "1"], 2,
+        "promote must be a number in (0, 1)", absent=("o",)),
     # ------------------------------------------------------------ study
     Row("study-train-instances-zero", STUDY + ["--train-instances", "0", "--out", "{tmp}/s"], 2,
         "--train-instances", absent=("s",)),

@@ -12,8 +12,15 @@ def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``study`` subcommand to ``modrob``."""
     p = subparsers.add_parser("study", help="optimise and score every formation on every "
                               "terrain class; write the table and the policy")
-    p.add_argument("--formations", default=",".join(DEFAULT_FORMATIONS))
-    p.add_argument("--terrains", default=",".join(DEFAULT_TERRAINS))
+    p.add_argument("--formations", default=",".join(DEFAULT_FORMATIONS),
+                   help="comma-separated formation presets (default: the 9-module formations "
+                   f"{','.join(DEFAULT_FORMATIONS)}; caterpillar-6, snake-8 ... are accepted)")
+    p.add_argument("--terrains", default=",".join(DEFAULT_TERRAINS),
+                   help="comma-separated courses: presets (flat, stairs_up_small, ...), ladder "
+                   "levels LADDER@LEVEL (stairs_up@0.08, incline@20) or whole ladders "
+                   "(stairs_up, incline, rough, arc_hump, or LADDER@all; the bare name "
+                   "stairs_down is the preset, its ladder is stairs_down@all); see "
+                   "`modrob terrain --list` (default: every level of every ladder)")
     p.add_argument("--budget", type=int, default=40, help="evaluations per cell")
     p.add_argument("--instances", type=int, default=3,
                    help="unseen terrain instances each best gait is re-scored on")
@@ -23,8 +30,11 @@ def register(subparsers) -> argparse.ArgumentParser:
                    "own gait)")
     p.add_argument("--warm-start", metavar="TERRAIN",
                    help="optimise this terrain's cells first and start every other terrain's "
-                   "optimisation from their best gait (default: every cell starts from the "
-                   "preset gait)")
+                   "optimisation from their best gait (with the curriculum: the presets' and "
+                   "each ladder's easiest level's; default: from the preset gait)")
+    p.add_argument("--no-curriculum", action="store_true",
+                   help="start every ladder level from the preset gait (or --warm-start) "
+                   "instead of the next easier level's best gait")
     p.add_argument("--train-instances", type=int, default=1,
                    help="terrain instances averaged per evaluation during optimisation")
     p.add_argument("--optimizer", choices=("cmaes", "powell", "ga"), default="cmaes")
@@ -52,7 +62,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
                        budget=args.budget, instances=args.instances,
                        train_instances=args.train_instances, optimizer=args.optimizer,
                        duration=args.duration, seed=args.seed,
-                       cross_instances=args.cross_instances, warm_start=args.warm_start)
+                       cross_instances=args.cross_instances, warm_start=args.warm_start,
+                       curriculum=not args.no_curriculum)
     try:
         summary = study(st, args.out, workers=args.workers, executor=args.executor,
                         address=args.address, resume=args.resume, progress=not args.quiet,

@@ -8,20 +8,35 @@ on instances of their own.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from ..formation import from_name
 from ..gaits import preset_gait
 
 __all__ = ["DEFAULT_FORMATIONS", "DEFAULT_TERRAINS", "TARGET_SPEED", "HOLDOUT_SEED_BASE",
-           "CROSS_SEED_BASE", "MIN_SUCCESS", "START_XY", "StudySettings", "validate_settings"]
+           "CROSS_SEED_BASE", "MIN_SUCCESS", "START_XY", "StudySettings", "expand_terrains",
+           "validate_settings"]
 
-DEFAULT_FORMATIONS = ("caterpillar-6", "snake-8", "quadruped")
-DEFAULT_TERRAINS = ("flat", "incline_10", "rough_small", "arc_hump_small",
-                    "stairs_up_small", "stairs_up_large")
+#: The formations of one robot (issue 14 §6): each is made of the same 9 modules, so
+#: a choice between them is one a real robot can make (``caterpillar-6``, ``snake-8``
+#: ... stay accepted).
+DEFAULT_FORMATIONS = ("quadruped", "snake-9", "caterpillar-9")
+
+
+def _all_ladder_levels() -> tuple[str, ...]:
+    from ..terrain.ladders import LADDERS, ladder_levels
+
+    return tuple(lv.preset for name in LADDERS for lv in ladder_levels(name))
+
+
+#: Every level of every difficulty ladder (issue 14 §1, :mod:`modrob_drake.terrain.ladders`).
+DEFAULT_TERRAINS = _all_ladder_levels()
 #: Target speed V of the score per formation kind: about 80 % of what the
 #: preset gait reaches on flat ground (SPEC §5: "at most 80 % of its top speed").
-TARGET_SPEED = {"caterpillar": 0.08, "snake": 0.15, "quadruped": 0.1}
+#: A full formation name overrides its kind: the preset sidewinding of ``snake-9``
+#: reaches 0.06 m/s on flat ground in 20 s (0.07 in 40 s; ``out/flat_speed.py``),
+#: where ``snake-8``'s reaches 0.18.
+TARGET_SPEED = {"caterpillar": 0.08, "snake": 0.15, "quadruped": 0.1, "snake-9": 0.05}
 #: Seeds of the held-out instances start here (training uses random_seed + 0..K-1).
 HOLDOUT_SEED_BASE = 1000
 #: Seeds of the cross-evaluation's instances start here: used neither during
@@ -52,7 +67,13 @@ class StudySettings:
     cross_instances: int | None = None
     #: Terrain whose optimised gait starts every other terrain's optimisation
     #: (None: all start from the formation's preset gait). Recorded per cell.
+    #: With ``curriculum`` it starts only the presets and each ladder's easiest level.
     warm_start: str | None = None
+    #: Curriculum along each ladder (issue 14 §4): a ladder level's optimisation
+    #: starts from the best gait of the next easier level of the same ladder in
+    #: ``terrains`` (same formation); cells run easiest first. Recorded per cell
+    #: (``warm_start``).
+    curriculum: bool = True
 
     def key(self) -> dict:
         """The settings that decide a cell's numbers (a cell is reused only for the same key)."""
@@ -61,10 +82,44 @@ class StudySettings:
                 "duration": self.duration, "seed": self.seed}
 
 
-def validate_settings(st: StudySettings) -> None:
-    """``ValueError`` naming the option (``--budget`` ...) of the first bad setting."""
-    from ..terrain import PRESETS
+def expand_terrains(names) -> tuple[str, ...]:
+    """``--terrains`` as course names: presets, ladder levels and whole ladders expanded.
 
+    Each name is a preset (:data:`~modrob_drake.terrain.PRESETS`), a ladder
+    level ``LADDER@LEVEL`` (canonical form: ``stairs_up@0.080`` reads
+    ``stairs_up@0.08``), or a whole ladder: ``LADDER@all``, or the bare ladder
+    name when no preset has that name (``stairs_up``, ``incline``, ``rough``,
+    ``arc_hump``; ``stairs_down`` is the preset, its ladder is
+    ``stairs_down@all``), which expands to the ladder's levels, easiest first.
+    Duplicates are dropped (first kept). ``ValueError`` naming ``--terrains``.
+    """
+    from ..terrain import PRESETS
+    from ..terrain.ladders import LADDERS, ladder_levels
+    from ..terrain.presets import check_name
+
+    out: list[str] = []
+    for t in names:
+        head, sep, tail = str(t).partition("@")
+        if t not in PRESETS and ((not sep and head in LADDERS) or (sep and tail == "all")):
+            if head not in LADDERS:
+                raise ValueError(f"--terrains: {t!r}: no ladder {head!r} (ladders: "
+                                 f"{list(LADDERS)})")
+            out += [lv.preset for lv in ladder_levels(head)]
+            continue
+        try:
+            out.append(check_name(t))
+        except ValueError as e:
+            raise ValueError(f"--terrains: {e}; a whole ladder is one of {list(LADDERS)} "
+                             "or LADDER@all") from None
+    return tuple(dict.fromkeys(out))
+
+
+def validate_settings(st: StudySettings) -> StudySettings:
+    """``ValueError`` naming the option (``--budget`` ...) of the first bad setting.
+
+    Returns the settings with ``terrains`` expanded (:func:`expand_terrains`)
+    and ``warm_start`` in canonical form: what the study runs.
+    """
     if not st.formations:
         raise ValueError("--formations: give at least one formation")
     for f in st.formations:
@@ -76,18 +131,25 @@ def validate_settings(st: StudySettings) -> None:
             raise ValueError(f"--formations: {f!r} has a fixed base and cannot travel")
     if not st.terrains:
         raise ValueError("--terrains: give at least one terrain")
-    for t in st.terrains:
-        if t not in PRESETS:
-            raise ValueError(f"--terrains: {t!r} is not one of {list(PRESETS)}")
+    terrains = expand_terrains(st.terrains)
     if st.budget < 1:
         raise ValueError(f"--budget must be >= 1; got {st.budget}")
     if st.instances < 1:
         raise ValueError(f"--instances must be >= 1; got {st.instances}")
     if st.train_instances < 1:
         raise ValueError(f"--train-instances must be >= 1; got {st.train_instances}")
-    if st.warm_start is not None and st.warm_start not in st.terrains:
-        raise ValueError(f"--warm-start: {st.warm_start!r} is not one of --terrains {list(st.terrains)}")
+    warm = st.warm_start
+    if warm is not None:
+        try:
+            warm = expand_terrains([warm])
+        except ValueError:
+            warm = ()
+        if len(warm) != 1 or warm[0] not in terrains:
+            raise ValueError(f"--warm-start: {st.warm_start!r} is not one of --terrains "
+                             f"{list(terrains)}")
+        warm = warm[0]
     if st.cross_instances is not None and st.cross_instances < 0:
         raise ValueError(f"--cross-instances must be >= 0; got {st.cross_instances}")
     if not (math.isfinite(st.duration) and st.duration > 0):
         raise ValueError(f"--duration must be positive; got {st.duration}")
+    return replace(st, terrains=terrains, warm_start=warm)

@@ -22,7 +22,6 @@ from .. import scenario as sc
 from .._io import atomic_write_json
 from ..formation import from_name
 from ..gaits import preset_gait
-from ..route import route_length
 from .settings import HOLDOUT_SEED_BASE, MIN_SUCCESS, START_XY, TARGET_SPEED, StudySettings
 
 __all__ = ["CELL_KEYS", "Cell", "cell_scenario", "terrain_group", "rescore", "stats", "run_cell",
@@ -55,7 +54,8 @@ def cell_scenario(formation: str, terrain: str, *, duration: float, seed: int = 
     s.terrain.seed = -1  # the scenario's random_seed: one terrain instance per seed
     s.duration = float(duration)
     s.random_seed = int(seed)
-    s.route.target_speed = TARGET_SPEED.get(formation_kind(formation), 0.08)
+    s.route.target_speed = TARGET_SPEED.get(formation,
+                                            TARGET_SPEED.get(formation_kind(formation), 0.08))
     s.visualization.recording = False
     return s.validate()
 
@@ -82,7 +82,9 @@ def rescore(scenario: sc.Scenario, seeds: Sequence[int], *, duration: float | No
     report's Val with T the time of motion along the whole route
     (:meth:`~modrob_drake.simulate.RunResult.val_to_route_end`: extrapolated at
     the target speed for a run that did not finish); ``val_scored`` is Val of
-    the simulated part alone.
+    the simulated part alone. An instance that did not cross carries
+    ``measured`` (:func:`.reasons.measure_stop`: where it stopped, torque
+    limit, slip, feature height against lift) and ``reason`` (its text).
     """
     from ..builder import build
     from ..simulate import SimulationDiverged, simulate
@@ -106,8 +108,10 @@ def rescore(scenario: sc.Scenario, seeds: Sequence[int], *, duration: float | No
                "completion_time": r.completion_time,
                "success": bool(r.route_completed and np.all(np.isfinite(r.com_p)))}
         if not row["success"]:
-            length = route_length(built.route_W)
-            row["reason"] = f"{row['progress']:.2f} m of the {length:.2f} m route in {d:g} s"
+            from .reasons import measure_stop, reason_text
+
+            row["measured"] = measure_stop(built, r)
+            row["reason"] = reason_text(row["measured"])
         rows.append(row)
     return rows
 

@@ -20,7 +20,7 @@ from ..policy import GaitPolicy, PolicyEntry
 from .cells import Cell, gait_scenario, rescore, stats, terrain_group
 from .settings import CROSS_SEED_BASE, MIN_SUCCESS, StudySettings
 
-__all__ = ["cross_evaluate", "choose_gaits", "make_policy"]
+__all__ = ["cross_evaluate", "choose_gaits", "choose_group_gaits", "difficulty", "make_policy"]
 
 
 def _init_cross_worker() -> None:
@@ -101,19 +101,46 @@ def cross_evaluate(cells: list[Cell], st: StudySettings, out: str | Path, *,
     return [results[(c.formation, c.terrain, t)] for c in cells for t in terrains]
 
 
+def difficulty(terrain: str) -> float:
+    """How hard a terrain is within its ladder: its level over the ladder's largest listed
+    level (``stairs_up@0.06`` → 0.5); 0 for a preset (no ladder)."""
+    from .envelope import ladder_of
+    from ..terrain.ladders import LADDERS
+
+    lad = ladder_of(terrain)
+    return 0.0 if lad is None else lad[1] / max(LADDERS[lad[0]].levels)
+
+
+def _capability(per_terrain: dict[str, float], min_success: float) -> tuple[bool, int, float]:
+    """(crosses every terrain, how many it crosses, difficulty of the hardest crossed)."""
+    crossed = [t for t, s in per_terrain.items() if s >= min_success]
+    return (len(crossed) == len(per_terrain), len(crossed),
+            max((difficulty(t) for t in crossed), default=-1.0))
+
+
 def choose_gaits(cells: list[Cell], cross: list[dict], *, min_success: float = MIN_SUCCESS
                  ) -> dict[tuple[str, tuple[int, int]], dict]:
-    """Per (formation, surface group): the gait with the lowest cross-evaluated Val (SPEC §6).
+    """Per (formation, surface group): the gait chosen over all the group's levels (SPEC §6,
+    issue 14 §2).
 
-    For each formation and each group of the study's terrains, every gait of
-    that formation (one per cell) is scored by its mean Val over the group's
-    terrains (each terrain's mean over its cross-evaluation instances, the
-    terrains weighted equally) and its success (share of all those instances
-    that reached the route's end). Gaits with success ≥ ``min_success`` are
-    preferred; among them (or, if none, among all with a finite Val) the lowest
-    mean Val wins. Returns ``{(formation, group): choice}`` where a choice
-    holds ``gait_terrain``, ``controller``, ``parameters``, ``val``,
-    ``success``, ``terrains`` (the group's terrains) and ``candidates``
+    For each formation and each group of the study's terrains (presets and
+    ladder levels alike), every gait of that formation (one per cell) is
+    cross-evaluated on every terrain of the group: per terrain its success
+    (share of instances reaching the route's end) and over the group its mean
+    Val (each terrain's mean, the terrains weighted equally). A gait *crosses*
+    a terrain when its success there is ≥ ``min_success``. The rule, in order:
+
+    1. a gait that crosses every terrain (level) of the group is preferred;
+    2. then the one that crosses more of the group's terrains;
+    3. then the one whose hardest crossed terrain is harder (:func:`difficulty`:
+       the level over its ladder's largest level; presets count 0);
+    4. then the lowest mean Val (gaits without a finite Val are not chosen).
+
+    Returns ``{(formation, group): choice}`` where a choice holds
+    ``gait_terrain``, ``controller``, ``parameters``, ``val``, ``success``
+    (over all the group's instances), ``terrains`` (the group's),
+    ``crossed`` (those the gait crosses), ``hardest`` (the hardest of them, or
+    None), ``capability`` (the rule's key 1-3 per gait) and ``candidates``
     (every gait's ``[val, success]``, by the terrain it was optimised on).
     """
     by_cell = {(c.formation, c.terrain): c for c in cells}
@@ -123,37 +150,64 @@ def choose_gaits(cells: list[Cell], cross: list[dict], *, min_success: float = M
         rows.setdefault(key, {}).setdefault(r["gait_terrain"], []).append(r)
     chosen = {}
     for key, per_gait in sorted(rows.items()):
-        cands = {}
+        cands, caps, per = {}, {}, {}
         for gait_terrain, recs in per_gait.items():
             vals = [r["val_mean"] for r in recs]
             insts = [i for r in recs for i in r["instances"]]
             val = float(np.mean(vals)) if all(math.isfinite(v) for v in vals) else float("nan")
             succ = float(np.mean([i["success"] for i in insts])) if insts else 0.0
+            per[gait_terrain] = {r["terrain"]: float(np.mean([i["success"]
+                                                              for i in r["instances"]]))
+                                 if r["instances"] else 0.0 for r in recs}
             cands[gait_terrain] = (val, succ, sorted(r["terrain"] for r in recs))
-        finite = {g: c for g, c in cands.items() if math.isfinite(c[0])}
-        good = {g: c for g, c in finite.items() if c[1] >= min_success} or finite
-        if not good:
+            caps[gait_terrain] = _capability(per[gait_terrain], min_success)
+        finite = sorted(g for g, c in cands.items() if math.isfinite(c[0]))
+        if not finite:
             continue
-        best = min(sorted(good), key=lambda g: good[g][0])
+        best = min(finite, key=lambda g: (tuple(-x for x in caps[g]), cands[g][0]))
         cell = by_cell[(key[0], best)]
+        crossed = sorted(t for t, s_ in per[best].items() if s_ >= min_success)
         chosen[key] = {"gait_terrain": best, "controller": cell.controller,
-                       "parameters": list(cell.parameters), "val": good[best][0],
-                       "success": good[best][1], "terrains": good[best][2],
+                       "parameters": list(cell.parameters), "val": cands[best][0],
+                       "success": cands[best][1], "terrains": cands[best][2],
+                       "crossed": crossed,
+                       "hardest": max(crossed, key=difficulty) if crossed else None,
+                       "capability": {g: list(caps[g]) for g in sorted(caps)},
                        "candidates": {g: [c[0], c[1]] for g, c in sorted(cands.items())}}
     return chosen
+
+
+def choose_group_gaits(chosen: dict[tuple[str, tuple[int, int]], dict]
+                       ) -> dict[tuple[int, int], dict]:
+    """Per surface group: the (formation, gait) over all formations, by the rule of
+    :func:`choose_gaits` applied to each formation's choice (every level crossed first,
+    then more levels, the harder hardest level, the lower Val). Each value is the
+    formation's choice with ``formation`` added."""
+    out: dict[tuple[int, int], dict] = {}
+    for (formation, group), ch in sorted(chosen.items()):
+        cand = {**ch, "formation": formation}
+        key = (tuple(-x for x in ch["capability"][ch["gait_terrain"]]), ch["val"])
+        old = out.get(group)
+        if old is None or key < (tuple(-x for x in old["capability"][old["gait_terrain"]]),
+                                 old["val"]):
+            out[group] = cand
+    return out
 
 
 def make_policy(cells: list[Cell], chosen: dict | None = None) -> GaitPolicy:
     """The policy (SPEC §6): surface group → formation → gait.
 
-    With ``chosen`` (:func:`choose_gaits`): for each (formation, group), one
-    entry per gait of that formation with a finite cross-evaluated Val — its
-    ``val``/``success`` those over the group's terrains, ``terrain`` the
-    terrain class it was optimised on — so that
-    :meth:`~modrob_drake.policy.GaitPolicy.best` (the supervisor's lookup)
-    returns exactly the cross-evaluation's choice, and the file still lists
-    every gait that was considered. Without: one entry per cell that produced
-    a finite Val (each terrain's own gait, scored on that terrain only).
+    With ``chosen`` (:func:`choose_gaits`): for each (formation, group), the
+    chosen gait and every other gait of that formation with a finite
+    cross-evaluated Val that is as capable on the group's levels (the same
+    key of rules 1-3 of :func:`choose_gaits`) and that the lookup ranks after
+    it — its ``val``/``success`` those over the group's terrains, ``terrain``
+    the terrain class it was optimised on — so that
+    :meth:`~modrob_drake.policy.GaitPolicy.best` (the supervisor's lookup:
+    success ≥ 80 % first, then lowest Val) returns exactly the
+    cross-evaluation's choice; ``cross.csv`` lists every gait considered.
+    Without: one entry per cell that produced a finite Val (each terrain's
+    own gait, scored on that terrain only).
     """
     by_cell = {(c.formation, c.terrain): c for c in cells}
     entries = []
@@ -167,8 +221,16 @@ def make_policy(cells: list[Cell], chosen: dict | None = None) -> GaitPolicy:
                                        terrain=c.terrain, success=c.success))
         return GaitPolicy(tuple(entries))
     for (formation, group), ch in sorted(chosen.items()):
+        best = ch["gait_terrain"]
+        rank = (ch["success"] < MIN_SUCCESS, ch["val"])  # the lookup's order
         for gait_terrain, (val, success) in ch["candidates"].items():
             if not math.isfinite(val):
+                continue
+            # Only gaits as capable as the chosen one (choose_gaits' rule 1-3) that the
+            # lookup ranks after it: the lookup then returns the choice.
+            if gait_terrain != best and (ch["capability"][gait_terrain]
+                                         != ch["capability"][best]
+                                         or (success < MIN_SUCCESS, val) < rank):
                 continue
             cell = by_cell[(formation, gait_terrain)]
             entries.append(PolicyEntry(group=group, formation=formation,

@@ -21,6 +21,12 @@ Outputs in ``out``:
   and formation, the gait that the cross-evaluation found best on that group's
   terrains (:func:`choose_gaits`) — not necessarily the gait optimised on it;
 * ``heatmap.png``;
+* ``envelope.csv``, ``envelope.md``, ``envelope.png`` — the capability
+  envelope (:mod:`.envelope`, issue 14 §2): per formation and ladder the
+  hardest level crossed on ≥ 80 % of held-out instances, Val at every level
+  tried, the measured reasons (:mod:`.reasons`) of the levels no formation
+  crosses, and the (formation, gait) chosen per surface group over all its
+  levels (:func:`~.cross.choose_group_gaits`);
 * ``recordings/<terrain>.html`` — the best formation on each terrain.
 
 Warm start (``StudySettings.warm_start``, ``--warm-start TERRAIN``): the
@@ -30,10 +36,18 @@ general gait first, then one refined per terrain. The optimiser evaluates its
 start, so each terrain's gait is at least as good as the general one on its
 training instance; without it, a small budget often ends near the preset.
 
+Curriculum (``StudySettings.curriculum``, on unless ``--no-curriculum``):
+the levels of a difficulty ladder (``--terrains stairs_up`` or
+``stairs_up@0.05,stairs_up@0.08``) run easiest first, and each level's
+optimisation starts from the best gait of the next easier level of the same
+ladder for the same formation (recorded as the cell's ``warm_start``); a
+ladder's easiest level and the presets follow the warm-start rule above.
+
 Modules: :mod:`.settings` (StudySettings, constants), :mod:`.cells` (a cell:
 its scenario, optimisation and re-scores, :class:`~.cells.Cell`),
 :mod:`.cross` (cross-evaluation, the gait per group, the policy),
-:mod:`.report` (tables, heatmap); this module runs them in order.
+:mod:`.report` (tables, heatmap), :mod:`.envelope` and
+:mod:`.reasons` (the capability envelope, measured non-crossing reasons); this module runs them in order.
 
 Resumable: a cell whose ``cell.json`` exists (for the same settings) is
 skipped; an interrupted cell resumes its optimisation journal.
@@ -47,7 +61,8 @@ from pathlib import Path
 from .. import scenario as sc
 from .._io import atomic_write_json, atomic_write_text
 from .cells import Cell, cell_scenario, rescore, run_cell, terrain_group
-from .cross import choose_gaits, cross_evaluate, make_policy
+from .cross import choose_gaits, choose_group_gaits, cross_evaluate, make_policy
+from .envelope import envelope, envelope_csv, envelope_md, plot_envelope
 from .report import best_formation, cross_csv, cross_md, plot_heatmap, table_csv, table_md
 from .settings import DEFAULT_FORMATIONS, DEFAULT_TERRAINS, StudySettings, validate_settings
 
@@ -76,7 +91,38 @@ def record_best(cells: list[Cell], terrain: str, out: Path, duration: float) -> 
 
 #: Names a study folder holds (its own outputs).
 STUDY_OUTPUTS = ("study.json", "table.csv", "table.md", "cross.csv", "cross.md", "policy.yaml",
-                 "heatmap.png", "cells/", "cross/", "recordings/")
+                 "heatmap.png", "envelope.csv", "envelope.md", "envelope.png", "cells/",
+                 "cross/", "recordings/")
+
+
+def cell_order(settings: StudySettings) -> list[tuple[str, str | None]]:
+    """The terrains in the order their cells run, each with the terrain whose cell's best
+    gait starts its optimisation (None: the preset gait).
+
+    ``warm_start`` runs first and starts from the preset gait. With
+    ``curriculum`` (issue 14 §4) a ladder level starts from the next easier
+    level of the same ladder among ``terrains`` (levels run easiest first);
+    a ladder's easiest level, and every preset, starts from ``warm_start``
+    (if set) or the preset gait. Without ``curriculum`` every terrain but
+    ``warm_start`` starts from ``warm_start`` (or the preset gait).
+    """
+    from .envelope import ladder_of
+
+    warm = settings.warm_start
+    order: list[tuple[str, str | None]] = [(warm, None)] if warm else []
+    order += [(t, warm) for t in settings.terrains if ladder_of(t) is None and t != warm]
+    ladders: dict[str, list[tuple[float, str]]] = {}
+    for t in settings.terrains:
+        lad = ladder_of(t)
+        if lad is not None:
+            ladders.setdefault(lad[0], []).append((lad[1], t))
+    for levels in ladders.values():
+        prev = None
+        for _, t in sorted(levels):
+            if t != warm:
+                order.append((t, prev if settings.curriculum and prev is not None else warm))
+            prev = t
+    return order
 
 
 def study(settings: StudySettings, out: str | Path, *, workers: int | None = None,
@@ -91,14 +137,15 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
     """
     from ..outdir import check_dir, claim_dir
 
-    validate_settings(settings)
+    settings = validate_settings(settings)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):
         raise ValueError(f"--workers must be an integer >= 1; got {workers!r}")
     out = Path(out)
     check_dir(out, own=STUDY_OUTPUTS, force=force)
     meta = {"settings": settings.key(), "formations": list(settings.formations),
-            "terrains": list(settings.terrains)}
+            "terrains": list(settings.terrains), "curriculum": settings.curriculum,
+            "warm_start": settings.warm_start}
     prev = out / "study.json"
     if prev.is_file():  # validated before anything is written
         try:
@@ -115,13 +162,10 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
         raise ValueError(f"--resume: {out} has cells but no study.json; use another --out")
     claim_dir(out, own=STUDY_OUTPUTS, force=force, command="study")
     atomic_write_json(prev, meta)
-    first = [settings.warm_start] if settings.warm_start else []
-    order = first + [t for t in settings.terrains if t not in first]
     by_key: dict[tuple[str, str], Cell] = {}
-    for t in order:
+    for t, start_terrain in cell_order(settings):
         for f in settings.formations:
-            start = by_key[(f, settings.warm_start)] \
-                if settings.warm_start and t != settings.warm_start else None
+            start = None if start_terrain is None else by_key[(f, start_terrain)]
             by_key[(f, t)] = run_cell(f, t, settings, out / "cells" / f"{f}__{t}",
                                       workers=workers, executor=executor, address=address,
                                       resume=resume, progress=progress, start=start)
@@ -136,6 +180,11 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
         atomic_write_text(out / "cross.md", cross_md(cross, chosen))
     make_policy(cells, chosen).write(out / "policy.yaml")
     plot_heatmap(cells, settings.formations, settings.terrains, out / "heatmap.png")
+    env = envelope(cells)
+    per_group = choose_group_gaits(chosen) if chosen else None
+    atomic_write_text(out / "envelope.csv", envelope_csv(env))
+    atomic_write_text(out / "envelope.md", envelope_md(env, cells, per_group))
+    plot_envelope(env, out / "envelope.png")
     recordings = []
     if record:
         for t in settings.terrains:
@@ -145,4 +194,7 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
     return {"cells": len(cells), "out": str(out), "recordings": recordings,
             "best": {t: best_formation(cells, t) for t in settings.terrains},
             "policy_gaits": {f"{f} ({g[0]};{g[1]})": ch["gait_terrain"]
-                             for (f, g), ch in sorted((chosen or {}).items())}}
+                             for (f, g), ch in sorted((chosen or {}).items())},
+            "group_gaits": {f"({g[0]};{g[1]})": f"{ch['formation']} {ch['gait_terrain']}"
+                            for g, ch in sorted((per_group or {}).items())},
+            "envelope": {f"{r['formation']} {r['ladder']}": r["hardest"] for r in env}}

@@ -177,9 +177,11 @@ def test_choose_gaits_picks_the_cross_best_gait_per_group():
     assert c12["candidates"]["arc_hump_small"] == [pytest.approx(20.0), 0.5]
     assert chosen[("caterpillar-6", (2, 2))]["gait_terrain"] == "rough_small"
     policy = make_policy(cells, chosen)
-    # Every gait with a finite Val is listed per group (4 + 4 + 3), each with its
+    # Every gait with a finite Val as capable as the chosen one is listed per group
+    # (4 + 3 + 3: the arc gait crosses neither (1,2) terrain), each with its
     # cross-evaluated score; the supervisor's lookup gives the cross-best gait.
-    assert len(policy.entries) == 11
+    assert len(policy.entries) == 10
+    assert not any(e.terrain == "arc_hump_small" and e.group == (1, 2) for e in policy.entries)
     e = policy.best((1, 2), "caterpillar-6")
     assert e.terrain == "flat" and e.parameters[0] == 1.2 and e.val == pytest.approx(40.0)
     assert policy.best((2, 2), "caterpillar-6").terrain == "rough_small"

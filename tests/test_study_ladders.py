@@ -1,0 +1,264 @@
+"""The study over difficulty ladders (issue 14 §1, 2, 6): --terrains, curriculum, envelope, reasons."""
+
+import csv
+import json
+import math
+
+import pytest
+
+from modrob_drake.cli import main
+from modrob_drake.study import Cell, StudySettings, study
+from modrob_drake.study.cross import choose_gaits, choose_group_gaits, make_policy
+from modrob_drake.study.envelope import envelope, envelope_csv, envelope_md, uncrossed_levels
+from modrob_drake.study.reasons import features
+from modrob_drake.study.run import cell_order
+from modrob_drake.study.settings import (DEFAULT_FORMATIONS, DEFAULT_TERRAINS, expand_terrains,
+                                         validate_settings)
+from modrob_drake.terrain import preset
+from modrob_drake.terrain.ladders import LADDERS, ladder_levels
+
+
+def test_default_study_is_the_9_module_formations_on_every_ladder_level():
+    from modrob_drake.formation import from_name
+
+    assert DEFAULT_FORMATIONS == ("quadruped", "snake-9", "caterpillar-9")
+    assert {from_name(f).num_modules for f in DEFAULT_FORMATIONS} == {9}
+    assert DEFAULT_TERRAINS == tuple(lv.preset for lad in LADDERS for lv in ladder_levels(lad))
+    assert "stairs_up@0.08" in DEFAULT_TERRAINS and "incline@25" in DEFAULT_TERRAINS
+    # Other formations stay accepted.
+    validate_settings(StudySettings(formations=("caterpillar-6", "snake-8"), terrains=("flat",)))
+
+
+def test_terrains_take_ladder_levels_and_whole_ladders():
+    ups = tuple(lv.preset for lv in ladder_levels("stairs_up"))
+    assert expand_terrains(["stairs_up@0.080"]) == ("stairs_up@0.08",)
+    assert expand_terrains(["stairs_up"]) == ups
+    assert expand_terrains(["stairs_up@all", "flat", "stairs_up@0.08"]) == ups + ("flat",)
+    # No clash with presets: stairs_up_small is the preset; the bare name stairs_down is
+    # the preset too, its ladder is stairs_down@all.
+    assert expand_terrains(["stairs_up_small", "stairs_down"]) == ("stairs_up_small",
+                                                                  "stairs_down")
+    assert expand_terrains(["stairs_down@all"]) == ("stairs_down@0.02", "stairs_down@0.06",
+                                                     "stairs_down@0.1")
+    st = validate_settings(StudySettings(formations=("caterpillar-9",),
+                                         terrains=("incline", "flat"), warm_start="flat"))
+    assert st.terrains == tuple(lv.preset for lv in ladder_levels("incline")) + ("flat",)
+    with pytest.raises(ValueError, match="--warm-start"):
+        validate_settings(StudySettings(terrains=("incline",), warm_start="flat"))
+
+
+@pytest.mark.parametrize("bad,match", [
+    ("lava", r"--terrains: name = 'lava'"),
+    ("stairs_up@0.04", r"--terrains: course 'stairs_up@0.04' is not a level"),
+    ("stairs_up@abc", r"--terrains: course 'stairs_up@abc': level 'abc'"),
+    ("ladder@all", r"--terrains: 'ladder@all': no ladder 'ladder'"),
+    ("moon@0.1", r"--terrains: ladder 'moon'"),
+])
+def test_bad_terrain_names_are_rejected_naming_the_option(bad, match):
+    with pytest.raises(ValueError, match=match):
+        validate_settings(StudySettings(terrains=("flat", bad)))
+
+
+def test_cli_terrains_help_and_bad_ladder(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        main(["study", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "LADDER@LEVEL" in text and "stairs_down@all" in text and "--no-curriculum" in text
+    assert main(["study", "--formations", "caterpillar-9", "--terrains", "stairs_up@0.04",
+                 "--budget", "1", "--out", str(tmp_path / "s"), "--quiet"]) == 2
+    assert "margin" in capsys.readouterr().err
+    assert not (tmp_path / "s").exists()
+
+
+def test_curriculum_order_runs_each_ladder_easiest_first_from_the_easier_level():
+    st = validate_settings(StudySettings(
+        formations=("caterpillar-9",),
+        terrains=("stairs_up@0.08", "flat", "incline@20", "stairs_up@0.02", "incline@10",
+                  "stairs_up@0.05")))
+    assert cell_order(st) == [("flat", None), ("stairs_up@0.02", None),
+                              ("stairs_up@0.05", "stairs_up@0.02"),
+                              ("stairs_up@0.08", "stairs_up@0.05"), ("incline@10", None),
+                              ("incline@20", "incline@10")]
+    warm = validate_settings(StudySettings(terrains=st.terrains, warm_start="stairs_up@0.05"))
+    assert cell_order(warm) == [("stairs_up@0.05", None), ("flat", "stairs_up@0.05"),
+                                ("stairs_up@0.02", "stairs_up@0.05"),
+                                ("stairs_up@0.08", "stairs_up@0.05"),
+                                ("incline@10", "stairs_up@0.05"),
+                                ("incline@20", "incline@10")]
+    off = validate_settings(StudySettings(terrains=st.terrains, curriculum=False))
+    assert [s for _, s in cell_order(off)] == [None] * 6
+    # Every start runs before the cell it starts.
+    for order in (cell_order(st), cell_order(warm)):
+        seen = set()
+        for t, s in order:
+            assert s is None or s in seen
+            seen.add(t)
+
+
+def _cell(formation, terrain, success, val=10.0, instances=()):
+    from modrob_drake.controllers import vector_size
+    from modrob_drake.formation import from_name
+    from modrob_drake.study.cells import terrain_group
+
+    n = vector_size("IjspeertCpg", from_name(formation).num_joints)
+    return Cell(formation=formation, terrain=terrain, group=terrain_group(terrain),
+                controller="IjspeertCpg", parameters=[1.0] * n, val_mean=val, val_std=0.5,
+                success=success, can_cross=success >= 0.8, instances=list(instances))
+
+
+def test_envelope_takes_the_hardest_level_crossed_by_80_percent():
+    failed = [{"seed": 1000, "success": False, "reason": "front stopped 0.05 m before riser 1"}]
+    cells = [_cell("caterpillar-9", "stairs_up@0.01", 1.0, 30),
+             _cell("caterpillar-9", "stairs_up@0.02", 1.0, 32),
+             _cell("caterpillar-9", "stairs_up@0.03", 0.5, 40),
+             _cell("caterpillar-9", "stairs_up@0.05", 0.8, 45),  # exactly 80 %: crossed
+             _cell("caterpillar-9", "stairs_up@0.06", 0.79, 50, failed),
+             _cell("caterpillar-9", "incline@10", 0.0, 60),
+             _cell("caterpillar-9", "flat", 1.0),  # a preset: not in the envelope
+             _cell("snake-9", "stairs_up@0.01", 1.0, 20),
+             _cell("snake-9", "stairs_up@0.06", 0.0, 70, failed),
+             _cell("snake-9", "incline@10", 0.5, 55)]
+    env = envelope(cells)
+    by = {(r["formation"], r["ladder"]): r for r in env}
+    assert set(by) == {("caterpillar-9", "stairs_up"), ("caterpillar-9", "incline"),
+                       ("snake-9", "stairs_up"), ("snake-9", "incline")}
+    assert by[("caterpillar-9", "stairs_up")]["hardest"] == 0.05
+    assert [lv["crossed"] for lv in by[("caterpillar-9", "stairs_up")]["levels"]] == \
+        [True, True, False, True, False]
+    assert by[("snake-9", "stairs_up")]["hardest"] == 0.01
+    assert by[("caterpillar-9", "incline")]["hardest"] is None
+    assert uncrossed_levels(env) == ["stairs_up@0.03", "stairs_up@0.06", "incline@10"]
+    rows = list(csv.DictReader(envelope_csv(env).splitlines()))
+    assert len(rows) == 9
+    r = next(r for r in rows if r["terrain"] == "stairs_up@0.06" and r["formation"] == "snake-9")
+    assert (r["crossed"], r["hardest_crossed"], r["group"]) == ("False", "0.01", "(1;3)")
+    md = envelope_md(env, cells)
+    assert "| stairs_up | 5 cm | 1 cm |" in md and "| incline | – | – |" in md
+    assert "### stairs_up@0.06" in md and "front stopped 0.05 m before riser 1" in md
+
+
+def _cross(formation, gait, terrain, successes, vals):
+    from modrob_drake.study.cells import terrain_group
+
+    return {"formation": formation, "gait_terrain": gait, "terrain": terrain,
+            "group": list(terrain_group(terrain)), "val_mean": sum(vals) / len(vals),
+            "instances": [{"val": v, "success": s} for v, s in zip(vals, successes)]}
+
+
+def test_group_gait_must_cross_the_groups_levels_hardest_first():
+    levels = ("stairs_up@0.05", "stairs_up@0.08", "stairs_up@0.12")  # all (1;3)
+    cells = [_cell(f, t, 1.0) for f in ("caterpillar-9", "quadruped") for t in levels]
+    ok, bad = [True, True], [False, False]
+    cross = [
+        # caterpillar: the 5 cm gait is fastest but crosses only 5 cm; the 8 cm gait
+        # crosses 5 and 8 cm; the 12 cm gait crosses 5 and 12 cm: as many levels, the
+        # harder one: it wins although its Val is the worst.
+        _cross("caterpillar-9", "stairs_up@0.05", "stairs_up@0.05", ok, [20, 20]),
+        _cross("caterpillar-9", "stairs_up@0.05", "stairs_up@0.08", bad, [30, 30]),
+        _cross("caterpillar-9", "stairs_up@0.05", "stairs_up@0.12", bad, [30, 30]),
+        _cross("caterpillar-9", "stairs_up@0.08", "stairs_up@0.05", ok, [40, 40]),
+        _cross("caterpillar-9", "stairs_up@0.08", "stairs_up@0.08", ok, [40, 40]),
+        _cross("caterpillar-9", "stairs_up@0.08", "stairs_up@0.12", bad, [40, 40]),
+        _cross("caterpillar-9", "stairs_up@0.12", "stairs_up@0.05", ok, [50, 50]),
+        _cross("caterpillar-9", "stairs_up@0.12", "stairs_up@0.08", bad, [50, 50]),
+        _cross("caterpillar-9", "stairs_up@0.12", "stairs_up@0.12", ok, [50, 50]),
+    ] + [
+        # quadruped: its 8 cm gait crosses all three levels.
+        _cross("quadruped", g, t, ok if g == "stairs_up@0.08" else bad, [60, 60])
+        for g in levels for t in levels]
+    chosen = choose_gaits(cells, cross)
+    cat = chosen[("caterpillar-9", (1, 3))]
+    assert cat["gait_terrain"] == "stairs_up@0.12"
+    assert cat["crossed"] == ["stairs_up@0.05", "stairs_up@0.12"]
+    assert cat["hardest"] == "stairs_up@0.12"
+    quad = chosen[("quadruped", (1, 3))]
+    assert quad["gait_terrain"] == "stairs_up@0.08" and len(quad["crossed"]) == 3
+    # Over formations: the quadruped crosses every level (Val 60 against 50).
+    group = choose_group_gaits(chosen)
+    assert group[(1, 3)]["formation"] == "quadruped"
+    # The supervisor's lookup returns the choice for each formation.
+    policy = make_policy(cells, chosen)
+    assert policy.best((1, 3), "caterpillar-9").terrain == "stairs_up@0.12"
+    assert policy.best((1, 3), "quadruped").terrain == "stairs_up@0.08"
+
+
+def test_features_are_the_stairs_risers_where_the_route_climbs():
+    import numpy as np
+
+    for name, sign in (("stairs_up@0.08", 1), ("stairs_down@0.06", -1)):
+        sc = preset(name).sidecar()
+        feats = features(sc)
+        route = np.array(sc["route"])
+        jumps = np.nonzero(np.abs(np.diff(route[:, 2])) > 1e-3)[0]
+        assert len(feats) == len(jumps)
+        for f, k in zip(feats, jumps):  # each riser lies within the route's jump interval
+            assert route[k, 0] - 1e-9 <= f["x"] <= route[k + 1, 0] + 1e-9
+            assert sign * (route[k + 1, 2] - route[k, 2]) == pytest.approx(f["height"])
+
+
+@pytest.fixture(scope="module")
+def ladder_study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ladder_study")
+    st = StudySettings(formations=("caterpillar-9",), terrains=("stairs_up@0.02", "stairs_up@0.01"),
+                       budget=2, instances=1, duration=2.0, cross_instances=1)
+    summary = study(st, out, executor="serial", progress=False, record=False)
+    return st, out, summary
+
+
+def test_tiny_ladder_study_writes_the_envelope_and_reasons(ladder_study):
+    st, out, summary = ladder_study
+    for name in ("envelope.csv", "envelope.md", "envelope.png", "table.md", "policy.yaml"):
+        assert (out / name).is_file(), name
+    rows = list(csv.DictReader((out / "envelope.csv").open()))
+    assert [r["terrain"] for r in rows] == ["stairs_up@0.01", "stairs_up@0.02"]
+    cells = {t: json.loads((out / "cells" / f"caterpillar-9__{t}" / "cell.json").read_text())
+             for t in ("stairs_up@0.01", "stairs_up@0.02")}
+    for r in rows:  # the envelope is the cells' own figures and the 80 % rule
+        c = cells[r["terrain"]]
+        assert float(r["success"]) == pytest.approx(c["success"])
+        assert float(r["val_mean"]) == pytest.approx(c["val_mean"], rel=1e-5)
+        assert (r["crossed"] == "True") == (c["success"] >= 0.8)
+    crossed = [float(r["level"]) for r in rows if r["crossed"] == "True"]
+    assert summary["envelope"]["caterpillar-9 stairs_up"] == (max(crossed) if crossed else None)
+    # 2 s do not reach the route's end: neither level is crossed, and each carries
+    # measured reasons in cell.json and envelope.md.
+    md = (out / "envelope.md").read_text()
+    for t, c in cells.items():
+        assert not c["can_cross"]
+        m = c["instances"][0]["measured"]
+        assert m["feature"] == "riser 1 of 4" and m["feature_x"] == pytest.approx(1.2)
+        assert m["to_feature"] == pytest.approx(1.2 - m["front_x"])
+        assert 0.0 <= m["torque_limit_share"] <= 1.0
+        assert m["feature_height"] == pytest.approx(float(t.split("@")[1]))
+        assert math.isfinite(m["max_lift"])
+        assert "before riser 1 of 4" in c["note"] and "budget" not in c["note"].lower()
+        assert f"### {t}" in md and c["instances"][0]["reason"] in md
+
+
+def test_tiny_ladder_study_warm_starts_the_harder_level_from_the_easier(ladder_study):
+    _, out, _ = ladder_study
+    easy = json.loads((out / "cells" / "caterpillar-9__stairs_up@0.01" / "cell.json").read_text())
+    hard_dir = out / "cells" / "caterpillar-9__stairs_up@0.02"
+    hard = json.loads((hard_dir / "cell.json").read_text())
+    assert easy["warm_start"] is None and hard["warm_start"] == "stairs_up@0.01"
+    lines = (hard_dir / "journal.jsonl").read_text().splitlines()
+    first = json.loads(lines[1])
+    space = json.loads(lines[0])["config"]["space"]
+    # The harder level's first evaluation is the easier level's best gait.
+    from modrob_drake.controllers import parameter_vector
+    from modrob_drake.formation import from_name
+    from modrob_drake.scenario import load_scenario
+
+    best_easy = load_scenario(out / "cells" / "caterpillar-9__stairs_up@0.01" / "best.yaml")
+    start = dict(zip(space["names"], space["preset"]))
+    assert start["frequency"] == pytest.approx(best_easy.controller.frequency)
+    assert first["parameters"]["frequency"] == pytest.approx(best_easy.controller.frequency)
+    n = from_name("caterpillar-9").num_joints
+    assert list(parameter_vector(best_easy.controller, n)) == pytest.approx(easy["parameters"])
+
+
+def test_tiny_ladder_study_resumes_without_rerunning_cells(ladder_study):
+    st, out, _ = ladder_study
+    before = {p: p.stat().st_mtime_ns for p in out.glob("cells/*/cell.json")}
+    study(st, out, executor="serial", progress=False, record=False, resume=True)
+    assert {p: p.stat().st_mtime_ns for p in out.glob("cells/*/cell.json")} == before

@@ -135,6 +135,22 @@ def test_envelope_takes_the_hardest_level_crossed_by_80_percent():
     md = envelope_md(env, cells)
     assert "| stairs_up | 5 cm | 1 cm |" in md and "| incline | – | – |" in md
     assert "### stairs_up@0.06" in md and "front stopped 0.05 m before riser 1" in md
+    # With the cross-evaluation: the caterpillar's 5 cm gait crosses 6 cm on its
+    # instances, so 6 cm is crossed by some formation's gait; the own-gait figures stay.
+    cross = [{"formation": "caterpillar-9", "gait_terrain": "stairs_up@0.05",
+              "terrain": "stairs_up@0.06", "success": 1.0},
+             {"formation": "caterpillar-9", "gait_terrain": "stairs_up@0.06",
+              "terrain": "stairs_up@0.06", "success": 0.5},
+             {"formation": "caterpillar-9", "gait_terrain": "stairs_up@0.05",
+              "terrain": "stairs_up@0.03", "success": 0.5}]
+    env2 = envelope(cells, cross)
+    cat = next(r for r in env2 if r["formation"] == "caterpillar-9" and r["ladder"] == "stairs_up")
+    assert cat["hardest"] == 0.05 and cat["hardest_any"] == 0.06
+    assert cat["levels"][4]["any_gait"] == "stairs_up@0.05"
+    assert uncrossed_levels(env2) == ["stairs_up@0.03", "incline@10"]
+    md2 = envelope_md(env2, cells)
+    assert "| stairs_up | 5 cm (any gait: 6 cm) | 1 cm |" in md2
+    assert "### stairs_up@0.06" not in md2 and "crossed by the stairs_up@0.05 gait, 100%" in md2
 
 
 def _cross(formation, gait, terrain, successes, vals):

@@ -39,17 +39,29 @@ def ladder_of(terrain: str) -> tuple[str, float] | None:
     return ladder.name, level
 
 
-def envelope(cells: Sequence[Cell], *, min_success: float = MIN_SUCCESS) -> list[dict]:
+def envelope(cells: Sequence[Cell], cross: Sequence[dict] | None = None, *,
+             min_success: float = MIN_SUCCESS) -> list[dict]:
     """One record per (formation, ladder) of the cells on ladder levels (issue 14 §2).
 
     Each holds ``formation``, ``ladder``, ``unit``, ``levels`` (by level:
     ``level``, ``terrain``, ``group``, ``val_mean``, ``val_std``,
     ``success``, ``crossed`` = success ≥ ``min_success``) and ``hardest``
     (the largest crossed level, or None). Formations and ladders in the
-    order of first appearance.
+    order of first appearance. With ``cross`` (:func:`~.cross.cross_evaluate`)
+    each level also holds ``any_success`` and ``any_gait``: the best success
+    of any of the formation's gaits on that level's cross-evaluation
+    instances (and where that gait was optimised), ``any_crossed``; and the
+    record ``hardest_any``, the largest level some gait of the formation
+    crosses.
     """
     from ..terrain.ladders import LADDERS
 
+    best_any: dict[tuple[str, str], tuple[float, str]] = {}
+    for r in cross or ():
+        key = (r["formation"], r["terrain"])
+        cand = (float(r["success"]), r["gait_terrain"])
+        if key not in best_any or cand[0] > best_any[key][0]:
+            best_any[key] = cand
     recs: dict[tuple[str, str], dict] = {}
     for c in cells:
         lad = ladder_of(c.terrain)
@@ -61,19 +73,32 @@ def envelope(cells: Sequence[Cell], *, min_success: float = MIN_SUCCESS) -> list
         rec["levels"].append({"level": lad[1], "terrain": c.terrain, "group": tuple(c.group),
                               "val_mean": c.val_mean, "val_std": c.val_std,
                               "success": c.success, "crossed": c.success >= min_success})
+        if (c.formation, c.terrain) in best_any:
+            succ, gait = best_any[(c.formation, c.terrain)]
+            rec["levels"][-1].update(any_success=succ, any_gait=gait,
+                                     any_crossed=succ >= min_success)
     for rec in recs.values():
         rec["levels"].sort(key=lambda lv: lv["level"])
         crossed = [lv["level"] for lv in rec["levels"] if lv["crossed"]]
         rec["hardest"] = max(crossed) if crossed else None
+        if cross is not None:
+            crossed = [lv["level"] for lv in rec["levels"] if _crossed(lv)]
+            rec["hardest_any"] = max(crossed) if crossed else None
     return list(recs.values())
 
 
+def _crossed(lv: dict) -> bool:
+    """Crossed by the level's own gait or, if cross-evaluated, by any of the formation's."""
+    return lv["crossed"] or lv.get("any_crossed", False)
+
+
 def uncrossed_levels(env: list[dict]) -> list[str]:
-    """The ladder levels (course names) that no formation crosses, in ladder order."""
+    """The ladder levels (course names) that no formation crosses (with its own gait or,
+    where cross-evaluated, any of its gaits), in ladder order."""
     tried: dict[str, bool] = {}
     for rec in env:
         for lv in rec["levels"]:
-            tried[lv["terrain"]] = tried.get(lv["terrain"], False) or lv["crossed"]
+            tried[lv["terrain"]] = tried.get(lv["terrain"], False) or _crossed(lv)
     return [t for t, ok in tried.items() if not ok]
 
 
@@ -82,14 +107,20 @@ def envelope_csv(env: list[dict]) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["formation", "ladder", "level", "unit", "terrain", "group", "val_mean",
-                "val_std", "success", "crossed", "hardest_crossed"])
+                "val_std", "success", "crossed", "hardest_crossed", "any_gait",
+                "any_success", "any_crossed", "hardest_crossed_any_gait"])
+
+    def fmt(v):
+        return "" if v is None else f"{v:g}"
+
     for rec in env:
-        hardest = "" if rec["hardest"] is None else f"{rec['hardest']:g}"
         for lv in rec["levels"]:
             w.writerow([rec["formation"], rec["ladder"], f"{lv['level']:g}", rec["unit"],
                         lv["terrain"], "(%d;%d)" % lv["group"], f"{lv['val_mean']:.6g}",
                         f"{lv['val_std']:.6g}", f"{lv['success']:.6g}", lv["crossed"],
-                        hardest])
+                        fmt(rec["hardest"]), lv.get("any_gait", ""),
+                        fmt(lv.get("any_success")), lv.get("any_crossed", ""),
+                        fmt(rec.get("hardest_any"))])
     return buf.getvalue()
 
 
@@ -107,14 +138,22 @@ def envelope_md(env: list[dict], cells: Sequence[Cell], group_choice: dict | Non
     by = {(r["formation"], r["ladder"]): r for r in env}
     lines = ["# Capability envelope", "",
              f"Hardest level crossed (≥ {MIN_SUCCESS:.0%} of held-out instances reach the "
-             "route's end with the level's own optimised gait); – = none crossed.", "",
+             "route's end with the level's own optimised gait); – = none crossed; (any gait: "
+             "…) = the hardest level some gait of the formation crosses on the "
+             "cross-evaluation's instances, where that differs.", "",
              "| ladder | " + " | ".join(formations) + " |", "|---|" + "---|" * len(formations)]
     for lad in ladders:
         row = []
         for f in formations:
             r = by.get((f, lad))
-            row.append("" if r is None else "–" if r["hardest"] is None
-                       else _unit(r["hardest"], r["unit"]))
+            if r is None:
+                row.append("")
+                continue
+            txt = "–" if r["hardest"] is None else _unit(r["hardest"], r["unit"])
+            if "hardest_any" in r and r["hardest_any"] != r["hardest"]:
+                txt += (" (any gait: " + ("–" if r["hardest_any"] is None
+                                          else _unit(r["hardest_any"], r["unit"])) + ")")
+            row.append(txt)
         lines.append(f"| {lad} | " + " | ".join(row) + " |")
     for lad in ladders:
         levels = sorted({lv["level"] for r in env if r["ladder"] == lad for lv in r["levels"]})
@@ -130,8 +169,11 @@ def envelope_md(env: list[dict], cells: Sequence[Cell], group_choice: dict | Non
                     row.append("")
                     continue
                 group = lv["group"]
-                row.append(f"{lv['val_mean']:.2f} ± {lv['val_std']:.2f} ({lv['success']:.0%})"
-                           + ("" if lv["crossed"] else " ✗"))
+                txt = (f"{lv['val_mean']:.2f} ± {lv['val_std']:.2f} ({lv['success']:.0%})"
+                       + ("" if lv["crossed"] else " ✗"))
+                if lv.get("any_crossed") and not lv["crossed"]:
+                    txt += f" (crossed by the {lv['any_gait']} gait, {lv['any_success']:.0%})"
+                row.append(txt)
             lines.append(f"| {_unit(level, unit)} (%d;%d) | " % group + " | ".join(row) + " |")
     lines += ["", "Val = Tr + V_tr + A_tr + T (report eq. 21; smaller is better), mean ± std over "
               "the held-out instances; (x%) = share crossed; ✗ = not crossed."]

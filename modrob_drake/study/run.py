@@ -180,7 +180,7 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
         atomic_write_text(out / "cross.md", cross_md(cross, chosen))
     make_policy(cells, chosen).write(out / "policy.yaml")
     plot_heatmap(cells, settings.formations, settings.terrains, out / "heatmap.png")
-    env = envelope(cells)
+    env = envelope(cells, cross or None)
     per_group = choose_group_gaits(chosen) if chosen else None
     atomic_write_text(out / "envelope.csv", envelope_csv(env))
     atomic_write_text(out / "envelope.md", envelope_md(env, cells, per_group))

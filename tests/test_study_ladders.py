@@ -278,3 +278,33 @@ def test_tiny_ladder_study_resumes_without_rerunning_cells(ladder_study):
     before = {p: p.stat().st_mtime_ns for p in out.glob("cells/*/cell.json")}
     study(st, out, executor="serial", progress=False, record=False, resume=True)
     assert {p: p.stat().st_mtime_ns for p in out.glob("cells/*/cell.json")} == before
+
+
+def test_cross_scope_group_runs_each_gait_on_its_own_groups_terrains(tmp_path, monkeypatch):
+    from modrob_drake.study import cross as cross_mod
+
+    asked = []
+
+    def fake_job(job):
+        cell, terrain, *_ = job
+        asked.append((cell.terrain, terrain))
+        return [{"seed": 2000, "val": 1.0, "success": True}]
+
+    monkeypatch.setattr(cross_mod, "_cross_job", fake_job)
+    terrains = ("stairs_up@0.01", "stairs_up@0.02", "incline@10")
+    cells = [_cell("caterpillar-9", t, 1.0) for t in terrains]
+    st = validate_settings(StudySettings(formations=("caterpillar-9",), terrains=terrains,
+                                         instances=1, cross_scope="group"))
+    recs = cross_mod.cross_evaluate(cells, st, tmp_path / "g")
+    assert sorted(asked) == sorted([("stairs_up@0.01", "stairs_up@0.01"),
+                                    ("stairs_up@0.01", "stairs_up@0.02"),
+                                    ("stairs_up@0.02", "stairs_up@0.01"),
+                                    ("stairs_up@0.02", "stairs_up@0.02"),
+                                    ("incline@10", "incline@10")])
+    assert len(recs) == 5
+    asked.clear()
+    st_all = validate_settings(StudySettings(formations=("caterpillar-9",), terrains=terrains,
+                                             instances=1))
+    assert len(cross_mod.cross_evaluate(cells, st_all, tmp_path / "a")) == 9 == len(asked)
+    with pytest.raises(ValueError, match="--cross-scope"):
+        validate_settings(StudySettings(terrains=terrains, cross_scope="none"))

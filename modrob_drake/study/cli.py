@@ -28,6 +28,10 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="held-out instances per (gait, terrain) pair of the cross-evaluation "
                    "that picks each group's gait (default: --instances; 0: each terrain's "
                    "own gait)")
+    p.add_argument("--cross-scope", choices=("all", "group"), default="all",
+                   help="cross-evaluate every gait on every terrain (all) or only on the "
+                   "terrains of its own surface group (group: far fewer rollouts over the "
+                   "ladders; a gait of another group is then never chosen)")
     p.add_argument("--warm-start", metavar="TERRAIN",
                    help="optimise this terrain's cells first and start every other terrain's "
                    "optimisation from their best gait (with the curriculum: the presets' and "
@@ -63,7 +67,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
                        train_instances=args.train_instances, optimizer=args.optimizer,
                        duration=args.duration, seed=args.seed,
                        cross_instances=args.cross_instances, warm_start=args.warm_start,
-                       curriculum=not args.no_curriculum)
+                       curriculum=not args.no_curriculum, cross_scope=args.cross_scope)
     try:
         summary = study(st, args.out, workers=args.workers, executor=args.executor,
                         address=args.address, resume=args.resume, progress=not args.quiet,

@@ -45,6 +45,8 @@ def cross_evaluate(cells: list[Cell], st: StudySettings, out: str | Path, *,
     (:func:`rescore`: Val with T to the route's end, success = reached the
     route's end). One JSON per (formation, gait, terrain) under
     ``out/cross/``, reused when its gait, seeds and settings match (resumable).
+    With ``st.cross_scope == "group"`` a gait runs only on the terrains of its
+    own terrain's group.
     Returns one dict per pair: ``formation``, ``gait_terrain`` (where the gait
     was optimised), ``terrain``, ``group`` (the terrain's), ``instances``,
     ``val_mean``, ``val_std``, ``success``.
@@ -57,8 +59,11 @@ def cross_evaluate(cells: list[Cell], st: StudySettings, out: str | Path, *,
     terrains = list(dict.fromkeys(c.terrain for c in cells))
     results: dict[tuple[str, str, str], dict] = {}
     todo = []
+    groups = {t: terrain_group(t) for t in terrains}
     for c in cells:
         for t in terrains:
+            if st.cross_scope == "group" and groups[t] != tuple(c.group):
+                continue
             key = (c.formation, c.terrain, t)
             path = out / "cross" / f"{key[0]}__{key[1]}__on__{key[2]}.json"
             ident = {"settings": st.key(), "seeds": seeds, "parameters": list(c.parameters),
@@ -98,7 +103,8 @@ def cross_evaluate(cells: list[Cell], st: StudySettings, out: str | Path, *,
                 print(f"cross-evaluation {i + 1}/{len(todo)}: gait of "
                       f"{item[0][0]}__{item[0][1]} on {item[0][2]}", flush=True)
             store(item, _cross_job(item[3]))
-    return [results[(c.formation, c.terrain, t)] for c in cells for t in terrains]
+    return [results[(c.formation, c.terrain, t)] for c in cells for t in terrains
+            if (c.formation, c.terrain, t) in results]
 
 
 def difficulty(terrain: str) -> float:

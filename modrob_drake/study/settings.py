@@ -74,6 +74,11 @@ class StudySettings:
     #: ``terrains`` (same formation); cells run easiest first. Recorded per cell
     #: (``warm_start``).
     curriculum: bool = True
+    #: Which gaits the cross-evaluation runs on which terrains: ``all`` (every gait of a
+    #: formation on every terrain) or ``group`` (only on the terrains of its own
+    #: group: over the default ladders 205 instead of 841 pairs per formation; a gait
+    #: of another group is then never chosen). Not part of :meth:`key`.
+    cross_scope: str = "all"
 
     def key(self) -> dict:
         """The settings that decide a cell's numbers (a cell is reused only for the same key)."""
@@ -148,6 +153,8 @@ def validate_settings(st: StudySettings) -> StudySettings:
             raise ValueError(f"--warm-start: {st.warm_start!r} is not one of --terrains "
                              f"{list(terrains)}")
         warm = warm[0]
+    if st.cross_scope not in ("all", "group"):
+        raise ValueError(f"--cross-scope must be 'all' or 'group'; got {st.cross_scope!r}")
     if st.cross_instances is not None and st.cross_instances < 0:
         raise ValueError(f"--cross-instances must be >= 0; got {st.cross_instances}")
     if not (math.isfinite(st.duration) and st.duration > 0):

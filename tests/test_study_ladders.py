@@ -210,6 +210,13 @@ def test_features_are_the_stairs_risers_where_the_route_climbs():
         for f, k in zip(feats, jumps):  # each riser lies within the route's jump interval
             assert route[k, 0] - 1e-9 <= f["x"] <= route[k + 1, 0] + 1e-9
             assert sign * (route[k + 1, 2] - route[k, 2]) == pytest.approx(f["height"])
+    # A ramp with its tilt and rise (the plateau after it is no feature), a hump its rise.
+    ramp, = features(preset("incline@20").sidecar())
+    assert ramp["what"] == "the 20° ramp" and (ramp["x"], ramp["x_end"]) == (1.0, 2.0)
+    assert ramp["height"] == pytest.approx(math.tan(math.radians(20.0)))
+    hump, = features(preset("arc_hump@0.08").sidecar())
+    assert hump["what"] == "the arc hump" and hump["height"] == pytest.approx(0.08)
+    assert features(preset("flat").sidecar()) == []
 
 
 @pytest.fixture(scope="module")

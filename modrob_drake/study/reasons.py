@@ -9,10 +9,11 @@ measured — never "budget". :func:`measure_stop` reads one finished run
   ``stuck_since`` [s]: the time after which the centre of mass advanced less
   than :data:`STUCK_PROGRESS` along the route (None if it kept moving);
   ``progress``/``route_length`` [m] along the route;
-* ``feature``: the next feature ahead of the front — for stairs the next
-  riser (``riser k of n`` and its height), else the start of the course's
-  feature patch — and ``to_feature`` [m] (negative: the front is past its
-  start, on the feature);
+* ``feature``: the feature the front is on (a ramp, hump or rough patch,
+  :func:`features`) or else the next one ahead — for stairs the next riser
+  (``riser k of n``; a front up to :data:`RISER_SLACK` past a riser is still
+  at it) — and ``to_feature`` [m] from the front to its start (negative:
+  the front is past its start);
 * ``torque_limit_share``: share of (sample, joint) pairs at the effort limit
   over the run (:func:`modrob_drake.validity.torque_limit_share`);
 * slip: ``low_module_speed`` [m/s], the mean horizontal speed of the lowest
@@ -37,7 +38,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["STUCK_PROGRESS", "features", "measure_stop", "reason_text"]
+__all__ = ["STUCK_PROGRESS", "RISER_SLACK", "features", "measure_stop", "reason_text"]
 
 #: Progress along the route [m] below which the rest of a run counts as stuck.
 STUCK_PROGRESS = 0.05
@@ -46,31 +47,51 @@ _STRIDE = 5
 
 
 def features(sidecar: dict | None) -> list[dict]:
-    """The features along +x of a course sidecar: stairs risers and other patches' starts.
+    """The features along +x of a course sidecar: stairs risers, ramps, humps, rough patches.
 
-    Each is ``{"x": position [m], "what": text, "height": [m]}``, by x. A
-    stairs patch (algorithm 3, turned onto +x at ``placement``) gives one
-    entry per riser k (1..n) at ``x0 + k·D`` going up or down (report §4's
-    algorithm 3 layout, :func:`~modrob_drake.terrain.stairs`: tread k spans
-    [kD, (k+1)D]; going down the top landing lies before tread 0).
-    Any other patch gives its start ``bounds[0][0]`` and its height span.
+    Each is ``{"x": start [m], "x_end": end [m], "what": text, "height": [m],
+    "kind": "riser" | "patch"}``, by x. A stairs patch (algorithm 3, turned
+    onto +x at ``placement``) gives one entry per riser k (1..n) at
+    ``x0 + k·D`` going up or down (report §4's algorithm 3 layout,
+    :func:`~modrob_drake.terrain.stairs`: tread k spans [kD, (k+1)D]; going
+    down the top landing lies before tread 0), its height the step height.
+    A planar patch (algorithm 1) is a feature when it is tilted (a ramp: its
+    tilt from the normal, its height the rise over its bounds) or has height
+    variation (rough: its peak); an arc hump (algorithm 2) its rise. Level
+    planes without height variation (run-ins, plateaus) are not features.
     """
     out: list[dict] = []
     for p in (sidecar or {}).get("patches", []):
         prm = p.get("params") or {}
-        x0 = float(p["bounds"][0][0])
-        if prm.get("algorithm") == 3:
+        (x0, _, z0), (x1, _, z1) = p["bounds"]
+        alg = prm.get("algorithm")
+        if alg == 3:
             n, h, d = int(prm["steps"]), float(prm["step_height"]), float(prm["step_depth"])
-            x0 = float(p["placement"][0])
-            xs = [x0 + k * d for k in range(1, n + 1)]
+            xp = float(p["placement"][0])
             kind = "riser" if int(prm.get("direction", 1)) >= 0 else "step down"
-            out += [{"x": x, "what": f"{kind} {k + 1} of {n}", "height": h}
-                    for k, x in enumerate(xs)]
+            out += [{"x": xp + k * d, "x_end": xp + k * d, "what": f"{kind} {k} of {n}",
+                     "height": h, "kind": "riser"} for k in range(1, n + 1)]
+            continue
+        if alg == 1:
+            tilt = math.degrees(math.acos(min(1.0, abs(float(prm["normal"][2])))))
+            if tilt > 0.5:
+                what, height = f"the {tilt:.0f}° ramp", float(z1) - float(z0)
+            elif float(prm.get("height_amplitude") or 0.0) > 0:
+                what, height = "the rough patch", float(prm["height_amplitude"])
+            else:
+                continue
         else:
-            span = float(p["bounds"][1][2]) - float(p["bounds"][0][2])
-            out.append({"x": x0, "what": f"{p.get('surface_type', 'feature')} start",
-                        "height": span})
+            what, height = f"the {p.get('surface_type', 'feature')}", float(z1) - float(z0)
+            if alg == 2 and "rise" in prm:
+                what, height = "the arc hump", float(prm["rise"])
+        out.append({"x": float(x0), "x_end": float(x1), "what": what, "height": height,
+                    "kind": "patch"})
     return sorted(out, key=lambda f: f["x"])
+
+
+#: A front this far past a riser still counts as stopped at it [m] (the lead module
+#: tilts against the riser, so its centre plus half a module can pass the riser's x).
+RISER_SLACK = 0.03
 
 
 def measure_stop(built, result) -> dict[str, Any]:
@@ -122,8 +143,10 @@ def measure_stop(built, result) -> dict[str, Any]:
         if k.sum() >= 2 and com_t[k][-1] > com_t[k][0]:
             com_speed = float((s[k][-1] - s[k][0]) / (com_t[k][-1] - com_t[k][0]))
     feats = features(built.course_sidecar)
-    ahead = [f for f in feats if f["x"] > front_x - size]  # the one being climbed, or next
-    feat = ahead[0] if ahead else (feats[-1] if feats else None)
+    on = [f for f in feats if f["kind"] == "patch" and f["x"] <= front_x <= f["x_end"]]
+    ahead = [f for f in feats if f["x"] > front_x - (RISER_SLACK if f["kind"] == "riser"
+                                                     else 0.0)]
+    feat = on[0] if on else ahead[0] if ahead else (feats[-1] if feats else None)
     route = np.asarray(built.route_W, dtype=float)
     height = feat["height"] if feat else float(np.ptp(route[:, 2])) if len(route) else 0.0
     validity = result.validity or {}
@@ -133,6 +156,7 @@ def measure_stop(built, result) -> dict[str, Any]:
         "route_length": float(route_length(built.route_W)),
         "feature": None if feat is None else feat["what"],
         "feature_x": None if feat is None else float(feat["x"]),
+        "feature_kind": None if feat is None else feat["kind"],
         "to_feature": None if feat is None else float(feat["x"] - front_x),
         "feature_height": float(height), "module_size": size,
         "max_lift": max_lift,
@@ -151,6 +175,7 @@ def reason_text(m: dict[str, Any]) -> str:
     if m.get("feature") is not None:
         d = m["to_feature"]
         rel = (f"{d:.2f} m before {m['feature']}" if d >= 0
+               else f"{-d:.2f} m into {m['feature']}" if m.get("feature_kind") == "patch"
                else f"{-d:.2f} m past {m['feature']}")
         where = f"front stopped {rel} (x = {m['feature_x']:.2f} m)"
     where += (f", stuck from {m['stuck_since']:.1f} s" if m.get("stuck_since") is not None

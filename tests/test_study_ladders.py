@@ -107,7 +107,8 @@ def _cell(formation, terrain, success, val=10.0, instances=()):
 
 
 def test_envelope_takes_the_hardest_level_crossed_by_80_percent():
-    failed = [{"seed": 1000, "success": False, "reason": "front stopped 0.05 m before riser 1"}]
+    failed = [{"seed": 1000, "success": False, "valid": False,
+               "reason": "front stopped 0.05 m before riser 1"}]
     cells = [_cell("caterpillar-9", "stairs_up@0.01", 1.0, 30),
              _cell("caterpillar-9", "stairs_up@0.02", 1.0, 32),
              _cell("caterpillar-9", "stairs_up@0.03", 0.5, 40),
@@ -135,6 +136,7 @@ def test_envelope_takes_the_hardest_level_crossed_by_80_percent():
     md = envelope_md(env, cells)
     assert "| stairs_up | 5 cm | 1 cm |" in md and "| incline | – | – |" in md
     assert "### stairs_up@0.06" in md and "front stopped 0.05 m before riser 1" in md
+    assert "50.00 ± 0.50 (79%) ✗ ⚠ 1/1 invalid" in md
     # With the cross-evaluation: the caterpillar's 5 cm gait crosses 6 cm on its
     # instances, so 6 cm is crossed by some formation's gait; the own-gait figures stay.
     cross = [{"formation": "caterpillar-9", "gait_terrain": "stairs_up@0.05",

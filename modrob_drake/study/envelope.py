@@ -45,7 +45,8 @@ def envelope(cells: Sequence[Cell], cross: Sequence[dict] | None = None, *,
 
     Each holds ``formation``, ``ladder``, ``unit``, ``levels`` (by level:
     ``level``, ``terrain``, ``group``, ``val_mean``, ``val_std``,
-    ``success``, ``crossed`` = success ≥ ``min_success``) and ``hardest``
+    ``success``, ``crossed`` = success ≥ ``min_success``, ``invalid`` = how
+    many of the ``n`` held-out runs broke the validity rule) and ``hardest``
     (the largest crossed level, or None). Formations and ladders in the
     order of first appearance. With ``cross`` (:func:`~.cross.cross_evaluate`)
     each level also holds ``any_success`` and ``any_gait``: the best success
@@ -72,7 +73,10 @@ def envelope(cells: Sequence[Cell], cross: Sequence[dict] | None = None, *,
             "levels": []})
         rec["levels"].append({"level": lad[1], "terrain": c.terrain, "group": tuple(c.group),
                               "val_mean": c.val_mean, "val_std": c.val_std,
-                              "success": c.success, "crossed": c.success >= min_success})
+                              "success": c.success, "crossed": c.success >= min_success,
+                              "invalid": sum(1 for i in c.instances
+                                             if i.get("valid") is False),
+                              "n": len(c.instances)})
         if (c.formation, c.terrain) in best_any:
             succ, gait = best_any[(c.formation, c.terrain)]
             rec["levels"][-1].update(any_success=succ, any_gait=gait,
@@ -171,12 +175,16 @@ def envelope_md(env: list[dict], cells: Sequence[Cell], group_choice: dict | Non
                 group = lv["group"]
                 txt = (f"{lv['val_mean']:.2f} ± {lv['val_std']:.2f} ({lv['success']:.0%})"
                        + ("" if lv["crossed"] else " ✗"))
+                if lv["invalid"]:
+                    txt += f" ⚠ {lv['invalid']}/{lv['n']} invalid"
                 if lv.get("any_crossed") and not lv["crossed"]:
                     txt += f" (crossed by the {lv['any_gait']} gait, {lv['any_success']:.0%})"
                 row.append(txt)
             lines.append(f"| {_unit(level, unit)} (%d;%d) | " % group + " | ".join(row) + " |")
     lines += ["", "Val = Tr + V_tr + A_tr + T (report eq. 21; smaller is better), mean ± std over "
-              "the held-out instances; (x%) = share crossed; ✗ = not crossed."]
+              "the held-out instances; (x%) = share crossed; ✗ = not crossed; ⚠ k/n invalid = "
+              "k of the n held-out runs broke the validity rule (flipped or airborne, "
+              "`modrob_drake/validity.py`; recorded, not counted against success)."]
     missing = uncrossed_levels(env)
     lines += ["", "## Levels crossed by no formation", ""]
     if not missing:

@@ -23,9 +23,10 @@ measured — never "budget". :func:`measure_stop` reads one finished run
   if never stuck), against ``com_speed`` [m/s], the centre of mass's
   progress speed over the same stretch; their ratio is ``slip_ratio``;
 * reach: ``feature_height`` [m] (the step height of stairs, the rise of a
-  hump, the route's height gain otherwise) in module sizes, against
-  ``max_lift`` [m], the highest any module's centre rose above its start
-  height during the run.
+  hump or ramp, a rough patch's peak) in module sizes, against ``max_lift``
+  [m], the largest vertical swing (highest minus lowest height) of any one
+  module's centre over the same stretch as the slip figures: while stuck,
+  how high the formation lifts a module off the ground it stands on.
 
 :func:`reason_text` writes it in one line ("front stopped 0.05 m before
 riser 1 of 4 (0.08 m) at x = 1.15 m since 6.2 s; ...").
@@ -116,7 +117,6 @@ def measure_stop(built, result) -> dict[str, Any]:
             pos[j, b] = plant.EvalBodyPoseInWorld(ctx, body).translation()
     ts = t[idx]
     front_x = float(np.max(pos[-1, :, 0]) + size / 2) if len(idx) else math.nan
-    max_lift = float(np.max(pos[:, :, 2] - pos[0, :, 2])) if len(idx) else 0.0
 
     com_t = np.asarray(result.com_t, dtype=float)
     _, s = distance_to_route(np.asarray(result.com_p, dtype=float), built.route_W)
@@ -130,6 +130,10 @@ def measure_stop(built, result) -> dict[str, Any]:
     t0 = ts[0] if stuck_since is None else stuck_since
     w = ts >= t0
     low_speed = com_speed = math.nan
+    # The largest vertical swing of one module's centre over the stretch: how high a
+    # module lifts off the ground it stands on (while stuck the ground under it is the
+    # same).
+    max_lift = float(np.max(np.ptp(pos[w][:, :, 2], axis=0))) if w.any() else 0.0
     if w.sum() >= 2:
         low = np.argmin(pos[w][:, :, 2], axis=1)  # the lowest module at each sample
         p_low = pos[w][np.arange(w.sum()), low, :2]
@@ -187,8 +191,9 @@ def reason_text(m: dict[str, Any]) -> str:
         parts.append(f"lowest module's centre moving {m['low_module_speed']:.3f} m/s "
                      f"horizontally against CoM progress {m['com_speed']:.3f} m/s")
     parts.append(f"feature height {m['feature_height']:.3f} m = "
-                 f"{m['feature_height'] / m['module_size']:.1f} module sizes, highest module "
-                 f"lift {m['max_lift']:.3f} m")
+                 f"{m['feature_height'] / m['module_size']:.1f} module sizes, largest module "
+                 f"lift {m['max_lift']:.3f} m" + (" while stuck" if m.get("stuck_since")
+                                                  is not None else " over the run"))
     if not m.get("valid", True):
         parts.append(f"invalid: {m['invalid_reason']}")
     return "; ".join(parts)

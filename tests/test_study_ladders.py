@@ -1,4 +1,5 @@
-"""The study over difficulty ladders (issue 14 §1, 2, 6): --terrains, curriculum, envelope, reasons."""
+"""The study over difficulty ladders (issue 14 §1, 2, 6): --terrains, curriculum, envelope,
+reasons."""
 
 import csv
 import json

@@ -83,9 +83,10 @@ def rescore(scenario: sc.Scenario, seeds: Sequence[int], *, duration: float | No
     (:meth:`~modrob_drake.simulate.RunResult.val_to_route_end`: extrapolated at
     the target speed for a run that did not finish); ``val_scored`` is Val of
     the simulated part alone; ``valid``/``invalid_reason`` are the run's
-    :mod:`~modrob_drake.validity` rule (recorded, not part of success). An instance that did not cross carries
-    ``measured`` (:func:`.reasons.measure_stop`: where it stopped, torque
-    limit, slip, feature height against lift) and ``reason`` (its text).
+    :mod:`~modrob_drake.validity` rule (recorded, not part of success). An
+    instance that did not cross carries ``measured``
+    (:func:`.reasons.measure_stop`: where it stopped, torque limit, slip,
+    feature height against lift) and ``reason`` (its text).
     """
     from ..builder import build
     from ..simulate import SimulationDiverged, simulate

@@ -107,7 +107,8 @@ def uncrossed_levels(env: list[dict]) -> list[str]:
 
 
 def envelope_csv(env: list[dict]) -> str:
-    """``envelope.csv``: one row per (formation, ladder, level), with the ladder's hardest crossed."""
+    """``envelope.csv``: one row per (formation, ladder, level), with the ladder's hardest
+    level crossed (own gait, and any gait where cross-evaluated)."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["formation", "ladder", "level", "unit", "terrain", "group", "val_mean",

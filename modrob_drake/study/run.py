@@ -46,8 +46,9 @@ ladder's easiest level and the presets follow the warm-start rule above.
 Modules: :mod:`.settings` (StudySettings, constants), :mod:`.cells` (a cell:
 its scenario, optimisation and re-scores, :class:`~.cells.Cell`),
 :mod:`.cross` (cross-evaluation, the gait per group, the policy),
-:mod:`.report` (tables, heatmap), :mod:`.envelope` and
-:mod:`.reasons` (the capability envelope, measured non-crossing reasons); this module runs them in order.
+:mod:`.report` (tables, heatmap), :mod:`.envelope` and :mod:`.reasons`
+(the capability envelope, measured non-crossing reasons); this module runs
+them in order.
 
 Resumable: a cell whose ``cell.json`` exists (for the same settings) is
 skipped; an interrupted cell resumes its optimisation journal.

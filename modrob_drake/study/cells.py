@@ -83,8 +83,9 @@ def rescore(scenario: sc.Scenario, seeds: Sequence[int], *, duration: float | No
     (:meth:`~modrob_drake.simulate.RunResult.val_to_route_end`: extrapolated at
     the target speed for a run that did not finish); ``val_scored`` is Val of
     the simulated part alone; ``valid``/``invalid_reason`` are the run's
-    :mod:`~modrob_drake.validity` rule (recorded, not part of success). An
-    instance that did not cross carries ``measured``
+    :mod:`~modrob_drake.validity` rule; an invalid run (flipped or airborne,
+    issue 14 §5: a gait no robot could use) is not a success even where it
+    reached the route's end. An instance that did not cross carries ``measured``
     (:func:`.reasons.measure_stop`: where it stopped, torque limit, slip,
     feature height against lift) and ``reason`` (its text).
     """
@@ -108,14 +109,18 @@ def rescore(scenario: sc.Scenario, seeds: Sequence[int], *, duration: float | No
                "tr": sc_.tr, "v_tr": sc_.v_tr, "a_tr": sc_.a_tr, "total_time": sc_.total_time,
                "speed": r.progress() / t_end, "progress": r.progress(),
                "completion_time": r.completion_time,
-               "success": bool(r.route_completed and np.all(np.isfinite(r.com_p))),
                "valid": bool((r.validity or {}).get("valid", True)),
                "invalid_reason": (r.validity or {}).get("invalid_reason", "")}
+        row["success"] = bool(r.route_completed and np.all(np.isfinite(r.com_p))
+                              and row["valid"])
         if not row["success"]:
             from .reasons import measure_stop, reason_text
 
-            row["measured"] = measure_stop(built, r)
-            row["reason"] = reason_text(row["measured"])
+            reasons = [] if row["valid"] else [f"invalid gait ({row['invalid_reason']})"]
+            if not r.route_completed:
+                row["measured"] = measure_stop(built, r)
+                reasons.append(reason_text(row["measured"]))
+            row["reason"] = "; ".join(reasons)
         rows.append(row)
     return rows
 

@@ -185,7 +185,7 @@ def envelope_md(env: list[dict], cells: Sequence[Cell], group_choice: dict | Non
     lines += ["", "Val = Tr + V_tr + A_tr + T (report eq. 21; smaller is better), mean ± std over "
               "the held-out instances; (x%) = share crossed; ✗ = not crossed; ⚠ k/n invalid = "
               "k of the n held-out runs broke the validity rule (flipped or airborne, "
-              "`modrob_drake/validity.py`; recorded, not counted against success)."]
+              "`modrob_drake/validity.py`; an invalid run is not a success)."]
     missing = uncrossed_levels(env)
     lines += ["", "## Levels crossed by no formation", ""]
     if not missing:

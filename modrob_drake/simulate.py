@@ -103,6 +103,10 @@ class RunResult:
     #: Tilt, flight and torque-saturation figures and the rule ``valid``
     #: (:func:`modrob_drake.validity.measure`); None for a fixed base.
     validity: dict | None = None
+    #: ``{"reason", "t", "rule", "replay"}`` when an early-stop rule ended the
+    #: run at ``t`` (:mod:`modrob_drake.early_stop`): then the CoM log, the
+    #: score and ``validity`` are of the run extended to ``sim_time``.
+    stopped_early: dict | None = None
 
     @property
     def route_completed(self) -> bool:
@@ -182,7 +186,7 @@ def _describe_nonfinite(built: BuiltDiagram, x: np.ndarray) -> str:
 def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bool = True,
              chunk: float = 0.25, record: bool = False, simulator: Simulator | None = None,
              initial_state: Callable[[Any, Any], None] | None = None,
-             stop_at_route_end: bool = False) -> RunResult:
+             stop_at_route_end: bool = False, early_stop=None) -> RunResult:
     """Simulate ``built`` for ``duration`` seconds (default: the scenario's) and score it.
 
     Args:
@@ -197,6 +201,11 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
         stop_at_route_end: end the run at the first chunk boundary after the
             robot reached the route's end (the score stops there anyway);
             optimisation rollouts use it to save time.
+        early_stop: an :class:`modrob_drake.early_stop.EarlyStop`: end a run
+            that is stuck, fallen or flipped (issue 14 §4), checked every
+            ``early_stop.check_period`` s; the result is then scored as the
+            run extended to ``duration`` (``RunResult.stopped_early``;
+            ``sim_time`` is ``duration``, or the route's end).
 
     Raises:
         SimulationDiverged: a non-finite state or a solver failure, with the
@@ -247,6 +256,9 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     bounds = world_bounds(built)
     next_world_check = WORLD_CHECK_PERIOD
     bodies = [built.plant.get_body(i) for i in built.plant.GetBodyIndices(built.model_instance)]
+    monitor = None if early_stop is None else early_stop.monitor(built, chunk)
+    if monitor is not None:
+        monitor.start(plant_context)
     try:
         while t < duration - 1e-12:
             t_next = min(duration, t + chunk)
@@ -287,6 +299,11 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
                     _, p_log, _ = built.sink.log()
                     if len(p_log) > 1 and at_route_end(np.asarray(p_log[-1]), built.sink.route):
                         break
+            if monitor is not None and monitor.due(t):
+                if playback is not None:  # the state of the log's last sample, into scratch
+                    last_logged_com(built, built.metric_logger.FindLog(context), scratch)
+                if monitor.check(t, scratch if playback is not None else plant_context):
+                    break
     finally:
         bar.close()
     rotations = None
@@ -310,9 +327,40 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
         html = built.meshcat.StaticHtml()
     com_t, com_p, com_v = built.sink.log()
     log = built.state_logger.FindLog(context)
+    state_t, state = log.sample_times().copy(), log.data().T.copy()
+    desired = None
+    if built.desired_logger is not None:
+        desired = built.desired_logger.FindLog(context).data().T.copy()
+    horizon = t
+    stopped = None if monitor is None else monitor.stopped
+    scored_state_t, scored_state = state_t, state
+    if stopped is not None:  # score the run as extended to the horizon (early_stop docstring)
+        from .early_stop import extend_logs
+
+        rows = {"state": state, "desired": desired, **{f"rot:{k}": r for k, r in
+                                                      (rotations or {}).items()}}
+        rows = {k: v for k, v in rows.items() if v is not None}
+        if len(state_t) == len(com_t):
+            rows["state_t"] = state_t
+        com_t, com_p, com_v, rows = extend_logs(stopped, duration,
+                                                built.scenario.score.sample_period,
+                                                com_t, com_p, com_v, rows)
+        horizon = float(com_t[-1])
+        done = route_completion_index(np.asarray(com_p), built.sink.route)
+        if stop_at_route_end and done is not None:  # would have stopped at that chunk's end
+            horizon = min(duration, math.ceil(com_t[done] / chunk - 1e-9) * chunk)
+            keep = com_t <= horizon + 1e-9
+            com_t, com_p, com_v = com_t[keep], com_p[keep], com_v[keep]
+            rows = {k: v[:len(com_t)] if len(v) == len(keep) else v for k, v in rows.items()}
+        built.sink.set_log(com_t, com_p, com_v)
+        if "state_t" in rows:
+            scored_state_t = com_t
+        scored_state = rows["state"]
+        desired = rows.get("desired")
+        if rotations is not None:
+            rotations = {k: rows[f"rot:{k}"] for k in rotations}
     completed_at = route_completion_index(np.asarray(com_p), built.sink.route)
     score = built.sink.score(until_index=completed_at)
-    state_t, state = log.sample_times().copy(), log.data().T.copy()
     tracking = None
     if built.ik_target is not None:
         tracking = _tracking_error(built, state_t, state)
@@ -322,14 +370,12 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
         for name, logger in built.timeline_loggers.items():
             lg = logger.FindLog(context)
             timeline[name] = (lg.sample_times().copy(), lg.data().T.copy())
-    desired = None
-    if built.desired_logger is not None:
-        desired = built.desired_logger.FindLog(context).data().T.copy()
     from .validity import measure
 
-    validity = measure(built, state_t, state, np.asarray(com_t), np.asarray(com_v), desired,
-                       rotations=rotations)
-    return RunResult(score=score, sim_time=t, wall_time=wall, cpu_time=cpu,
+    validity = measure(built, scored_state_t, scored_state, np.asarray(com_t),
+                       np.asarray(com_v), desired, rotations=rotations)
+    return RunResult(score=score, sim_time=horizon, wall_time=wall, cpu_time=cpu,
+                     stopped_early=None if stopped is None else dict(stopped),
                      tracking_error=tracking, timeline=timeline, validity=validity,
                      completion_time=None if completed_at is None else float(com_t[completed_at]),
                      target_speed=built.sink.target_speed,

@@ -67,6 +67,9 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--no-recording", action="store_true", help="skip best_recording.html")
     p.add_argument("--list-params", action="store_true",
                    help="list the scenario's parameter names and default bounds, then exit")
+    p.add_argument("--no-early-stop", action="store_true",
+                   help="run every rollout to the end (default: stop stuck, fallen or "
+                   "flipped rollouts early and score them as run to the end)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--force", action="store_true", help="write into a folder that holds files "
                    "modrob did not write (they are kept)")
@@ -125,6 +128,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise cli.CliError(str(e)) from None
 
+    from ..early_stop import EarlyStop
     from .run import OptimizeSettings, optimize
 
     settings = OptimizeSettings(
@@ -133,7 +137,8 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         resume=args.resume, duration=args.duration, instances=args.instances,
         progress=not args.quiet, params=params, bounds=bounds, address=args.address,
         popsize=args.popsize, gait_space=args.space, holdout_instances=args.holdout,
-        record=not args.no_recording, label=f"{label}_optimized", force=args.force)
+        record=not args.no_recording, label=f"{label}_optimized", force=args.force,
+        early_stop=None if args.no_early_stop else EarlyStop())
     try:
         result = optimize(scenario, settings)
     except ValueError as e:

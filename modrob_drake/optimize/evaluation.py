@@ -47,6 +47,15 @@ Failed rollouts get a penalty instead of their value, never an exception:
 * ``stuck`` — the horizontal displacement of the centre of mass is below
   ``stuck_speed · duration`` (default 1 mm/s).
 
+Early termination (issue 14 §4, on by default: ``EvalConfig.early_stop``):
+a rollout that is stuck, fallen or flipped is ended early
+(:mod:`modrob_drake.early_stop`) and scored as its logs extended to the
+horizon by replaying its last seconds, so the rules above give it the status
+and ``f`` it would have had running on as it was going; its row records
+``stopped_early`` (``{"rule", "t", "reason", "replay"}``) and every row
+``sim_s``, the seconds actually simulated. ``early_stop=None`` runs every
+rollout to the end.
+
 Penalty ``f`` (the same for every failed status, invalid gaits included, so
 no failure ranks above another and none above a gait that works):
 ``speed`` → +1.0 (as if it went backwards at 1 m/s, worse than
@@ -59,6 +68,7 @@ the rollout produced them.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -67,6 +77,7 @@ from typing import Any
 import numpy as np
 
 from .. import scenario as sc
+from ..early_stop import EarlyStop
 from ..route import route_length, route_segment_lengths
 
 __all__ = ["OBJECTIVES", "EvalConfig", "RolloutWorker", "penalty_value", "check_objective",
@@ -139,6 +150,10 @@ class EvalConfig:
             None = half the module edge.
         penalty: penalty ``f`` of a failed instance; None = :func:`penalty_value`.
         validity: penalise flipped / airborne rollouts (:mod:`modrob_drake.validity`).
+        early_stop: end stuck / fallen / flipped rollouts early and score them
+            as extended to the horizon (:mod:`modrob_drake.early_stop`); None =
+            run every rollout to the end. Its ``fall_drop`` (None) follows
+            ``fall_drop`` here and its flipped rule ``validity``.
     """
 
     objective: str
@@ -148,6 +163,7 @@ class EvalConfig:
     fall_drop: float | None = None
     penalty: float | None = None
     validity: bool = True
+    early_stop: EarlyStop | None = EarlyStop()
 
     def __post_init__(self):
         if self.objective not in OBJECTIVES:
@@ -169,6 +185,18 @@ class EvalConfig:
                              f"{self.fall_drop!r}")
         if self.penalty is not None and not math.isfinite(self.penalty):
             raise ValueError(f"penalty must be finite or None; got {self.penalty!r}")
+        if self.early_stop is not None and not isinstance(self.early_stop, EarlyStop):
+            raise ValueError(f"early_stop must be an EarlyStop or None; got {self.early_stop!r}")
+
+    @property
+    def stop_rules(self) -> EarlyStop | None:
+        """The early-stop rules in effect: ``early_stop`` with this config's fall and validity."""
+        es = self.early_stop
+        if es is None:
+            return None
+        return dataclasses.replace(
+            es, fall_drop=self.fall_drop if es.fall_drop is None else es.fall_drop,
+            invalid=es.invalid and bool(self.validity))
 
     @property
     def penalty_f(self) -> float:
@@ -181,7 +209,8 @@ class EvalConfig:
         return {"objective": self.objective, "duration": float(self.duration),
                 "seeds": [int(s) for s in self.seeds], "stuck_speed": float(self.stuck_speed),
                 "fall_drop": self.fall_drop, "penalty": self.penalty_f,
-                "validity": bool(self.validity)}
+                "validity": bool(self.validity),
+                "early_stop": None if self.early_stop is None else self.stop_rules.to_dict()}
 
 
 def _finite_or_none(x: Any) -> float | None:
@@ -268,11 +297,15 @@ class RolloutWorker:
 
         try:
             r = simulate_gait(inst.built, vec, inst.simulator, duration=cfg.duration,
-                              stop_at_route_end=True)
+                              stop_at_route_end=True, early_stop=cfg.stop_rules)
         except SimulationDiverged as e:
             out.update(status="diverged", reason=str(e), f=cfg.penalty_f)
             return out
         out.update(classify(r, cfg, inst.built.formation.module.size))
+        stopped = getattr(r, "stopped_early", None)
+        out["sim_s"] = float(r.sim_time if stopped is None else stopped["t"])
+        if stopped is not None:
+            out["stopped_early"] = {k: stopped[k] for k in ("rule", "t", "reason", "replay")}
         return out
 
     def evaluate(self, vector, seeds=None) -> dict:

@@ -31,6 +31,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from .. import scenario as sc
+from ..early_stop import EarlyStop
 from .._io import atomic_write_json, atomic_write_text
 from .evaluation import OBJECTIVES, EvalConfig, check_objective
 from .executors import EXECUTORS, default_workers, make_executor
@@ -267,6 +268,11 @@ class OptimizeSettings:
         record: write ``best_recording.html`` (Meshcat) when ``out`` is given.
         label: scenario name in ``best.yaml``.
         stuck_speed, fall_drop, penalty: see :mod:`.evaluation`.
+        early_stop: end stuck / fallen / flipped rollouts early, scored as run
+            to the end (:mod:`modrob_drake.early_stop`, issue 14 §4; recorded
+            in the journal header); None = every rollout runs to the end
+            (``modrob optimize --no-early-stop``). The held-out re-scores use
+            the same rules, so their figures compare with the training ones.
         force: write into an ``out`` holding files modrob did not write (they
             are kept; see :mod:`modrob_drake.outdir`).
     """
@@ -293,6 +299,7 @@ class OptimizeSettings:
     stuck_speed: float = 0.001
     fall_drop: float | None = None
     penalty: float | None = None
+    early_stop: EarlyStop | None = EarlyStop()
     force: bool = False
 
 
@@ -355,7 +362,8 @@ def optimize(scenario: sc.Scenario, settings: OptimizeSettings | None = None, *,
     train_seeds = tuple(base.random_seed + k for k in range(instances))
     holdout_seeds = tuple(base.random_seed + instances + j for j in range(holdout))
     config = EvalConfig(objective=objective, duration=base.duration, seeds=train_seeds,
-                        stuck_speed=st.stuck_speed, fall_drop=st.fall_drop, penalty=st.penalty)
+                        stuck_speed=st.stuck_speed, fall_drop=st.fall_drop, penalty=st.penalty,
+                        early_stop=st.early_stop)
     yaml_text = sc.dump_scenario(base, name="scenario")
     s_hash = scenario_hash(yaml_text)
     header = {"kind": "header", "format": FORMAT, "scenario_hash": s_hash, "config": {

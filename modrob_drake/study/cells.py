@@ -201,6 +201,7 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
     ``cell_dir``) whose best gait the optimisation starts from (the study's
     warm start); None = the preset gait.
     """
+    from ..early_stop import EarlyStop
     from ..optimize import OptimizeSettings, optimize
 
     done = cell_dir / "cell.json"
@@ -224,7 +225,8 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
         optimizer=st.optimizer, objective="val", budget=st.budget, workers=workers,
         executor=executor, address=address, seed=st.seed, out=cell_dir,
         resume=resume or (cell_dir / "journal.jsonl").exists(), instances=st.train_instances,
-        holdout_instances=0, record=False, progress=progress, label=f"{formation}__{terrain}"))
+        holdout_instances=0, record=False, progress=progress, label=f"{formation}__{terrain}",
+        early_stop=EarlyStop() if st.early_stop else None))
     seeds = [HOLDOUT_SEED_BASE + st.seed * 100 + j for j in range(st.instances)]
     best = result.best_scenario
     rows = rescore(best, seeds)

@@ -36,6 +36,10 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", required=True)
     p.add_argument("--resume", action="store_true")
     p.add_argument("--no-recording", action="store_true")
+    p.add_argument("--no-early-stop", action="store_true",
+                   help="run every optimisation rollout to the end (default: stop stuck, "
+                   "fallen or flipped rollouts early; the table's re-scores always run to "
+                   "the end)")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--force", action="store_true", help="write into a folder that holds files "
                    "modrob did not write (they are kept)")
@@ -52,7 +56,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
                        budget=args.budget, instances=args.instances,
                        train_instances=args.train_instances, optimizer=args.optimizer,
                        duration=args.duration, seed=args.seed,
-                       cross_instances=args.cross_instances, warm_start=args.warm_start)
+                       cross_instances=args.cross_instances, warm_start=args.warm_start,
+                       early_stop=not args.no_early_stop)
     try:
         summary = study(st, args.out, workers=args.workers, executor=args.executor,
                         address=args.address, resume=args.resume, progress=not args.quiet,

@@ -53,12 +53,18 @@ class StudySettings:
     #: Terrain whose optimised gait starts every other terrain's optimisation
     #: (None: all start from the formation's preset gait). Recorded per cell.
     warm_start: str | None = None
+    #: Stop stuck / fallen / flipped rollouts of the optimisation early
+    #: (:mod:`modrob_drake.early_stop`, scored as run to the end); the
+    #: table's re-scores on held-out instances always run to the end (their
+    #: success is measured, not predicted). Part of :meth:`key`.
+    early_stop: bool = True
 
     def key(self) -> dict:
         """The settings that decide a cell's numbers (a cell is reused only for the same key)."""
         return {"budget": self.budget, "instances": self.instances,
                 "train_instances": self.train_instances, "optimizer": self.optimizer,
-                "duration": self.duration, "seed": self.seed}
+                "duration": self.duration, "seed": self.seed,
+                "early_stop": bool(self.early_stop)}
 
 
 def validate_settings(st: StudySettings) -> None:

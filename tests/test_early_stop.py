@@ -1,0 +1,119 @@
+"""Early termination of rollouts (issue 14 §4, modrob_drake.early_stop): never a run that crosses."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from modrob_drake import scenario as sc
+from modrob_drake.early_stop import EarlyStop, extend_logs
+from modrob_drake.optimize import EvalConfig, ParameterSpace, RolloutWorker
+
+ROOT = Path(__file__).resolve().parents[1]
+CATERPILLAR = ROOT / "systems" / "caterpillar_flat.yaml"
+
+
+def _crossing_scenario():
+    """The preset caterpillar on flat ground with a 0.6 m route: it crosses in about 6 s."""
+    s = sc.load_scenario(CATERPILLAR)
+    s.route.points = [list(p) for p in s.route.points]
+    start = np.array(s.route.points[0], dtype=float)
+    end = np.array(s.route.points[-1], dtype=float)
+    short = start + 0.6 * (end - start) / np.linalg.norm(end - start)
+    s.route.points = [start.tolist(), short.tolist()]
+    return s
+
+
+def _workers(s, duration, rules):
+    text = sc.dump_scenario(s)
+    full = RolloutWorker(text, EvalConfig(objective="val", duration=duration, early_stop=None))
+    early = RolloutWorker(text, EvalConfig(objective="val", duration=duration, early_stop=rules))
+    return full, early, ParameterSpace(s)
+
+
+def test_a_crossing_gait_is_never_stopped_and_scores_bit_identically():
+    s = _crossing_scenario()
+    # Tight rules: a 2 s window, the fall and flip holds and the checks at 0.5 s.
+    rules = EarlyStop(window=2.0, min_progress=0.1, fall_hold=0.5, flip_hold=0.5,
+                      check_period=0.5)
+    full, early, space = _workers(s, 12.0, rules)
+    vec = space.controller_vector(space.start_unit())
+    a = full.rollout(vec, 0)
+    b = early.rollout(vec, 0)
+    assert a["status"] == "ok" and a["sim_s"] < 12.0  # it reached the route's end
+    assert "stopped_early" not in b
+    assert a == b  # every figure, bit for bit
+
+
+def test_a_clamped_robot_is_stopped_early_and_classified_as_the_full_run():
+    s = sc.load_scenario(CATERPILLAR)
+    rules = EarlyStop(window=2.0)
+    full, early, space = _workers(s, 5.0, rules)
+    still = space.controller_vector(space.start_unit())
+    still[1:7] = 0.0  # zero amplitude: the formation does not move
+    a = full.rollout(still, 0)
+    b = early.rollout(still, 0)
+    assert b["stopped_early"]["rule"] == "stuck" and b["sim_s"] == pytest.approx(2.0)
+    assert a["sim_s"] == pytest.approx(5.0)
+    assert b["status"] == a["status"] == "stuck"
+    assert b["f"] == a["f"]
+    # Scored as run to the horizon: T of Val is the full duration.
+    assert b["val"] == pytest.approx(a["val"], abs=1e-3)
+    assert b["displacement"] == pytest.approx(a["displacement"], abs=1e-3)
+
+
+def test_the_extension_replays_the_last_window_shifted_by_its_displacement():
+    period = 0.5
+    t = np.arange(0, 7) * period                   # 0 .. 3 s
+    p = np.column_stack([0.01 * t, np.zeros_like(t), 0.05 + 0.0 * t])
+    v = np.column_stack([np.full_like(t, 0.01), np.zeros_like(t), np.zeros_like(t)])
+    state = np.arange(7)[:, None] * np.ones((1, 2))
+    stop = {"replay": 1.0}
+    t2, p2, v2, rows = extend_logs(stop, 5.0, period, t, p, v, {"state": state})
+    assert np.allclose(t2, np.arange(0, 11) * period)
+    # Steady creep replayed: the positions continue on the same line.
+    assert np.allclose(p2[:, 0], 0.01 * t2)
+    assert np.allclose(v2[:, 0], 0.01)
+    assert rows["state"][7:, 0].tolist() == [5, 6, 5, 6]  # the last 2 samples, over and over
+    # Nothing to add at the horizon.
+    same = extend_logs(stop, 3.0, period, t, p, v, {"state": state})
+    assert same[0] is t
+
+
+@pytest.mark.parametrize("kwargs, word", [
+    ({"window": 0.0}, "window"), ({"window": 0.2}, "window"),
+    ({"min_progress": -0.1}, "min_progress"), ({"fall_hold": float("nan")}, "fall_hold"),
+    ({"flip_hold": -1.0}, "flip_hold"), ({"fall_drop": 0.0}, "fall_drop"),
+    ({"check_period": 2.0}, "check_period"), ({"check_period": 0.1}, "check_period"),
+    ({"invalid": "yes"}, "invalid"), ({"min_progress": True}, "min_progress"),
+])
+def test_bad_settings_raise_naming_the_option(kwargs, word):
+    with pytest.raises(ValueError, match=word):
+        EarlyStop(**kwargs)
+
+
+def test_eval_config_records_the_rules_and_can_turn_them_off():
+    with pytest.raises(ValueError, match="early_stop"):
+        EvalConfig(objective="val", duration=1.0, early_stop={"window": 5})
+    on = EvalConfig(objective="val", duration=1.0, fall_drop=0.03, validity=False)
+    assert on.to_dict()["early_stop"]["fall_drop"] == 0.03  # the classifier's fall
+    assert on.to_dict()["early_stop"]["invalid"] is False   # no flip rule without validity
+    assert EvalConfig(objective="val", duration=1.0, early_stop=None).to_dict()[
+        "early_stop"] is None
+
+
+def test_cli_no_early_stop_flags():
+    import argparse
+
+    from modrob_drake.optimize.cli import register as reg_opt
+    from modrob_drake.study.cli import register as reg_study
+
+    ap = argparse.ArgumentParser()
+    sub = ap.add_subparsers()
+    reg_opt(sub)
+    reg_study(sub)
+    assert ap.parse_args(["optimize", "x", "--no-early-stop"]).no_early_stop is True
+    assert ap.parse_args(["optimize", "x"]).no_early_stop is False
+    assert ap.parse_args(["study", "--out", "o", "--no-early-stop"]).no_early_stop is True

@@ -2,41 +2,48 @@
 
     python bench/early_stop.py [--formation caterpillar-6] [--terrains stairs_up@0.06,flat]
         [--candidates 30] [--cma 10] [--duration 20] [--sigma 0.2] [--seed 0]
-        [--window 10] [--min-progress 0.1] [--json OUT]
+        [--variants 10:0.1:drift,10:0.1:nodrift,5:0.1:drift,...] [--json OUT]
 
 Issue 14 §4: "Stop a rollout that is stuck, fallen or diverged. Score it
 consistently: the ranking of candidates must not change against running to
 the end (measure this). Also report the share of simulated seconds saved."
 
 For each terrain (a study cell scenario, ``study.cells.cell_scenario``,
-instance seed 0) it draws ``--candidates`` gaits around the formation's
-preset (the ``default`` gait space's unit coordinates plus N(0, sigma²),
-clipped to the bounds) and one CMA-ES population of ``--cma`` (pycma's
-``ask`` around the preset, sigma0 = ``--sigma``), and evaluates each gait
-twice in the same run, interleaved, on the same built diagram: once run to
-the end (``EvalConfig(early_stop=None)``) and once with the early-stop rules
-(``EarlyStop(window, min_progress)``). Both use ``stop_at_route_end`` as the
-optimiser does. Prints JSON per terrain and over all terrains:
+instance seed 0, objective ``val`` as the study) it takes the preset gait,
+``--candidates`` gaits around it (the gait space's unit coordinates plus
+N(0, sigma²), clipped to the bounds) and one CMA-ES population of ``--cma``
+(pycma's ``ask`` around the preset, sigma0 = ``--sigma``), and evaluates each
+in the same run, interleaved, on the same built diagrams: run to the end
+(``EvalConfig(early_stop=None)``) and with the first rule set of
+``--variants`` simulated (``RolloutWorker.rollout``, what the optimiser runs).
+Every rule set of ``--variants`` (``W:P:drift|nodrift``: stuck window W s,
+min progress P module edges, replay with/without drift; the other rules at
+their defaults) is also *emulated* from the full run (:func:`emulate`: a
+rollout is deterministic, so up to its stop an early-stopped run is the full
+run); ``emulation_mismatches`` counts candidates where the emulation of the
+first set differs from its simulation (0 expected). Printed per terrain, for
+the simulated set (``simulated``) and each emulated one (``variants``):
 
 * ``sim_s_full`` / ``sim_s_early`` and ``saved_share`` = 1 − early / full
-  (simulated seconds);
+  (simulated seconds; both stop at the route's end as the optimiser does);
 * for the objectives ``val`` (the study's) and ``speed``: Kendall's tau-b
   (``scipy.stats.kendalltau``) of the candidates' ``f`` with and without early
   stop, whether the argmin is the same, the overlap of the top 5, and the
-  largest |Δf| among runs that were stopped;
-* ``status_changed``: runs whose status differs; ``stopped_ok_full``: runs
-  stopped early whose full run ended ``ok``; ``stopped_crossed_full``: runs
-  stopped early whose full run reached the route's end;
+  largest |Δf| (over stopped runs and over all);
+* ``status_changed`` / ``status_changes``; ``stopped_ok_full``: runs stopped
+  whose full run ended ``ok``; ``stopped_crossed_full``: runs stopped whose
+  full run reached the route's end;
 * ``longest_stall_then_moved`` [s]: over the full runs, the longest window
-  W (0.5 s grid) over which the route progress was below the stuck threshold
-  and after which the robot still gained at least one module edge along the
-  route — the stuck rule's window must be longer than this not to stop a
-  robot that pauses and then goes on.
+  (0.5 s grid) over which the route progress stayed below the first set's
+  stuck threshold and after which the robot still gained at least one module
+  edge along the route — a stuck window shorter than this would stop a robot
+  that pauses and then goes on.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -125,18 +132,98 @@ def ranking(full: list[dict], early: list[dict], stopped: list[bool], objective:
             "max_abs_df_all": float(np.abs(a - b).max())}
 
 
-def run_terrain(args, terrain: str, es: EarlyStop) -> dict:
+def emulate(built, r, rules: EarlyStop, cfg: EvalConfig, full: dict, chunk: float = 0.25
+            ) -> dict:
+    """The row ``rules`` would give, from the full run ``r`` alone (no second simulation).
+
+    A rollout is deterministic, so up to its stop an early-stopped run is the
+    full run: the monitor sees the full run's logged state at its check times
+    (simulate's chunk grid), and the stopped run's logs are the full run's
+    cut at the stop, then extended and scored as
+    :func:`~modrob_drake.simulate.simulate` does (``early_stop.extend_run``;
+    no set-point log, so ``torque_limit_share`` is left out). The bench checks
+    it against the simulated early stop for the first rule set.
+    """
+    from modrob_drake.early_stop import extend_run
+    from modrob_drake.simulate import RunResult, route_completion_index
+    from modrob_drake.validity import measure
+
+    plant, mi = built.plant, built.model_instance
+    ctx = plant.CreateDefaultContext()
+    mon = cfg.stop_rules.monitor(built, chunk) if rules is cfg.early_stop else \
+        dataclasses.replace(cfg, early_stop=rules).stop_rules.monitor(built, chunk)
+    plant.SetPositionsAndVelocities(ctx, mi, r.state[0])
+    mon.start(ctx)
+    n_chunks = int(round(r.sim_time / chunk))
+    for j in range(1, n_chunks + 1):
+        t = j * chunk
+        if j == n_chunks and r.route_completed:
+            break  # the full run ended here at the route's end, before its check
+        if mon.due(t):
+            k = int(np.searchsorted(r.state_t, t + 1e-9)) - 1
+            plant.SetPositionsAndVelocities(ctx, mi, r.state[k])
+            if mon.check(t, ctx):
+                break
+    if mon.stopped is None:
+        return dict(full)
+    t_stop = mon.stopped["t"]
+    k = int(np.searchsorted(r.com_t, t_stop + 1e-9))
+    com_t, com_p, com_v, st_t, rows, horizon = extend_run(
+        built, mon.stopped, cfg.duration, chunk, True,
+        (r.com_t[:k], r.com_p[:k], r.com_v[:k]), r.state_t[:k], {"state": r.state[:k]})
+    built.sink.set_log(com_t, com_p, com_v)
+    done = route_completion_index(com_p, built.sink.route)
+    rr = RunResult(score=built.sink.score(until_index=done), sim_time=horizon, wall_time=0.0,
+                   realtime_factor=0.0, cpu_time=0.0, com_t=com_t, com_p=com_p, com_v=com_v,
+                   state_t=st_t, state=rows["state"], state_names=[], route_W=built.route_W,
+                   completion_time=None if done is None else float(com_t[done]),
+                   target_speed=built.sink.target_speed, stopped_early=mon.stopped,
+                   validity=measure(built, st_t, rows["state"], com_t, com_v, None))
+    row = classify(rr, cfg, built.formation.module.size)
+    return row | {"sim_s": float(t_stop), "stopped_early": dict(mon.stopped)}
+
+
+def variant_stats(rows_full: list[dict], rows_early: list[dict]) -> dict:
+    """Saved share, ranking agreement and misjudged runs of one rule set (module docstring)."""
+    stopped = ["stopped_early" in r for r in rows_early]
+    sim_full = sum(r["sim_s"] for r in rows_full if r.get("sim_s") is not None)
+    sim_early = sum(r["sim_s"] for r in rows_early if r.get("sim_s") is not None)
+    rules: dict[str, int] = {}
+    for r in rows_early:
+        if "stopped_early" in r:
+            rules[r["stopped_early"]["rule"]] = rules.get(r["stopped_early"]["rule"], 0) + 1
+    pairs = list(zip(rows_full, rows_early))
+    return {
+        "sim_s_full": sim_full, "sim_s_early": sim_early,
+        "saved_share": 1.0 - sim_early / sim_full if sim_full > 0 else 0.0,
+        "stopped": int(sum(stopped)), "stopped_by_rule": rules,
+        "status_changed": int(sum(a["status"] != b["status"] for a, b in pairs)),
+        "status_changes": sorted({f"{a['status']}->{b['status']}" for a, b in pairs
+                                  if a["status"] != b["status"]}),
+        "stopped_ok_full": int(sum(st and a["status"] == "ok" for st, (a, _) in
+                                   zip(stopped, pairs))),
+        "stopped_crossed_full": int(sum(st and bool(a.get("completed")) for st, (a, _) in
+                                        zip(stopped, pairs))),
+        "val": ranking(rows_full, rows_early, stopped, "val"),
+        "speed": ranking(rows_full, rows_early, stopped, "speed"),
+    }
+
+
+def run_terrain(args, terrain: str, variants: list[EarlyStop]) -> dict:
     s = cell_scenario(args.formation, terrain, duration=args.duration, seed=0)
     text = sc.dump_scenario(s, name="bench")
     cfg_full = EvalConfig(objective="val", duration=args.duration, early_stop=None)
-    cfg_early = EvalConfig(objective="val", duration=args.duration, early_stop=es)
+    cfgs = [EvalConfig(objective="val", duration=args.duration, early_stop=v) for v in variants]
     w_full = RolloutWorker(text, cfg_full)
-    w_early = RolloutWorker(text, cfg_early)
+    w_early = RolloutWorker(text, cfgs[0])
     space = ParameterSpace(s, space=args.space)
     built = w_full._instance(0).built
     edge = float(built.formation.module.size)
-    rows_full, rows_early, stopped, stalls = [], [], [], []
+    rows_full, rows_sim, stalls = [], [], []
+    rows_emu: list[list[dict]] = [[] for _ in variants]
     wall_full = wall_early = 0.0
+    keys = ("status", "f", "val", "progress", "displacement", "sim_s", "stopped_early")
+    mismatches = 0
     for k, u in enumerate(candidates(space, args.candidates, args.cma, args.sigma, args.seed)):
         vec = space.controller_vector(u)
         t0 = time.perf_counter()
@@ -146,50 +233,49 @@ def run_terrain(args, terrain: str, es: EarlyStop) -> dict:
         t2 = time.perf_counter()
         wall_full += t1 - t0
         wall_early += t2 - t1
-        for row in (rf, re):
-            row["duration"] = args.duration
-        if re.get("sim_s") is None:  # diverged: nothing simulated to count
-            re["sim_s"] = rf["sim_s"] = None
         rows_full.append(rf)
-        rows_early.append(re)
-        stopped.append("stopped_early" in re)
+        rows_sim.append(re)
+        for j, (v, cfg) in enumerate(zip(variants, cfgs)):
+            em = rf if r is None else emulate(built, r, v, cfg, rf)
+            rows_emu[j].append(em)
         if r is not None:
-            stalls.append((stall_then_moved(r, edge, es.min_progress * edge), rf["status"]))
+            stalls.append((stall_then_moved(r, edge, variants[0].min_progress * edge),
+                           rf["status"]))
+            # the emulation of the simulated rules must be the simulated early stop
+            if any(rows_emu[0][-1].get(key) != re.get(key) for key in keys):
+                mismatches += 1
+        for row in [rf, re] + [e[-1] for e in rows_emu]:
+            row["duration"] = args.duration
         print(f"# {terrain} {k}: full {rf['status']} f={rf['f']:.3f} sim {rf['sim_s']} | early "
               f"{re['status']} f={re['f']:.3f} sim {re.get('sim_s')} "
               f"{re.get('stopped_early', {}).get('reason', '')}", file=sys.stderr, flush=True)
-    sim_full = sum(r["sim_s"] for r in rows_full if r["sim_s"] is not None)
-    sim_early = sum(r["sim_s"] for r in rows_early if r["sim_s"] is not None)
-    rules = {}
-    for r in rows_early:
-        if "stopped_early" in r:
-            rules[r["stopped_early"]["rule"]] = rules.get(r["stopped_early"]["rule"], 0) + 1
-    statuses = {}
+    statuses: dict[str, int] = {}
     for r in rows_full:
         statuses[r["status"]] = statuses.get(r["status"], 0) + 1
     return {
         "terrain": terrain, "candidates": len(rows_full), "full_statuses": statuses,
-        "sim_s_full": sim_full, "sim_s_early": sim_early,
-        "saved_share": 1.0 - sim_early / sim_full if sim_full > 0 else 0.0,
         "wall_s_full": wall_full, "wall_s_early": wall_early,
-        "stopped": int(sum(stopped)), "stopped_by_rule": rules,
-        "status_changed": int(sum(a["status"] != b["status"]
-                                  for a, b in zip(rows_full, rows_early))),
-        "status_changes": sorted({f"{a['status']}->{b['status']}" for a, b in
-                                  zip(rows_full, rows_early) if a["status"] != b["status"]}),
-        "stopped_ok_full": int(sum(st and a["status"] == "ok"
-                                   for st, a in zip(stopped, rows_full))),
-        "stopped_crossed_full": int(sum(st and bool(a.get("completed"))
-                                        for st, a in zip(stopped, rows_full))),
+        "simulated": variant_stats(rows_full, rows_sim),
+        "emulation_mismatches": mismatches,
+        "variants": [{"rules": {k: v.to_dict()[k] for k in ("window", "min_progress", "drift")}}
+                     | variant_stats(rows_full, e) for v, e in zip(variants, rows_emu)],
         "longest_stall_then_moved": max((w for w, _ in stalls), default=0.0),
         "longest_stall_then_moved_ok": max((w for w, st in stalls if st == "ok"), default=0.0),
-        "val": ranking(rows_full, rows_early, stopped, "val"),
-        "speed": ranking(rows_full, rows_early, stopped, "speed"),
-        "_rows": [{"full": {k: a.get(k) for k in ("status", "f", "sim_s", "progress")},
-                   "early": {k: b.get(k) for k in ("status", "f", "sim_s", "progress",
-                                                   "stopped_early")}}
-                  for a, b in zip(rows_full, rows_early)],
+        "_rows": [{"full": {k: a.get(k) for k in keys},
+                   "early": {k: b.get(k) for k in keys}}
+                  for a, b in zip(rows_full, rows_sim)],
     }
+
+
+def parse_variants(text: str) -> list[EarlyStop]:
+    """``W:P:drift|nodrift,...`` → rule sets (window W s, min_progress P module edges)."""
+    out = []
+    for item in text.split(","):
+        w, p, d = item.split(":")
+        if d not in ("drift", "nodrift"):
+            raise ValueError(f"--variants: {item!r}: the third field is drift or nodrift")
+        out.append(EarlyStop(window=float(w), min_progress=float(p), drift=d == "drift"))
+    return out
 
 
 def main(argv=None) -> int:
@@ -203,23 +289,20 @@ def main(argv=None) -> int:
     ap.add_argument("--sigma", type=float, default=0.2)
     ap.add_argument("--space", default="default")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--window", type=float, default=EarlyStop.window)
-    ap.add_argument("--min-progress", type=float, default=EarlyStop.min_progress)
+    ap.add_argument("--variants", default="10:0.1:drift,10:0.1:nodrift,5:0.1:drift,"
+                    "15:0.1:drift,10:0.3:drift",
+                    help="rule sets W:P:drift|nodrift (window s, min progress in module edges, "
+                    "replay with or without the drift); the first is simulated, all are "
+                    "emulated from the full runs")
     ap.add_argument("--json", help="also write the result (with every row) here")
     args = ap.parse_args(argv)
-    es = EarlyStop(window=args.window, min_progress=args.min_progress)
+    variants = parse_variants(args.variants)
     started = time.perf_counter()
-    per = [run_terrain(args, t.strip(), es) for t in args.terrains.split(",") if t.strip()]
-    full = sum(p["sim_s_full"] for p in per)
-    early = sum(p["sim_s_early"] for p in per)
+    per = [run_terrain(args, t.strip(), variants) for t in args.terrains.split(",") if t.strip()]
     result = {"settings": {k: getattr(args, k) for k in ("formation", "terrains", "candidates",
                                                          "cma", "duration", "sigma", "space",
-                                                         "seed")},
-              "early_stop": es.to_dict(),
-              "sim_s_full": full, "sim_s_early": early,
-              "saved_share": 1.0 - early / full if full > 0 else 0.0,
-              "stopped_ok_full": sum(p["stopped_ok_full"] for p in per),
-              "stopped_crossed_full": sum(p["stopped_crossed_full"] for p in per),
+                                                         "seed", "variants")},
+              "simulated_rules": variants[0].to_dict(),
               "terrains": per, "bench_wall_s": time.perf_counter() - started}
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=1))

@@ -43,7 +43,7 @@ the horizon. Then the normal rules score the extended run unchanged: Val
 and its terms (SPEC §5, eqs. 16–21, with T the full horizon), T to the
 route's end, the validity figures, and the stuck / fallen / flipped
 classification of the optimiser. ``RunResult.stopped_early`` records
-``{"reason", "t", "rule"}``; ``RunResult.sim_time`` is the horizon the score
+``{"reason", "t", "rule", "replay", "drift"}``; ``RunResult.sim_time`` is the horizon the score
 stands for and ``stopped_early["t"]`` the simulated part. The formation's
 state log (``RunResult.state``) is not extended: it holds what was simulated.
 """
@@ -56,7 +56,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["EarlyStop", "StopMonitor", "extend_logs"]
+__all__ = ["EarlyStop", "StopMonitor", "extend_logs", "extend_run"]
 
 #: Rule names, in the order they are checked.
 RULES = ("fallen", "flipped", "stuck")
@@ -85,6 +85,9 @@ class EarlyStop:
         invalid: apply the flipped rule (off when the optimiser does not
             penalise invalid gaits, ``EvalConfig.validity=False``).
         check_period: simulated seconds between checks (0.25 .. 1).
+        drift: in the replay, shift the centre of mass by the stretch's
+            displacement at every repetition (the robot keeps creeping at its
+            rate); False = the stretch replayed in place.
     """
 
     window: float = 10.0
@@ -94,6 +97,7 @@ class EarlyStop:
     flip_hold: float = 1.0
     invalid: bool = True
     check_period: float = 0.5
+    drift: bool = True
 
     def __post_init__(self):
         cp = _positive("check_period", self.check_period)
@@ -111,8 +115,10 @@ class EarlyStop:
                              f"got {mp!r}")
         if self.fall_drop is not None:
             _positive("fall_drop", self.fall_drop)
-        if not isinstance(self.invalid, bool):
-            raise ValueError(f"early_stop.invalid must be true or false; got {self.invalid!r}")
+        for name in ("invalid", "drift"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"early_stop.{name} must be true or false; got "
+                                 f"{getattr(self, name)!r}")
 
     def to_dict(self) -> dict:
         """JSON-ready form (journal headers, evaluation rows)."""
@@ -128,7 +134,7 @@ class StopMonitor:
 
     ``plant_context`` holds the formation's state at the last logged sample
     (time ``t``). ``start(plant_context)`` records the start (t = 0) height.
-    After a stop, :attr:`stopped` is ``{"reason", "t", "rule", "replay"}``.
+    After a stop, :attr:`stopped` is ``{"reason", "t", "rule", "replay", "drift"}``.
     """
 
     def __init__(self, cfg: EarlyStop, built, chunk: float):
@@ -220,6 +226,7 @@ class StopMonitor:
 
     def _stop(self, rule: str, t: float, replay: float, reason: str) -> bool:
         self.stopped = {"rule": rule, "t": float(t), "replay": float(replay),
+                        "drift": bool(self.cfg.drift),
                         "reason": f"{rule}: {reason} at t = {t:.1f} s"}
         return True
 
@@ -234,7 +241,7 @@ def extend_logs(stopped: dict, horizon: float, period: float, com_t: np.ndarray,
     set-points, body rotations), whose rows are repeated with the same
     source samples. The last ``stopped["replay"]`` seconds of samples are
     repeated; at each repetition the positions are shifted by the CoM
-    displacement over that stretch. New sample times are ``k · period`` up to
+    displacement over that stretch (unless ``stopped["drift"]`` is false). New sample times are ``k · period`` up to
     ``horizon``, continuing the log.
     """
     com_t = np.asarray(com_t, dtype=float)
@@ -248,7 +255,7 @@ def extend_logs(stopped: dict, horizon: float, period: float, com_t: np.ndarray,
     j = np.arange(m)
     src = n - w + (j % w)
     reps = (j // w + 1)[:, None]
-    shift = com_p[-1] - com_p[n - 1 - w]
+    shift = com_p[-1] - com_p[n - 1 - w] if stopped.get("drift", True) else np.zeros(3)
     t_ext = np.concatenate([com_t, np.arange(k_last + 1, k_end + 1) * period])
     p_ext = np.vstack([com_p, com_p[src] + reps * shift])
     v_ext = np.vstack([com_v, com_v[src]])
@@ -257,3 +264,31 @@ def extend_logs(stopped: dict, horizon: float, period: float, com_t: np.ndarray,
         a = np.asarray(a)
         out[key] = a if len(a) != n else np.concatenate([a, a[src]])
     return t_ext, p_ext, v_ext, out
+
+
+def extend_run(built, stopped: dict, duration: float, chunk: float, stop_at_route_end: bool,
+               com: tuple, state_t: np.ndarray, rows: dict[str, np.ndarray]) -> tuple:
+    """The logs of a stopped run as :func:`~modrob_drake.simulate.simulate` scores them.
+
+    :func:`extend_logs` to ``duration`` at the score's sample period; then,
+    with ``stop_at_route_end``, cut where that run would have ended: at the
+    end of the chunk in which the extended CoM reached the route's end.
+    ``com`` = ``(t, p, v)``; ``rows`` as for :func:`extend_logs` (``state_t``
+    is extended with them when it has the CoM log's length). Returns
+    ``(com_t, com_p, com_v, state_t, rows, horizon)``.
+    """
+    from .simulate import route_completion_index
+
+    com_t, com_p, com_v = (np.asarray(a) for a in com)
+    rows = {k: v for k, v in rows.items() if v is not None}
+    same = len(state_t) == len(com_t)
+    com_t, com_p, com_v, rows = extend_logs(stopped, duration, built.scenario.score.sample_period,
+                                            com_t, com_p, com_v, rows)
+    horizon = float(com_t[-1])
+    done = route_completion_index(com_p, built.sink.route)
+    if stop_at_route_end and done is not None:
+        horizon = min(duration, math.ceil(com_t[done] / chunk - 1e-9) * chunk)
+        keep = int(np.count_nonzero(com_t <= horizon + 1e-9))
+        rows = {k: v[:keep] if len(v) == len(com_t) else v for k, v in rows.items()}
+        com_t, com_p, com_v = com_t[:keep], com_p[:keep], com_v[:keep]
+    return com_t, com_p, com_v, (com_t if same else state_t), rows, horizon

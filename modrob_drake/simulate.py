@@ -103,7 +103,7 @@ class RunResult:
     #: Tilt, flight and torque-saturation figures and the rule ``valid``
     #: (:func:`modrob_drake.validity.measure`); None for a fixed base.
     validity: dict | None = None
-    #: ``{"reason", "t", "rule", "replay"}`` when an early-stop rule ended the
+    #: ``{"reason", "t", "rule", "replay", "drift"}`` when an early-stop rule ended the
     #: run at ``t`` (:mod:`modrob_drake.early_stop`): then the CoM log, the
     #: score and ``validity`` are of the run extended to ``sim_time``.
     stopped_early: dict | None = None
@@ -335,28 +335,15 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     stopped = None if monitor is None else monitor.stopped
     scored_state_t, scored_state = state_t, state
     if stopped is not None:  # score the run as extended to the horizon (early_stop docstring)
-        from .early_stop import extend_logs
+        from .early_stop import extend_run
 
-        rows = {"state": state, "desired": desired, **{f"rot:{k}": r for k, r in
-                                                      (rotations or {}).items()}}
-        rows = {k: v for k, v in rows.items() if v is not None}
-        if len(state_t) == len(com_t):
-            rows["state_t"] = state_t
-        com_t, com_p, com_v, rows = extend_logs(stopped, duration,
-                                                built.scenario.score.sample_period,
-                                                com_t, com_p, com_v, rows)
-        horizon = float(com_t[-1])
-        done = route_completion_index(np.asarray(com_p), built.sink.route)
-        if stop_at_route_end and done is not None:  # would have stopped at that chunk's end
-            horizon = min(duration, math.ceil(com_t[done] / chunk - 1e-9) * chunk)
-            keep = com_t <= horizon + 1e-9
-            com_t, com_p, com_v = com_t[keep], com_p[keep], com_v[keep]
-            rows = {k: v[:len(com_t)] if len(v) == len(keep) else v for k, v in rows.items()}
+        rows = {"state": state, "desired": desired,
+                **{f"rot:{k}": r for k, r in (rotations or {}).items()}}
+        com_t, com_p, com_v, scored_state_t, rows, horizon = extend_run(
+            built, stopped, duration, chunk, stop_at_route_end, (com_t, com_p, com_v),
+            state_t, rows)
         built.sink.set_log(com_t, com_p, com_v)
-        if "state_t" in rows:
-            scored_state_t = com_t
-        scored_state = rows["state"]
-        desired = rows.get("desired")
+        scored_state, desired = rows["state"], rows.get("desired")
         if rotations is not None:
             rotations = {k: rows[f"rot:{k}"] for k in rotations}
     completed_at = route_completion_index(np.asarray(com_p), built.sink.route)

@@ -117,3 +117,56 @@ def test_cli_no_early_stop_flags():
     assert ap.parse_args(["optimize", "x", "--no-early-stop"]).no_early_stop is True
     assert ap.parse_args(["optimize", "x"]).no_early_stop is False
     assert ap.parse_args(["study", "--out", "o", "--no-early-stop"]).no_early_stop is True
+
+
+def test_the_replay_without_drift_stays_in_place():
+    period = 0.5
+    t = np.arange(0, 7) * period
+    p = np.column_stack([0.01 * t, np.zeros_like(t), np.zeros_like(t)])
+    t2, p2, _, _ = extend_logs({"replay": 1.0, "drift": False}, 5.0, period, t, p, p, {})
+    assert p2[7:, 0].tolist() == [p[5, 0], p[6, 0]] * 2
+
+
+def _posed(built, ctx, z_shift=0.0, flip=False, shift=(0.0, 0.0, 0.0)):
+    """Move the formation's base (m0_a) by ``shift`` + ``z_shift`` up, ``flip``: upside down."""
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    plant = built.plant
+    base = plant.GetBodyByName("m0_a", built.model_instance)
+    X = plant.EvalBodyPoseInWorld(ctx, base)
+    R = X.rotation().multiply(RotationMatrix.MakeXRotation(np.pi)) if flip else X.rotation()
+    plant.SetFreeBodyPose(ctx, base, RigidTransform(
+        R, X.translation() + np.asarray(shift) + [0, 0, z_shift]))
+
+
+@pytest.mark.parametrize("what, rule, at", [("flip", "flipped", 1.0), ("fall", "fallen", 1.5),
+                                            ("still", "stuck", 2.0)])
+def test_the_rules_fire_after_their_hold_times(what, rule, at):
+    """The monitor on hand-set states (no simulation): each rule, once its time is up."""
+    from modrob_drake.builder import build
+
+    built = build(sc.load_scenario(CATERPILLAR))
+    plant = built.plant
+    ctx = plant.CreateDefaultContext()
+    rules = EarlyStop(window=2.0, fall_hold=1.5, flip_hold=1.0)
+    mon = rules.monitor(built, 0.25)
+    mon.start(ctx)
+    if what != "still":
+        _posed(built, ctx, z_shift=-0.06 if what == "fall" else 0.0, flip=what == "flip")
+    t = 0.0
+    while t < 5.0:
+        t += 0.25
+        if what == "still":  # creeping 4 mm per second along the route: 8 mm per window
+            d = built.route_W[-1, :2] - built.route_W[0, :2]
+            _posed(built, ctx, shift=np.r_[0.001 * d / np.linalg.norm(d), 0.0])
+        if mon.due(t) and mon.check(t, ctx):
+            break
+    assert mon.stopped is not None and mon.stopped["rule"] == rule
+    assert mon.stopped["t"] == pytest.approx(at)
+    # the flip rule is off without validity: a robot on its back is then not stopped as flipped
+    if what == "flip":
+        off = EarlyStop(window=2.0, flip_hold=1.0, invalid=False).monitor(built, 0.25)
+        ctx2 = plant.CreateDefaultContext()
+        off.start(ctx2)
+        _posed(built, ctx2, flip=True)
+        assert not any(off.check(tt, ctx2) for tt in (0.5, 1.0, 1.5))

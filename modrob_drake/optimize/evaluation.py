@@ -52,7 +52,7 @@ a rollout that is stuck, fallen or flipped is ended early
 (:mod:`modrob_drake.early_stop`) and scored as its logs extended to the
 horizon by replaying its last seconds, so the rules above give it the status
 and ``f`` it would have had running on as it was going; its row records
-``stopped_early`` (``{"rule", "t", "reason", "replay"}``) and every row
+``stopped_early`` (``{"rule", "t", "reason", "replay", "drift"}``) and every row
 ``sim_s``, the seconds actually simulated. ``early_stop=None`` runs every
 rollout to the end.
 
@@ -305,7 +305,7 @@ class RolloutWorker:
         stopped = getattr(r, "stopped_early", None)
         out["sim_s"] = float(r.sim_time if stopped is None else stopped["t"])
         if stopped is not None:
-            out["stopped_early"] = {k: stopped[k] for k in ("rule", "t", "reason", "replay")}
+            out["stopped_early"] = dict(stopped)
         return out
 
     def evaluate(self, vector, seeds=None) -> dict:

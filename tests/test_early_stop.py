@@ -170,3 +170,21 @@ def test_the_rules_fire_after_their_hold_times(what, rule, at):
         off.start(ctx2)
         _posed(built, ctx2, flip=True)
         assert not any(off.check(tt, ctx2) for tt in (0.5, 1.0, 1.5))
+
+
+@pytest.mark.parametrize("rules", [EarlyStop(), None])
+def test_the_journal_header_records_the_rules(tmp_path, rules):
+    import json
+
+    from modrob_drake.optimize import optimize
+
+    out = tmp_path / "run"
+    optimize(sc.load_scenario(CATERPILLAR), optimizer="cmaes", budget=1, duration=0.6,
+             executor="serial", progress=False, record=False, holdout_instances=0, out=out,
+             early_stop=rules)
+    lines = [json.loads(x) for x in (out / "journal.jsonl").read_text().splitlines()]
+    header = next(x for x in lines if x.get("kind") == "header")
+    got = header["config"]["evaluation"]["early_stop"]
+    assert got == (None if rules is None else rules.to_dict())
+    entry = next(x for x in lines if x.get("kind") == "evaluation" or "objective" in x)
+    assert entry["figures"]["sim_s"] == pytest.approx(0.6)

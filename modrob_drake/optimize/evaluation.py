@@ -315,8 +315,9 @@ class RolloutWorker:
         is the mean ``f`` over the instances, ``status`` the worst instance
         status (order :data:`STATUSES`), ``figures`` the instances' means of
         ``speed``, ``val``, ``progress``, ``distance``, ``displacement``
-        (over instances that produced them) plus ``instances`` (each one's
-        figures). ``wall_s`` is not deterministic and stays out of journals.
+        (over instances that produced them), ``sim_s`` (the simulated seconds
+        of all instances: an early-stopped one counts to its stop) plus
+        ``instances`` (each one's figures). ``wall_s`` is not deterministic and stays out of journals.
         """
         seeds = tuple(self.config.seeds if seeds is None else seeds)
         start = time.perf_counter()
@@ -420,6 +421,8 @@ def summarize(rows: list[dict]) -> dict:
     for key in ("speed", "val", "progress", "distance", "displacement"):
         vals = [r[key] for r in rows if r.get(key) is not None]
         figures[key] = float(np.mean(vals)) if vals else None
+    # Seconds actually simulated (early stops counted to their stop; issue 14 §4).
+    figures["sim_s"] = float(sum(r.get("sim_s") or 0.0 for r in rows))
     figures["instances"] = rows
     return {"objective": float(np.mean([r["f"] for r in rows])), "status": status,
             "figures": figures}

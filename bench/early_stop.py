@@ -16,9 +16,9 @@ N(0, sigma²), clipped to the bounds) and one CMA-ES population of ``--cma``
 in the same run, interleaved, on the same built diagrams: run to the end
 (``EvalConfig(early_stop=None)``) and with the first rule set of
 ``--variants`` simulated (``RolloutWorker.rollout``, what the optimiser runs).
-Every rule set of ``--variants`` (``W:P:drift|nodrift``: stuck window W s,
-min progress P module edges, replay with/without drift; the other rules at
-their defaults) is also *emulated* from the full run (:func:`emulate`: a
+Every rule set of ``--variants`` (``W:P:drift|nodrift[:M]``: stuck window W s,
+min progress P module edges, replay with/without drift, max wander M module
+edges; the other rules at their defaults) is also *emulated* from the full run (:func:`emulate`: a
 rollout is deterministic, so up to its stop an early-stopped run is the full
 run); ``emulation_mismatches`` counts candidates where the emulation of the
 first set differs from its simulation (0 expected). Printed per terrain, for
@@ -257,7 +257,8 @@ def run_terrain(args, terrain: str, variants: list[EarlyStop]) -> dict:
         "wall_s_full": wall_full, "wall_s_early": wall_early,
         "simulated": variant_stats(rows_full, rows_sim),
         "emulation_mismatches": mismatches,
-        "variants": [{"rules": {k: v.to_dict()[k] for k in ("window", "min_progress", "drift")}}
+        "variants": [{"rules": {k: v.to_dict()[k] for k in
+                                ("window", "min_progress", "drift", "max_wander")}}
                      | variant_stats(rows_full, e) for v, e in zip(variants, rows_emu)],
         "longest_stall_then_moved": max((w for w, _ in stalls), default=0.0),
         "longest_stall_then_moved_ok": max((w for w, st in stalls if st == "ok"), default=0.0),
@@ -268,13 +269,16 @@ def run_terrain(args, terrain: str, variants: list[EarlyStop]) -> dict:
 
 
 def parse_variants(text: str) -> list[EarlyStop]:
-    """``W:P:drift|nodrift,...`` → rule sets (window W s, min_progress P module edges)."""
+    """``W:P:drift|nodrift[:M],...`` → rule sets (window W s, min_progress P and
+    max_wander M module edges; M defaults to EarlyStop's)."""
     out = []
     for item in text.split(","):
-        w, p, d = item.split(":")
-        if d not in ("drift", "nodrift"):
-            raise ValueError(f"--variants: {item!r}: the third field is drift or nodrift")
-        out.append(EarlyStop(window=float(w), min_progress=float(p), drift=d == "drift"))
+        f = item.split(":")
+        if len(f) not in (3, 4) or f[2] not in ("drift", "nodrift"):
+            raise ValueError(f"--variants: {item!r} is not W:P:drift|nodrift[:M]")
+        extra = {"max_wander": float(f[3])} if len(f) == 4 else {}
+        out.append(EarlyStop(window=float(f[0]), min_progress=float(f[1]),
+                             drift=f[2] == "drift", **extra))
     return out
 
 

@@ -15,12 +15,14 @@ Rules (all measured at the check times ``t_k = k · check_period``):
 * **stuck**: the route progress ``s`` of the centre of mass (the arc-length
   position of its nearest route point, SPEC §5 ``s_t``) gained over the last
   :attr:`~EarlyStop.window` seconds is below ``min_progress`` module edges
-  (``s(t) − s(t − window) < min_progress · module edge``). Defaults 10 s and
+  (``s(t) − s(t − window) < min_progress · module edge``), and the centre of
+  mass stayed within ``max_wander`` module edges (horizontally) of where it
+  is now at every check of that window: a robot that walks away from the
+  route or backwards is moving, not stuck, and is left to run. Defaults 10 s,
   0.1 edge (1 cm for the 10 cm modules, i.e. 1 mm/s, 1.25 % of the
-  caterpillar's target speed): a robot that pauses at a riser and then
-  climbs makes that much in far less time (``bench/early_stop.py`` measures
-  the longest such stall of every run that went on to finish or to move
-  on);
+  caterpillar's target speed) and 1 edge: a robot that pauses at a riser and
+  then climbs makes that much in far less time (``bench/early_stop.py``
+  measures the longest such stall of every run that went on to move on);
 * **fallen**: the centre of mass stays more than ``fall_drop`` (default half
   a module edge, the same as :func:`~modrob_drake.optimize.evaluation.classify`)
   lower *above the terrain* (the route's z under it) than at the start, at
@@ -76,6 +78,8 @@ class EarlyStop:
         window: stuck window W [s] (>= check_period).
         min_progress: stuck if the route progress over W is below this many
             module edges (>= 0; 0 turns the stuck rule off).
+        max_wander: ... and the CoM stayed within this many module edges of
+            its current horizontal position at every check of W (> 0).
         fall_hold: fallen if the CoM drop exceeds ``fall_drop`` at every check
             over this long [s] (>= check_period).
         fall_drop: drop above the terrain that counts as fallen [m]; None =
@@ -92,6 +96,7 @@ class EarlyStop:
 
     window: float = 10.0
     min_progress: float = 0.1
+    max_wander: float = 1.0
     fall_hold: float = 3.0
     fall_drop: float | None = None
     flip_hold: float = 1.0
@@ -113,6 +118,7 @@ class EarlyStop:
                 or mp < 0:
             raise ValueError(f"early_stop.min_progress must be a number >= 0 (module edges); "
                              f"got {mp!r}")
+        _positive("max_wander", self.max_wander)
         if self.fall_drop is not None:
             _positive("fall_drop", self.fall_drop)
         for name in ("invalid", "drift"):
@@ -145,6 +151,7 @@ class StopMonitor:
         self._route = np.asarray(built.route_W, dtype=float)
         size = float(built.formation.module.size)
         self._min_progress = cfg.min_progress * size
+        self._max_wander = cfg.max_wander * size
         self._fall_drop = cfg.fall_drop if cfg.fall_drop is not None else 0.5 * size
         self._bodies = list(tilt_bodies(built).values()) if cfg.invalid \
             and not built.formation.fixed_base else []
@@ -154,10 +161,19 @@ class StopMonitor:
         self.next_check = self._period
         self._t: list[float] = []
         self._s: list[float] = []
+        self._xy: list[np.ndarray] = []
         self._fallen_since: float | None = None
         self._flipped_since: float | None = None
         self._h0: float | None = None
         self.stopped: dict | None = None
+
+    def _record(self, t: float, plant_context) -> tuple[float, float]:
+        p = self._com(plant_context)
+        h, s = self._height_and_s(p)
+        self._t.append(float(t))
+        self._s.append(s)
+        self._xy.append(p[:2].copy())
+        return h, s
 
     def _height_and_s(self, p: np.ndarray) -> tuple[float, float]:
         from .metrics import distance_to_route
@@ -176,9 +192,8 @@ class StopMonitor:
 
     def start(self, plant_context) -> None:
         """Record the state at t = 0 (the reference of the fall and progress rules)."""
-        h, s = self._height_and_s(self._com(plant_context))
-        self._h0 = h
-        self._t, self._s = [0.0], [s]
+        self._t, self._s, self._xy = [], [], []
+        self._h0, _ = self._record(0.0, plant_context)
 
     def due(self, t: float) -> bool:
         """Whether ``t`` is a check time."""
@@ -188,9 +203,7 @@ class StopMonitor:
         """Apply the rules at check time ``t``; True (and :attr:`stopped` set) to stop."""
         cfg = self.cfg
         self.next_check += self._period
-        h, s = self._height_and_s(self._com(plant_context))
-        self._t.append(t)
-        self._s.append(s)
+        h, s = self._record(t, plant_context)
         eps = 1e-9
         if self._h0 is not None and self._h0 - h > self._fall_drop:
             self._fallen_since = self._t[-2] if self._fallen_since is None else self._fallen_since
@@ -218,10 +231,13 @@ class StopMonitor:
         if self._min_progress > 0 and t >= cfg.window - eps:
             k = int(np.searchsorted(self._t, t - cfg.window - eps))
             gained = s - self._s[k]
-            if gained < self._min_progress:
+            wander = float(np.max(np.linalg.norm(np.asarray(self._xy[k:]) - self._xy[-1],
+                                                 axis=1)))
+            if gained < self._min_progress and wander <= self._max_wander:
                 return self._stop("stuck", t, cfg.window,
                                   f"{gained * 100:.1f} cm along the route in the last "
-                                  f"{cfg.window:g} s (< {self._min_progress * 100:.1f} cm)")
+                                  f"{cfg.window:g} s (< {self._min_progress * 100:.1f} cm), "
+                                  f"within {wander * 100:.1f} cm")
         return False
 
     def _stop(self, rule: str, t: float, replay: float, reason: str) -> bool:

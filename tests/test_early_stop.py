@@ -88,6 +88,7 @@ def test_the_extension_replays_the_last_window_shifted_by_its_displacement():
     ({"flip_hold": -1.0}, "flip_hold"), ({"fall_drop": 0.0}, "fall_drop"),
     ({"check_period": 2.0}, "check_period"), ({"check_period": 0.1}, "check_period"),
     ({"invalid": "yes"}, "invalid"), ({"min_progress": True}, "min_progress"),
+    ({"max_wander": 0.0}, "max_wander"), ({"drift": 1}, "drift"),
 ])
 def test_bad_settings_raise_naming_the_option(kwargs, word):
     with pytest.raises(ValueError, match=word):
@@ -140,7 +141,7 @@ def _posed(built, ctx, z_shift=0.0, flip=False, shift=(0.0, 0.0, 0.0)):
 
 
 @pytest.mark.parametrize("what, rule, at", [("flip", "flipped", 1.0), ("fall", "fallen", 1.5),
-                                            ("still", "stuck", 2.0)])
+                                            ("still", "stuck", 2.0), ("sideways", None, None)])
 def test_the_rules_fire_after_their_hold_times(what, rule, at):
     """The monitor on hand-set states (no simulation): each rule, once its time is up."""
     from modrob_drake.builder import build
@@ -159,8 +160,14 @@ def test_the_rules_fire_after_their_hold_times(what, rule, at):
         if what == "still":  # creeping 4 mm per second along the route: 8 mm per window
             d = built.route_W[-1, :2] - built.route_W[0, :2]
             _posed(built, ctx, shift=np.r_[0.001 * d / np.linalg.norm(d), 0.0])
+        if what == "sideways":  # 8 cm/s across the route: no progress, but it is moving
+            d = built.route_W[-1, :2] - built.route_W[0, :2]
+            _posed(built, ctx, shift=np.r_[0.02 * np.array([-d[1], d[0]]) / np.linalg.norm(d), 0])
         if mon.due(t) and mon.check(t, ctx):
             break
+    if rule is None:
+        assert mon.stopped is None
+        return
     assert mon.stopped is not None and mon.stopped["rule"] == rule
     assert mon.stopped["t"] == pytest.approx(at)
     # the flip rule is off without validity: a robot on its back is then not stopped as flipped

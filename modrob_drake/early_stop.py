@@ -37,10 +37,14 @@ Scoring a stopped run (so that the ranking of candidates does not change
 against running to the end): the run gets the score it would have had had
 it gone on *as it was going*. Its logs are extended from the stop to the
 horizon by replaying its last ``R`` seconds (the rule's window: ``window``,
-``fall_hold`` or ``flip_hold``) over and over, the centre of mass shifted by
-the displacement it made over those seconds at every repetition (a stuck
-robot keeps wriggling in place and creeping at the rate it crept; a robot
-lying on its back stays there). Sample times continue the log's period to
+``fall_hold`` or ``flip_hold``) over and over, in place (a stuck robot keeps
+wriggling where it is; a robot lying on its back stays there). With
+``drift=True`` the centre of mass is also shifted by the displacement it made
+over those seconds at every repetition (it keeps creeping at its rate):
+measured with ``bench/early_stop.py`` (58 candidates, 30 s), in place
+matches the full runs better — a robot rocking at a riser that slid back
+2-3 cm over the window does not go on sliding back (largest |Δ speed| of a
+stopped run 0.001 m/s in place, 0.017 m/s with drift). Sample times continue the log's period to
 the horizon. Then the normal rules score the extended run unchanged: Val
 and its terms (SPEC §5, eqs. 16–21, with T the full horizon), T to the
 route's end, the validity figures, and the stuck / fallen / flipped
@@ -91,7 +95,7 @@ class EarlyStop:
         check_period: simulated seconds between checks (0.25 .. 1).
         drift: in the replay, shift the centre of mass by the stretch's
             displacement at every repetition (the robot keeps creeping at its
-            rate); False = the stretch replayed in place.
+            rate); False (default) = the stretch replayed in place.
     """
 
     window: float = 10.0
@@ -102,7 +106,7 @@ class EarlyStop:
     flip_hold: float = 1.0
     invalid: bool = True
     check_period: float = 0.5
-    drift: bool = True
+    drift: bool = False
 
     def __post_init__(self):
         cp = _positive("check_period", self.check_period)
@@ -256,9 +260,9 @@ def extend_logs(stopped: dict, horizon: float, period: float, com_t: np.ndarray,
     ``period``; ``rows``: other per-sample arrays at the same times (state,
     set-points, body rotations), whose rows are repeated with the same
     source samples. The last ``stopped["replay"]`` seconds of samples are
-    repeated; at each repetition the positions are shifted by the CoM
-    displacement over that stretch (unless ``stopped["drift"]`` is false). New sample times are ``k · period`` up to
-    ``horizon``, continuing the log.
+    repeated, in place, or (``stopped["drift"]`` true) with the positions
+    shifted at each repetition by the CoM displacement over that stretch.
+    New sample times are ``k · period`` up to ``horizon``, continuing the log.
     """
     com_t = np.asarray(com_t, dtype=float)
     n = len(com_t)
@@ -271,7 +275,7 @@ def extend_logs(stopped: dict, horizon: float, period: float, com_t: np.ndarray,
     j = np.arange(m)
     src = n - w + (j % w)
     reps = (j // w + 1)[:, None]
-    shift = com_p[-1] - com_p[n - 1 - w] if stopped.get("drift", True) else np.zeros(3)
+    shift = com_p[-1] - com_p[n - 1 - w] if stopped.get("drift", False) else np.zeros(3)
     t_ext = np.concatenate([com_t, np.arange(k_last + 1, k_end + 1) * period])
     p_ext = np.vstack([com_p, com_p[src] + reps * shift])
     v_ext = np.vstack([com_v, com_v[src]])

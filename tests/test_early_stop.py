@@ -1,4 +1,4 @@
-"""Early termination of rollouts (issue 14 §4, modrob_drake.early_stop): never a run that crosses."""
+"""Early termination of rollouts (issue 14 §4, modrob_drake.early_stop): never one that crosses."""
 
 from __future__ import annotations
 
@@ -70,7 +70,7 @@ def test_the_extension_replays_the_last_window_shifted_by_its_displacement():
     p = np.column_stack([0.01 * t, np.zeros_like(t), 0.05 + 0.0 * t])
     v = np.column_stack([np.full_like(t, 0.01), np.zeros_like(t), np.zeros_like(t)])
     state = np.arange(7)[:, None] * np.ones((1, 2))
-    stop = {"replay": 1.0}
+    stop = {"replay": 1.0, "drift": True}
     t2, p2, v2, rows = extend_logs(stop, 5.0, period, t, p, v, {"state": state})
     assert np.allclose(t2, np.arange(0, 11) * period)
     # Steady creep replayed: the positions continue on the same line.

@@ -317,7 +317,8 @@ class RolloutWorker:
         ``speed``, ``val``, ``progress``, ``distance``, ``displacement``
         (over instances that produced them), ``sim_s`` (the simulated seconds
         of all instances: an early-stopped one counts to its stop) plus
-        ``instances`` (each one's figures). ``wall_s`` is not deterministic and stays out of journals.
+        ``instances`` (each one's figures). ``wall_s`` is not deterministic
+        and stays out of journals.
         """
         seeds = tuple(self.config.seeds if seeds is None else seeds)
         start = time.perf_counter()

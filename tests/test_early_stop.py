@@ -47,6 +47,20 @@ def test_a_crossing_gait_is_never_stopped_and_scores_bit_identically():
     assert a == b  # every figure, bit for bit
 
 
+def test_the_preset_climbing_3_cm_stairs_is_never_stopped_and_scores_bit_identically():
+    """A crossing on a level with risers (it pauses at each): the default rules leave it alone."""
+    from modrob_drake.study.cells import cell_scenario
+
+    s = cell_scenario("caterpillar-6", "stairs_up@0.03", duration=40.0, seed=0)
+    full, early, space = _workers(s, 40.0, EarlyStop())
+    vec = space.controller_vector(space.start_unit())
+    a = full.rollout(vec, 0)
+    b = early.rollout(vec, 0)
+    assert a["status"] == "ok" and a["sim_s"] < 40.0  # it reached the route's end
+    assert "stopped_early" not in b
+    assert a == b
+
+
 def test_a_clamped_robot_is_stopped_early_and_classified_as_the_full_run():
     s = sc.load_scenario(CATERPILLAR)
     rules = EarlyStop(window=2.0)

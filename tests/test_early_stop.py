@@ -115,8 +115,9 @@ def test_eval_config_records_the_rules_and_can_turn_them_off():
     on = EvalConfig(objective="val", duration=1.0, fall_drop=0.03, validity=False)
     assert on.to_dict()["early_stop"]["fall_drop"] == 0.03  # the classifier's fall
     assert on.to_dict()["early_stop"]["invalid"] is False   # no flip rule without validity
-    assert EvalConfig(objective="val", duration=1.0, early_stop=None).to_dict()[
-        "early_stop"] is None
+    # off: no key, as in a journal written before early termination existed
+    assert "early_stop" not in EvalConfig(objective="val", duration=1.0,
+                                          early_stop=None).to_dict()
 
 
 def test_cli_no_early_stop_flags():
@@ -205,7 +206,7 @@ def test_the_journal_header_records_the_rules(tmp_path, rules):
              early_stop=rules)
     lines = [json.loads(x) for x in (out / "journal.jsonl").read_text().splitlines()]
     header = next(x for x in lines if x.get("kind") == "header")
-    got = header["config"]["evaluation"]["early_stop"]
+    got = header["config"]["evaluation"].get("early_stop")
     assert got == (None if rules is None else rules.to_dict())
     entry = next(x for x in lines if x.get("kind") == "evaluation" or "objective" in x)
     assert entry["figures"]["sim_s"] == pytest.approx(0.6)

@@ -205,12 +205,18 @@ class EvalConfig:
             else float(self.penalty)
 
     def to_dict(self) -> dict:
-        """JSON-ready form (part of the journal header)."""
-        return {"objective": self.objective, "duration": float(self.duration),
-                "seeds": [int(s) for s in self.seeds], "stuck_speed": float(self.stuck_speed),
-                "fall_drop": self.fall_drop, "penalty": self.penalty_f,
-                "validity": bool(self.validity),
-                "early_stop": None if self.early_stop is None else self.stop_rules.to_dict()}
+        """JSON-ready form (part of the journal header).
+
+        ``early_stop`` (the rules in effect) only when on, so a journal
+        written before early termination existed resumes with it off.
+        """
+        d = {"objective": self.objective, "duration": float(self.duration),
+             "seeds": [int(s) for s in self.seeds], "stuck_speed": float(self.stuck_speed),
+             "fall_drop": self.fall_drop, "penalty": self.penalty_f,
+             "validity": bool(self.validity)}
+        if self.early_stop is not None:
+            d["early_stop"] = self.stop_rules.to_dict()
+        return d
 
 
 def _finite_or_none(x: Any) -> float | None:

@@ -56,7 +56,7 @@ class StudySettings:
     #: Stop stuck / fallen / flipped rollouts of the optimisation early
     #: (:mod:`modrob_drake.early_stop`, scored as run to the end); the
     #: table's re-scores on held-out instances always run to the end (their
-    #: success is measured, not predicted). Part of :meth:`key`.
+    #: success is measured, not predicted). Part of :meth:`key` (when on).
     early_stop: bool = True
 
     def key(self) -> dict:
@@ -64,7 +64,9 @@ class StudySettings:
         return {"budget": self.budget, "instances": self.instances,
                 "train_instances": self.train_instances, "optimizer": self.optimizer,
                 "duration": self.duration, "seed": self.seed,
-                "early_stop": bool(self.early_stop)}
+                # only when on: a study made before early termination (all rollouts
+                # to the end) resumes with --no-early-stop
+                **({"early_stop": True} if self.early_stop else {})}
 
 
 def validate_settings(st: StudySettings) -> None:

@@ -32,7 +32,9 @@ the simulated set (``simulated``) and each emulated one (``variants``):
   largest |Δf| (over stopped runs and over all);
 * ``status_changed`` / ``status_changes``; ``stopped_ok_full``: runs stopped
   whose full run ended ``ok``; ``stopped_crossed_full``: runs stopped whose
-  full run reached the route's end;
+  full run reached the route's end; ``stopped_moved_on`` (per rule): runs
+  stopped whose full run got at least one module edge further along the
+  route than the stopped run's score assumes;
 * ``longest_stall_then_moved`` [s]: over the full runs, the longest window
   (0.5 s grid) over which the route progress stayed below the first set's
   stuck threshold and after which the robot still gained at least one module
@@ -43,7 +45,6 @@ the simulated set (``simulated``) and each emulated one (``variants``):
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import time
@@ -132,9 +133,8 @@ def ranking(full: list[dict], early: list[dict], stopped: list[bool], objective:
             "max_abs_df_all": float(np.abs(a - b).max())}
 
 
-def emulate(built, r, rules: EarlyStop, cfg: EvalConfig, full: dict, chunk: float = 0.25
-            ) -> dict:
-    """The row ``rules`` would give, from the full run ``r`` alone (no second simulation).
+def emulate(built, r, cfg: EvalConfig, full: dict, chunk: float = 0.25) -> dict:
+    """The row ``cfg``'s early stop would give, from the full run ``r`` alone (no second run).
 
     A rollout is deterministic, so up to its stop an early-stopped run is the
     full run: the monitor sees the full run's logged state at its check times
@@ -150,8 +150,7 @@ def emulate(built, r, rules: EarlyStop, cfg: EvalConfig, full: dict, chunk: floa
 
     plant, mi = built.plant, built.model_instance
     ctx = plant.CreateDefaultContext()
-    mon = cfg.stop_rules.monitor(built, chunk) if rules is cfg.early_stop else \
-        dataclasses.replace(cfg, early_stop=rules).stop_rules.monitor(built, chunk)
+    mon = cfg.stop_rules.monitor(built, chunk)
     plant.SetPositionsAndVelocities(ctx, mi, r.state[0])
     mon.start(ctx)
     n_chunks = int(round(r.sim_time / chunk))
@@ -183,7 +182,7 @@ def emulate(built, r, rules: EarlyStop, cfg: EvalConfig, full: dict, chunk: floa
     return row | {"sim_s": float(t_stop), "stopped_early": dict(mon.stopped)}
 
 
-def variant_stats(rows_full: list[dict], rows_early: list[dict]) -> dict:
+def variant_stats(rows_full: list[dict], rows_early: list[dict], edge: float) -> dict:
     """Saved share, ranking agreement and misjudged runs of one rule set (module docstring)."""
     stopped = ["stopped_early" in r for r in rows_early]
     sim_full = sum(r["sim_s"] for r in rows_full if r.get("sim_s") is not None)
@@ -204,6 +203,10 @@ def variant_stats(rows_full: list[dict], rows_early: list[dict]) -> dict:
                                    zip(stopped, pairs))),
         "stopped_crossed_full": int(sum(st and bool(a.get("completed")) for st, (a, _) in
                                         zip(stopped, pairs))),
+        "stopped_moved_on": {rule: int(sum(
+            "stopped_early" in b and b["stopped_early"]["rule"] == rule
+            and (a.get("progress") or 0.0) - (b.get("progress") or 0.0) >= edge
+            for a, b in pairs)) for rule in rules},
         "val": ranking(rows_full, rows_early, stopped, "val"),
         "speed": ranking(rows_full, rows_early, stopped, "speed"),
     }
@@ -235,8 +238,8 @@ def run_terrain(args, terrain: str, variants: list[EarlyStop]) -> dict:
         wall_early += t2 - t1
         rows_full.append(rf)
         rows_sim.append(re)
-        for j, (v, cfg) in enumerate(zip(variants, cfgs)):
-            em = rf if r is None else emulate(built, r, v, cfg, rf)
+        for j, cfg in enumerate(cfgs):
+            em = rf if r is None else emulate(built, r, cfg, rf)
             rows_emu[j].append(em)
         if r is not None:
             stalls.append((stall_then_moved(r, edge, variants[0].min_progress * edge),
@@ -255,11 +258,11 @@ def run_terrain(args, terrain: str, variants: list[EarlyStop]) -> dict:
     return {
         "terrain": terrain, "candidates": len(rows_full), "full_statuses": statuses,
         "wall_s_full": wall_full, "wall_s_early": wall_early,
-        "simulated": variant_stats(rows_full, rows_sim),
+        "simulated": variant_stats(rows_full, rows_sim, edge),
         "emulation_mismatches": mismatches,
         "variants": [{"rules": {k: v.to_dict()[k] for k in
                                 ("window", "min_progress", "drift", "max_wander")}}
-                     | variant_stats(rows_full, e) for v, e in zip(variants, rows_emu)],
+                     | variant_stats(rows_full, e, edge) for v, e in zip(variants, rows_emu)],
         "longest_stall_then_moved": max((w for w, _ in stalls), default=0.0),
         "longest_stall_then_moved_ok": max((w for w, st in stalls if st == "ok"), default=0.0),
         "_rows": [{"full": {k: a.get(k) for k in keys},

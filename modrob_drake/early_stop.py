@@ -20,9 +20,13 @@ Rules (all measured at the check times ``t_k = k · check_period``):
   is now at every check of that window: a robot that walks away from the
   route or backwards is moving, not stuck, and is left to run. Defaults 10 s,
   0.1 edge (1 cm for the 10 cm modules, i.e. 1 mm/s, 1.25 % of the
-  caterpillar's target speed) and 1 edge: a robot that pauses at a riser and
-  then climbs makes that much in far less time (``bench/early_stop.py``
-  measures the longest such stall of every run that went on to move on);
+  caterpillar's target speed) and 0.5 edge (5 cm). Measured with
+  ``bench/early_stop.py`` (caterpillar-6 on ``stairs_up@0.03``,
+  ``stairs_up@0.06`` and flat): runs that ended ``ok`` stalled at most 7 s
+  before moving on (a 5 s window judged some of them stuck); the robots
+  stuck at a riser rock within 1-8 cm; with 1 edge of wander one gait that
+  wandered 7.6 cm while gaining 0.6 cm was stopped at 15 s, and its full run
+  went 20 cm further before it flipped;
 * **fallen**: the centre of mass stays more than ``fall_drop`` (default half
   a module edge, the same as :func:`~modrob_drake.optimize.evaluation.classify`)
   lower *above the terrain* (the route's z under it) than at the start, at
@@ -100,7 +104,7 @@ class EarlyStop:
 
     window: float = 10.0
     min_progress: float = 0.1
-    max_wander: float = 1.0
+    max_wander: float = 0.5
     fall_hold: float = 3.0
     fall_drop: float | None = None
     flip_hold: float = 1.0

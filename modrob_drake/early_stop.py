@@ -48,7 +48,8 @@ over those seconds at every repetition (it keeps creeping at its rate):
 measured with ``bench/early_stop.py`` (58 candidates, 30 s), in place
 matches the full runs better — a robot rocking at a riser that slid back
 2-3 cm over the window does not go on sliding back (largest |Δ speed| of a
-stopped run 0.001 m/s in place, 0.017 m/s with drift). Sample times continue the log's period to
+stopped run against its full run 0.0013 m/s in place, 0.0050 m/s with drift,
+on ``stairs_up@0.06``; the README has the figures). Sample times continue the log's period to
 the horizon. Then the normal rules score the extended run unchanged: Val
 and its terms (SPEC §5, eqs. 16–21, with T the full horizon), T to the
 route's end, the validity figures, and the stuck / fallen / flipped

@@ -1,8 +1,11 @@
 """Does early termination keep the ranking of candidates? How many simulated seconds does it save?
 
     python bench/early_stop.py [--formation caterpillar-6] [--terrains stairs_up@0.06,flat]
-        [--candidates 30] [--cma 10] [--duration 20] [--sigma 0.2] [--seed 0]
-        [--variants 10:0.1:drift,10:0.1:nodrift,5:0.1:drift,...] [--json OUT]
+        [--candidates 20] [--cma 8] [--duration 30] [--sigma 0.2] [--seed 0]
+        [--variants 10:0.1:nodrift:0.5,10:0.1:nodrift:1.0,...] [--json OUT]
+
+The first rule set of ``--variants`` is the default ``EarlyStop()`` (10 s
+window, 0.1 module edge of progress, replay in place, 0.5 edge of wander).
 
 Issue 14 §4: "Stop a rollout that is stuck, fallen or diverged. Score it
 consistently: the ranking of candidates must not change against running to
@@ -290,14 +293,14 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--formation", default="caterpillar-6")
     ap.add_argument("--terrains", default="stairs_up@0.06,flat")
-    ap.add_argument("--candidates", type=int, default=30)
-    ap.add_argument("--cma", type=int, default=10)
-    ap.add_argument("--duration", type=float, default=20.0)
+    ap.add_argument("--candidates", type=int, default=20)
+    ap.add_argument("--cma", type=int, default=8)
+    ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--sigma", type=float, default=0.2)
     ap.add_argument("--space", default="default")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--variants", default="10:0.1:drift,10:0.1:nodrift,5:0.1:drift,"
-                    "15:0.1:drift,10:0.3:drift",
+    ap.add_argument("--variants", default="10:0.1:nodrift:0.5,10:0.1:nodrift:1.0,"
+                    "15:0.1:nodrift:0.5,5:0.1:nodrift:0.5",
                     help="rule sets W:P:drift|nodrift (window s, min progress in module edges, "
                     "replay with or without the drift); the first is simulated, all are "
                     "emulated from the full runs")

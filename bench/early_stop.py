@@ -172,7 +172,8 @@ def emulate(built, r, cfg: EvalConfig, full: dict, chunk: float = 0.25) -> dict:
     k = int(np.searchsorted(r.com_t, t_stop + 1e-9))
     com_t, com_p, com_v, st_t, rows, horizon = extend_run(
         built, mon.stopped, cfg.duration, chunk, True,
-        (r.com_t[:k], r.com_p[:k], r.com_v[:k]), r.state_t[:k], {"state": r.state[:k]})
+        (r.com_t[:k], r.com_p[:k], r.com_v[:k]), r.state_t[:k], {"state": r.state[:k]},
+        route_completion_index)
     built.sink.set_log(com_t, com_p, com_v)
     done = route_completion_index(com_p, built.sink.route)
     rr = RunResult(score=built.sink.score(until_index=done), sim_time=horizon, wall_time=0.0,

@@ -292,25 +292,27 @@ def extend_logs(stopped: dict, horizon: float, period: float, com_t: np.ndarray,
 
 
 def extend_run(built, stopped: dict, duration: float, chunk: float, stop_at_route_end: bool,
-               com: tuple, state_t: np.ndarray, rows: dict[str, np.ndarray]) -> tuple:
+               com: tuple, state_t: np.ndarray, rows: dict[str, np.ndarray],
+               completion_index) -> tuple:
     """The logs of a stopped run as :func:`~modrob_drake.simulate.simulate` scores them.
 
     :func:`extend_logs` to ``duration`` at the score's sample period; then,
     with ``stop_at_route_end``, cut where that run would have ended: at the
     end of the chunk in which the extended CoM reached the route's end.
     ``com`` = ``(t, p, v)``; ``rows`` as for :func:`extend_logs` (``state_t``
-    is extended with them when it has the CoM log's length). Returns
+    is extended with them when it has the CoM log's length);
+    ``completion_index(p, route)``: the first sample at the route's end or
+    None (:func:`modrob_drake.simulate.route_completion_index`, passed in: the
+    simulation imports this module). Returns
     ``(com_t, com_p, com_v, state_t, rows, horizon)``.
     """
-    from .simulate import route_completion_index
-
     com_t, com_p, com_v = (np.asarray(a) for a in com)
     rows = {k: v for k, v in rows.items() if v is not None}
     same = len(state_t) == len(com_t)
     com_t, com_p, com_v, rows = extend_logs(stopped, duration, built.scenario.score.sample_period,
                                             com_t, com_p, com_v, rows)
     horizon = float(com_t[-1])
-    done = route_completion_index(com_p, built.sink.route)
+    done = completion_index(com_p, built.sink.route)
     if stop_at_route_end and done is not None:
         horizon = min(duration, math.ceil(com_t[done] / chunk - 1e-9) * chunk)
         keep = int(np.count_nonzero(com_t <= horizon + 1e-9))

@@ -341,7 +341,7 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
                 **{f"rot:{k}": r for k, r in (rotations or {}).items()}}
         com_t, com_p, com_v, scored_state_t, rows, horizon = extend_run(
             built, stopped, duration, chunk, stop_at_route_end, (com_t, com_p, com_v),
-            state_t, rows)
+            state_t, rows, route_completion_index)
         built.sink.set_log(com_t, com_p, com_v)
         scored_state, desired = rows["state"], rows.get("desired")
         if rotations is not None:

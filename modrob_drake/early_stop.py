@@ -158,7 +158,7 @@ class EarlyStop:
         return asdict(self)
 
     def monitor(self, built, chunk: float, duration: float) -> "StopMonitor":
-        """A :class:`StopMonitor` for one run of ``built`` (simulate's ``chunk``, ``duration`` [s])."""
+        """A :class:`StopMonitor` for one run of ``built`` (simulate's ``chunk``, ``duration``)."""
         return StopMonitor(self, built, chunk, duration)
 
 

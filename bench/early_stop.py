@@ -153,7 +153,7 @@ def emulate(built, r, cfg: EvalConfig, full: dict, chunk: float = 0.25) -> dict:
 
     plant, mi = built.plant, built.model_instance
     ctx = plant.CreateDefaultContext()
-    mon = cfg.stop_rules.monitor(built, chunk, cfg.duration)
+    mon = cfg.stop_rules.monitor(built, chunk)
     plant.SetPositionsAndVelocities(ctx, mi, r.state[0])
     mon.start(ctx)
     n_chunks = int(round(r.sim_time / chunk))

@@ -26,12 +26,7 @@ Rules (all measured at the check times ``t_k = k · check_period``):
   before moving on (a 5 s window judged some of them stuck); the robots
   stuck at a riser rock within 1-8 cm; with 1 edge of wander one gait that
   wandered 7.6 cm while gaining 0.6 cm was stopped at 15 s, and its full run
-  went 20 cm further before it flipped. Nor is a robot stopped while the
-  optimiser's stuck bound on its net displacement (``stuck_displacement``)
-  lies between where it is and where it would get drifting on at the
-  window's rate (± its wander): measured at 60 s, a run stopped at 13 s
-  about 10 cm from its start, sliding back 2.9 cm per 10 s, ended 4 cm from
-  it ('stuck') in full and 'ok' when stopped;
+  went 20 cm further before it flipped;
 * **fallen**: the centre of mass stays more than ``fall_drop`` (default half
   a module edge, the same as :func:`~modrob_drake.optimize.evaluation.classify`)
   lower *above the terrain* (the route's z under it) than at the start, at
@@ -103,13 +98,6 @@ class EarlyStop:
         invalid: apply the flipped rule (off when the optimiser does not
             penalise invalid gaits, ``EvalConfig.validity=False``).
         check_period: simulated seconds between checks (0.25 .. 1).
-        stuck_displacement: the net CoM displacement [m] below which the
-            evaluation classifies a run as stuck (``EvalConfig.stuck_speed ·
-            duration``; set by ``EvalConfig.stop_rules``), or None. A robot is
-            not stopped as stuck while that bound lies between its
-            displacement now and the one it would reach drifting on at the
-            window's rate to the horizon, widened by the window's wander: its
-            class could still go either way.
         drift: in the replay, shift the centre of mass by the stretch's
             displacement at every repetition (the robot keeps creeping at its
             rate); False (default) = the stretch replayed in place.
@@ -124,7 +112,6 @@ class EarlyStop:
     invalid: bool = True
     check_period: float = 0.5
     drift: bool = False
-    stuck_displacement: float | None = None
 
     def __post_init__(self):
         cp = _positive("check_period", self.check_period)
@@ -141,11 +128,6 @@ class EarlyStop:
             raise ValueError(f"early_stop.min_progress must be a number >= 0 (module edges); "
                              f"got {mp!r}")
         _positive("max_wander", self.max_wander)
-        sd = self.stuck_displacement
-        if sd is not None and (isinstance(sd, bool) or not isinstance(sd, (int, float))
-                               or not math.isfinite(sd) or sd < 0):
-            raise ValueError(f"early_stop.stuck_displacement must be a number >= 0 [m] or "
-                             f"None; got {sd!r}")
         if self.fall_drop is not None:
             _positive("fall_drop", self.fall_drop)
         for name in ("invalid", "drift"):
@@ -157,9 +139,9 @@ class EarlyStop:
         """JSON-ready form (journal headers, evaluation rows)."""
         return asdict(self)
 
-    def monitor(self, built, chunk: float, duration: float) -> "StopMonitor":
-        """A :class:`StopMonitor` for one run of ``built`` (simulate's ``chunk``, ``duration``)."""
-        return StopMonitor(self, built, chunk, duration)
+    def monitor(self, built, chunk: float) -> "StopMonitor":
+        """A :class:`StopMonitor` for one run of ``built`` (``chunk``: simulate's chunk [s])."""
+        return StopMonitor(self, built, chunk)
 
 
 class StopMonitor:
@@ -170,11 +152,10 @@ class StopMonitor:
     After a stop, :attr:`stopped` is ``{"reason", "t", "rule", "replay", "drift"}``.
     """
 
-    def __init__(self, cfg: EarlyStop, built, chunk: float, duration: float):
+    def __init__(self, cfg: EarlyStop, built, chunk: float):
         from .validity import tilt_bodies
 
         self.cfg = cfg
-        self._duration = float(duration)
         self._built = built
         self._route = np.asarray(built.route_W, dtype=float)
         size = float(built.formation.module.size)
@@ -261,15 +242,7 @@ class StopMonitor:
             gained = s - self._s[k]
             wander = float(np.max(np.linalg.norm(np.asarray(self._xy[k:]) - self._xy[-1],
                                                  axis=1)))
-            bound = cfg.stuck_displacement
-            near = False
-            if bound is not None:
-                rate = (self._xy[-1] - self._xy[k]) / max(t - self._t[k], eps)
-                d_now = float(np.linalg.norm(self._xy[-1] - self._xy[0]))
-                d_drift = float(np.linalg.norm(self._xy[-1] + rate * max(
-                    0.0, self._duration - t) - self._xy[0]))
-                near = min(d_now, d_drift) - wander <= bound <= max(d_now, d_drift) + wander
-            if gained < self._min_progress and wander <= self._max_wander and not near:
+            if gained < self._min_progress and wander <= self._max_wander:
                 return self._stop("stuck", t, cfg.window,
                                   f"{gained * 100:.1f} cm along the route in the last "
                                   f"{cfg.window:g} s (< {self._min_progress * 100:.1f} cm), "

@@ -256,7 +256,7 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     bounds = world_bounds(built)
     next_world_check = WORLD_CHECK_PERIOD
     bodies = [built.plant.get_body(i) for i in built.plant.GetBodyIndices(built.model_instance)]
-    monitor = None if early_stop is None else early_stop.monitor(built, chunk, duration)
+    monitor = None if early_stop is None else early_stop.monitor(built, chunk)
     if monitor is not None:
         monitor.start(plant_context)
     try:

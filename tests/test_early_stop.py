@@ -165,7 +165,7 @@ def test_the_rules_fire_after_their_hold_times(what, rule, at):
     plant = built.plant
     ctx = plant.CreateDefaultContext()
     rules = EarlyStop(window=2.0, fall_hold=1.5, flip_hold=1.0)
-    mon = rules.monitor(built, 0.25, 5.0)
+    mon = rules.monitor(built, 0.25)
     mon.start(ctx)
     if what != "still":
         _posed(built, ctx, z_shift=-0.06 if what == "fall" else 0.0, flip=what == "flip")
@@ -187,7 +187,7 @@ def test_the_rules_fire_after_their_hold_times(what, rule, at):
     assert mon.stopped["t"] == pytest.approx(at)
     # the flip rule is off without validity: a robot on its back is then not stopped as flipped
     if what == "flip":
-        off = EarlyStop(window=2.0, flip_hold=1.0, invalid=False).monitor(built, 0.25, 5.0)
+        off = EarlyStop(window=2.0, flip_hold=1.0, invalid=False).monitor(built, 0.25)
         ctx2 = plant.CreateDefaultContext()
         off.start(ctx2)
         _posed(built, ctx2, flip=True)

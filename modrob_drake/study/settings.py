@@ -79,12 +79,20 @@ class StudySettings:
     #: group: over the default ladders 205 instead of 841 pairs per formation; a gait
     #: of another group is then never chosen). Not part of :meth:`key`.
     cross_scope: str = "all"
+    #: Stop stuck / fallen / flipped rollouts of the optimisation early
+    #: (:mod:`modrob_drake.early_stop`, scored as run to the end); the
+    #: table's re-scores on held-out instances always run to the end (their
+    #: success is measured, not predicted). Part of :meth:`key` (when on).
+    early_stop: bool = True
 
     def key(self) -> dict:
         """The settings that decide a cell's numbers (a cell is reused only for the same key)."""
         return {"budget": self.budget, "instances": self.instances,
                 "train_instances": self.train_instances, "optimizer": self.optimizer,
-                "duration": self.duration, "seed": self.seed}
+                "duration": self.duration, "seed": self.seed,
+                # only when on: a study made before early termination (all rollouts
+                # to the end) resumes with --no-early-stop
+                **({"early_stop": True} if self.early_stop else {})}
 
 
 def expand_terrains(names) -> tuple[str, ...]:

@@ -17,7 +17,7 @@ def tiny_study(tmp_path_factory):
     out = tmp_path_factory.mktemp("study")
     st = StudySettings(formations=("caterpillar-6", "quadruped"),
                        terrains=("flat", "stairs_up_small"), budget=2, instances=1,
-                       duration=0.6)
+                       duration=0.6, cross_scope="all")
     summary = study(st, out, executor="serial", progress=False, record=True)
     return st, out, summary
 

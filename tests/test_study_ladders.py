@@ -314,7 +314,27 @@ def test_cross_scope_group_runs_each_gait_on_its_own_groups_terrains(tmp_path, m
     assert len(recs) == 5
     asked.clear()
     st_all = validate_settings(StudySettings(formations=("caterpillar-9",), terrains=terrains,
-                                             instances=1))
+                                             instances=1, cross_scope="all"))
     assert len(cross_mod.cross_evaluate(cells, st_all, tmp_path / "a")) == 9 == len(asked)
     with pytest.raises(ValueError, match="--cross-scope"):
         validate_settings(StudySettings(terrains=terrains, cross_scope="none"))
+
+
+def test_study_chooses_the_gait_space_per_formation_and_checks_the_search_settings():
+    from modrob_drake.study.settings import space_for
+
+    assert space_for("caterpillar-9") == "shape" and space_for("snake-9") == "shape"
+    assert space_for("quadruped") == "per_joint"
+    assert space_for("quadruped", "default") == "default"
+    st = StudySettings(formations=("caterpillar-9",), terrains=("flat",))
+    assert st.key()["space"] == "auto" and st.key()["fidelity"] == "halving"
+    old = StudySettings(formations=("caterpillar-9",), terrains=("flat",), space="default",
+                        fidelity="full", early_stop=False)
+    assert not {"space", "fidelity", "early_stop"} & set(old.key())  # earlier cells resume
+    for bad, match in ((dict(optimizer="nelder"), "--optimizer"),
+                       (dict(fidelity="thirds"), "--fidelity"),
+                       (dict(optimizer="powell"), "--fidelity halving"),
+                       (dict(space="spline"), "--space"),
+                       (dict(formations=("quadruped",), space="shape"), "--space shape")):
+        with pytest.raises(ValueError, match=match):
+            validate_settings(StudySettings(**{"terrains": ("flat",), **bad}))

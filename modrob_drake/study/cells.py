@@ -22,7 +22,8 @@ from .. import scenario as sc
 from .._io import atomic_write_json
 from ..formation import from_name
 from ..gaits import preset_gait
-from .settings import HOLDOUT_SEED_BASE, MIN_SUCCESS, START_XY, TARGET_SPEED, StudySettings
+from .settings import (HOLDOUT_SEED_BASE, MIN_SUCCESS, START_XY, TARGET_SPEED, StudySettings,
+                       space_for)
 
 __all__ = ["CELL_KEYS", "Cell", "cell_scenario", "terrain_group", "rescore", "stats", "run_cell",
            "gait_scenario"]
@@ -138,7 +139,7 @@ CELL_KEYS = ("formation", "terrain", "group", "settings", "warm_start", "holdout
              "instances", "controller", "parameters", "train_val", "start_train_val",
              "evaluations", "wall_s", "val_mean", "val_std", "tr_mean", "tr_std", "v_tr_mean",
              "v_tr_std", "a_tr_mean", "a_tr_std", "speed_mean", "speed_std", "success",
-             "can_cross", "note")
+             "can_cross", "note", "space")
 
 
 @dataclass
@@ -161,6 +162,7 @@ class Cell:
         val_std, tr_mean, tr_std, v_tr_mean, v_tr_std, a_tr_mean, a_tr_std,
             speed_mean, speed_std: the other statistics over ``instances``.
         can_cross: ``success >= MIN_SUCCESS``; note: why not, if not.
+        space: the gait space the optimisation searched.
     """
 
     formation: str
@@ -189,6 +191,9 @@ class Cell:
     speed_std: float = math.nan
     can_cross: bool = False
     note: str = ""
+    #: The gait space searched (:func:`~.settings.space_for`; cells made before
+    #: the study chose it searched ``default``).
+    space: str = "default"
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON of ``cell.json`` (keys in :data:`CELL_KEYS` order, ``group`` a list)."""
@@ -199,6 +204,8 @@ class Cell:
     @classmethod
     def from_dict(cls, d: Any, where: str = "cell") -> "Cell":
         """The cell of a ``cell.json`` mapping; ``ValueError`` naming ``where`` if it is none."""
+        if isinstance(d, dict) and "space" not in d:  # a cell made before the study chose it
+            d = {**d, "space": "default"}
         if not isinstance(d, dict) or set(d) != set(CELL_KEYS):
             got = sorted(d) if isinstance(d, dict) else type(d).__name__
             raise ValueError(f"{where}: not a study cell (keys {got})")
@@ -239,7 +246,8 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
         executor=executor, address=address, seed=st.seed, out=cell_dir,
         resume=resume or (cell_dir / "journal.jsonl").exists(), instances=st.train_instances,
         holdout_instances=0, record=False, progress=progress, label=f"{formation}__{terrain}",
-        early_stop=EarlyStop() if st.early_stop else None))
+        early_stop=EarlyStop() if st.early_stop else None,
+        gait_space=space_for(formation, st.space), fidelity=st.fidelity))
     seeds = [HOLDOUT_SEED_BASE + st.seed * 100 + j for j in range(st.instances)]
     best = result.best_scenario
     rows = rescore(best, seeds)
@@ -262,7 +270,7 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
         success=success, can_cross=can_cross,
         note="" if can_cross else
         f"cannot cross: {success:.0%} of unseen instances succeeded ({'; '.join(reasons)})",
-        **means)
+        space=space_for(formation, st.space), **means)
     atomic_write_json(done, cell.to_dict())
     from ..outdir import record_outputs
 

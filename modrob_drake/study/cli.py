@@ -5,7 +5,10 @@ from __future__ import annotations
 import argparse
 import json
 
-from .settings import DEFAULT_FORMATIONS, DEFAULT_TERRAINS
+from ..optimize.fidelity import FIDELITIES
+from ..optimize.optimizers import OPTIMIZERS
+from ..optimize.space import SPACES
+from .settings import DEFAULT_BUDGET, DEFAULT_FORMATIONS, DEFAULT_TERRAINS
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -21,17 +24,19 @@ def register(subparsers) -> argparse.ArgumentParser:
                    "(stairs_up, incline, rough, arc_hump, or LADDER@all; the bare name "
                    "stairs_down is the preset, its ladder is stairs_down@all); see "
                    "`modrob terrain --list` (default: every level of every ladder)")
-    p.add_argument("--budget", type=int, default=40, help="evaluations per cell")
+    p.add_argument("--budget", type=int, default=DEFAULT_BUDGET,
+                   help=f"evaluations per cell (default {DEFAULT_BUDGET})")
     p.add_argument("--instances", type=int, default=3,
                    help="unseen terrain instances each best gait is re-scored on")
     p.add_argument("--cross-instances", type=int,
                    help="held-out instances per (gait, terrain) pair of the cross-evaluation "
                    "that picks each group's gait (default: --instances; 0: each terrain's "
                    "own gait)")
-    p.add_argument("--cross-scope", choices=("all", "group"), default="all",
-                   help="cross-evaluate every gait on every terrain (all) or only on the "
-                   "terrains of its own surface group (group: far fewer rollouts over the "
-                   "ladders; a gait of another group is then never chosen)")
+    p.add_argument("--cross-scope", choices=("all", "group"), default="group",
+                   help="cross-evaluate each gait only on the terrains of its own surface "
+                   "group (group, the default: 205 instead of 841 pairs per formation over "
+                   "the ladders; a gait of another group is then never chosen) or every "
+                   "gait on every terrain (all)")
     p.add_argument("--warm-start", metavar="TERRAIN",
                    help="optimise this terrain's cells first and start every other terrain's "
                    "optimisation from their best gait (with the curriculum: the presets' and "
@@ -41,7 +46,16 @@ def register(subparsers) -> argparse.ArgumentParser:
                    "instead of the next easier level's best gait")
     p.add_argument("--train-instances", type=int, default=1,
                    help="terrain instances averaged per evaluation during optimisation")
-    p.add_argument("--optimizer", choices=("cmaes", "powell", "ga"), default="cmaes")
+    p.add_argument("--optimizer", choices=OPTIMIZERS, default="bipop",
+                   help="bipop / ipop: pycma's CMA-ES with BIPOP / IPOP restarts (default "
+                   "bipop); cmaes: one CMA-ES run restarted at random points; powell; ga")
+    p.add_argument("--space", choices=("auto",) + SPACES, default="auto",
+                   help="gait space searched (auto: shape for chains, per_joint otherwise; "
+                   "recorded per cell)")
+    p.add_argument("--fidelity", choices=FIDELITIES, default="halving",
+                   help="halving: each batch on 1/3 of the horizon and one instance first, "
+                   "the best 1/3 promoted to the full run (default); full: every candidate "
+                   "on the full run")
     p.add_argument("--duration", type=float, default=60.0, help="simulated seconds per rollout")
     p.add_argument("--workers", type=int, help="processes / Ray actors")
     p.add_argument("--executor", choices=("serial", "process", "ray"), default="process")
@@ -72,7 +86,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
                        duration=args.duration, seed=args.seed,
                        cross_instances=args.cross_instances, warm_start=args.warm_start,
                        curriculum=not args.no_curriculum, cross_scope=args.cross_scope,
-                       early_stop=not args.no_early_stop)
+                       early_stop=not args.no_early_stop, space=args.space,
+                       fidelity=args.fidelity)
     try:
         summary = study(st, args.out, workers=args.workers, executor=args.executor,
                         address=args.address, resume=args.resume, progress=not args.quiet,

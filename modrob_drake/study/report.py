@@ -101,14 +101,18 @@ def cross_md(cross: list[dict], chosen: dict) -> str:
         for g in gaits:
             cells_ = []
             for t in terrains:
-                r = by[(g, t)]
+                r = by.get((g, t))
+                if r is None:  # --cross-scope group: a gait runs on its own group's terrains
+                    cells_.append("—")
+                    continue
                 ch = chosen.get((f, tuple(r["group"])))
                 mark = " *" if ch and ch["gait_terrain"] == g else ""
                 cells_.append(f"{r['val_mean']:.2f} ({r['success']:.0%}){mark}")
             lines.append(f"| {g} | " + " | ".join(cells_) + " |")
         lines.append("")
     lines.append("Val (eq. 21, T to the route's end) on the cross-evaluation's held-out instances; "
-                 "(x%) = share that reached the route's end; * = the gait the policy uses for "
+                 "(x%) = share that reached the route's end; — = not run (--cross-scope group: "
+                 "each gait runs on its own group's terrains); * = the gait the policy uses for "
                  "that terrain's group (lowest mean Val over the group's terrains, success ≥ "
                  f"{MIN_SUCCESS:.0%} preferred).")
     return "\n".join(lines) + "\n"

@@ -13,9 +13,9 @@ from dataclasses import dataclass, replace
 from ..formation import from_name
 from ..gaits import preset_gait
 
-__all__ = ["DEFAULT_FORMATIONS", "DEFAULT_TERRAINS", "TARGET_SPEED", "HOLDOUT_SEED_BASE",
-           "CROSS_SEED_BASE", "MIN_SUCCESS", "START_XY", "StudySettings", "expand_terrains",
-           "validate_settings"]
+__all__ = ["DEFAULT_BUDGET", "DEFAULT_FORMATIONS", "DEFAULT_TERRAINS", "TARGET_SPEED",
+           "HOLDOUT_SEED_BASE", "CROSS_SEED_BASE", "MIN_SUCCESS", "START_XY", "StudySettings",
+           "expand_terrains", "space_for", "validate_settings"]
 
 #: The formations of one robot (issue 14 §6): each is made of the same 9 modules, so
 #: a choice between them is one a real robot can make (``caterpillar-6``, ``snake-8``
@@ -43,6 +43,8 @@ HOLDOUT_SEED_BASE = 1000
 #: optimisation nor for the table's re-scores, so the gait chosen for a group is
 #: chosen on instances of its own.
 CROSS_SEED_BASE = 2000
+#: Evaluations per cell of the default study (5x the 40 of the first study, issue 14 §7).
+DEFAULT_BUDGET = 200
 #: A cell "can cross" a terrain when at least this share of unseen instances succeed.
 MIN_SUCCESS = 0.8
 #: Where the formation's centre of mass starts (x, y) [m], on the course's flat run-in.
@@ -55,10 +57,10 @@ class StudySettings:
 
     formations: tuple[str, ...] = DEFAULT_FORMATIONS
     terrains: tuple[str, ...] = DEFAULT_TERRAINS
-    budget: int = 40
+    budget: int = DEFAULT_BUDGET
     instances: int = 3
     train_instances: int = 1
-    optimizer: str = "cmaes"
+    optimizer: str = "bipop"
     duration: float = 60.0
     seed: int = 0
     #: Held-out instances per (gait, terrain) pair of the cross-evaluation
@@ -77,22 +79,46 @@ class StudySettings:
     #: Which gaits the cross-evaluation runs on which terrains: ``all`` (every gait of a
     #: formation on every terrain) or ``group`` (only on the terrains of its own
     #: group: over the default ladders 205 instead of 841 pairs per formation; a gait
-    #: of another group is then never chosen). Not part of :meth:`key`.
-    cross_scope: str = "all"
+    #: of another group is then never chosen; the default, so that the default
+    #: study fits one night). Not part of :meth:`key`.
+    cross_scope: str = "group"
     #: Stop stuck / fallen / flipped rollouts of the optimisation early
     #: (:mod:`modrob_drake.early_stop`, scored as run to the end); the
     #: table's re-scores on held-out instances always run to the end (their
     #: success is measured, not predicted). Part of :meth:`key` (when on).
     early_stop: bool = True
+    #: The gait space searched (issue 14 §3; :data:`~modrob_drake.optimize.space.SPACES`),
+    #: or ``auto``: per formation, :func:`space_for` (recorded per cell).
+    space: str = "auto"
+    #: ``full`` or ``halving`` (:mod:`modrob_drake.optimize.fidelity`: each batch on ⅓
+    #: of the horizon and one instance first, the best ⅓ promoted to the full run).
+    fidelity: str = "halving"
 
     def key(self) -> dict:
         """The settings that decide a cell's numbers (a cell is reused only for the same key)."""
         return {"budget": self.budget, "instances": self.instances,
                 "train_instances": self.train_instances, "optimizer": self.optimizer,
                 "duration": self.duration, "seed": self.seed,
-                # only when on: a study made before early termination (all rollouts
-                # to the end) resumes with --no-early-stop
-                **({"early_stop": True} if self.early_stop else {})}
+                # only when on / not the earlier fixed choice: a study made before
+                # these settings existed (every rollout to the end, the 4-number
+                # space, full fidelity) resumes with --no-early-stop --space default
+                # --fidelity full
+                **({"early_stop": True} if self.early_stop else {}),
+                **({"space": self.space} if self.space != "default" else {}),
+                **({"fidelity": self.fidelity} if self.fidelity != "full" else {})}
+
+
+def space_for(formation: str, space: str = "auto") -> str:
+    """The gait space a study cell of ``formation`` searches (issue 14 §3).
+
+    ``auto``: ``shape`` for a chain (amplitude and offset as profiles along the
+    body: head lift, arching, tail push in 10 numbers), ``per_joint`` for any
+    other formation (the quadruped: each joint's amplitude and offset, Ijspeert
+    ``[ν, R_1..R_n, X_1..X_n, ϕ]``); any other value is used as given.
+    """
+    if space != "auto":
+        return space
+    return "shape" if from_name(formation).is_chain() else "per_joint"
 
 
 def expand_terrains(names) -> tuple[str, ...]:
@@ -163,6 +189,23 @@ def validate_settings(st: StudySettings) -> StudySettings:
         warm = warm[0]
     if st.cross_scope not in ("all", "group"):
         raise ValueError(f"--cross-scope must be 'all' or 'group'; got {st.cross_scope!r}")
+    from ..optimize.fidelity import FIDELITIES
+    from ..optimize.optimizers import OPTIMIZERS, POPULATION_OPTIMIZERS
+    from ..optimize.space import SPACES
+
+    if st.optimizer not in OPTIMIZERS:
+        raise ValueError(f"--optimizer must be one of {list(OPTIMIZERS)}; got {st.optimizer!r}")
+    if st.fidelity not in FIDELITIES:
+        raise ValueError(f"--fidelity must be one of {list(FIDELITIES)}; got {st.fidelity!r}")
+    if st.fidelity == "halving" and st.optimizer not in POPULATION_OPTIMIZERS:
+        raise ValueError(f"--fidelity halving needs a population optimiser "
+                         f"({', '.join(POPULATION_OPTIMIZERS)}); --optimizer is {st.optimizer!r}")
+    if st.space != "auto" and st.space not in SPACES:
+        raise ValueError(f"--space must be 'auto' or one of {list(SPACES)}; got {st.space!r}")
+    for f in st.formations:
+        if space_for(f, st.space) == "shape" and not from_name(f).is_chain():
+            raise ValueError(f"--space shape needs chain formations; {f!r} is not one "
+                             "(--space auto: shape for chains, per_joint otherwise)")
     if st.cross_instances is not None and st.cross_instances < 0:
         raise ValueError(f"--cross-instances must be >= 0; got {st.cross_instances}")
     if not (math.isfinite(st.duration) and st.duration > 0):

@@ -32,8 +32,9 @@ mixed_course_adaptive:
     # place holding the look-ahead point (camera.lookahead, 0.5 m ahead of the
     # camera's mean pose over the last second) and votes over the last 20
     # estimates of that place only. Measured over seeds 0-4 (README): the seen
-    # group changes 4-5 times against 3 true changes (58-67 with fusion 1),
-    # adaptive Val not worse than with fusion 1.
+    # group changes 4-5 times against 3 true changes (58-67 with fusion 1);
+    # adaptive Val mean 65.55 against 65.20 with fusion 1 (lower on 2 of 5
+    # seeds), the switch onto the 6 cm stairs at 5.6 s instead of 4.3 s.
     fusion: 20
     lookahead: 0.5
   supervisor:

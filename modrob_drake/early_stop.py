@@ -185,15 +185,16 @@ class StopMonitor:
         return h, s
 
     def _height_and_s(self, p: np.ndarray) -> tuple[float, float]:
-        from .metrics import distance_to_route
-        from .route import route_segment_lengths
+        from .metrics import ground_under
 
-        _, s = distance_to_route(p[None, :2], self._route)
-        z = 0.0
-        if self._route.shape[1] >= 3:
-            cum = np.concatenate([[0.0], np.cumsum(route_segment_lengths(self._route))])
-            z = float(np.interp(s[0], cum, self._route[:, 2]))
-        return float(p[2]) - z, float(s[0])
+        z, s = ground_under(p[None, :], self._route)
+        return float(p[2]) - float(z[0]), float(s[0])
+
+    def _since(self, since: float | None, holds: bool) -> float | None:
+        """When a condition that ``holds`` now began: the previous check's time if it is new."""
+        if not holds:
+            return None
+        return self._t[-2] if since is None else since
 
     def _com(self, plant_context) -> np.ndarray:
         plant, mi = self._built.plant, self._built.model_instance
@@ -214,10 +215,8 @@ class StopMonitor:
         self.next_check += self._period
         h, s = self._record(t, plant_context)
         eps = 1e-9
-        if self._h0 is not None and self._h0 - h > self._fall_drop:
-            self._fallen_since = self._t[-2] if self._fallen_since is None else self._fallen_since
-        else:
-            self._fallen_since = None
+        self._fallen_since = self._since(self._fallen_since,
+                                         self._h0 is not None and self._h0 - h > self._fall_drop)
         if self._fallen_since is not None and t - self._fallen_since >= cfg.fall_hold - eps:
             return self._stop("fallen", t, cfg.fall_hold,
                               f"CoM {self._h0 - h:.3f} m below its start height (> "
@@ -228,11 +227,7 @@ class StopMonitor:
             plant = self._built.plant
             tilt = max(float(tilt_deg(plant.EvalBodyPoseInWorld(plant_context, b)
                                       .rotation().matrix())) for b in self._bodies)
-            if tilt > FLIP_TILT_DEG:
-                self._flipped_since = self._t[-2] if self._flipped_since is None \
-                    else self._flipped_since
-            else:
-                self._flipped_since = None
+            self._flipped_since = self._since(self._flipped_since, tilt > FLIP_TILT_DEG)
             if self._flipped_since is not None and t - self._flipped_since >= cfg.flip_hold - eps:
                 return self._stop("flipped", t, cfg.flip_hold,
                                   f"tilt {tilt:.0f} deg > {FLIP_TILT_DEG:g} deg for "

@@ -43,7 +43,7 @@ import numpy as np
 
 from ._checks import finite_array, real_number
 
-from .route import route_length
+from .route import route_length, route_segment_lengths
 
 __all__ = [
     "Excursion",
@@ -51,6 +51,7 @@ __all__ = [
     "SCORE_PARAMETERS",
     "check_score_parameters",
     "distance_to_route",
+    "ground_under",
     "motion_score",
     "score_parameters_of",
     "weighted_val",
@@ -224,6 +225,22 @@ def check_score_parameters(
 
 
 # --------------------------------------------------------------------------- geometry
+
+
+def ground_under(p: Any, route: Any) -> tuple[np.ndarray, np.ndarray]:
+    """Terrain height under points ``p`` (N, 2|3) and their arc length along the route.
+
+    Course routes run over the terrain at its surface height (their z), so the
+    height under a point is the route's z at the nearest route point
+    (:func:`distance_to_route`'s ``s_t``, SPEC §5); a route without heights
+    (M, 2) is flat ground: 0. Returns ``(z, s)``, each (N,).
+    """
+    route = np.asarray(route, dtype=float)
+    _, s = distance_to_route(np.asarray(p)[:, :2], route)
+    if route.ndim != 2 or route.shape[1] < 3:
+        return np.zeros(len(s)), s
+    cum = np.concatenate([[0.0], np.cumsum(route_segment_lengths(route))])
+    return np.interp(s, cum, route[:, 2]), s
 
 
 def distance_to_route(p: Any, route: Any) -> tuple[np.ndarray, np.ndarray]:

@@ -374,14 +374,12 @@ def _ground_height(route_W, p) -> np.ndarray:
     ground it is 0. Falls are measured as a drop of the CoM *above the
     terrain*, so walking down stairs is not a fall.
     """
-    from ..metrics import distance_to_route
+    from ..metrics import ground_under
 
     route = np.asarray(route_W, dtype=float)
     if route.ndim != 2 or route.shape[1] < 3:
         return np.zeros(len(p))
-    _, s = distance_to_route(np.asarray(p)[:, :2], route)
-    cum = np.concatenate([[0.0], np.cumsum(route_segment_lengths(route))])
-    return np.interp(s, cum, route[:, 2])
+    return ground_under(p, route)[0]
 
 
 def classify(r, cfg: EvalConfig, module_size: float) -> dict:

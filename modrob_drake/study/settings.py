@@ -8,7 +8,7 @@ on instances of their own.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 from ..formation import from_name
 from ..gaits import preset_gait
@@ -189,17 +189,18 @@ def validate_settings(st: StudySettings) -> StudySettings:
         warm = warm[0]
     if st.cross_scope not in ("all", "group"):
         raise ValueError(f"--cross-scope must be 'all' or 'group'; got {st.cross_scope!r}")
-    from ..optimize.fidelity import FIDELITIES
-    from ..optimize.optimizers import OPTIMIZERS, POPULATION_OPTIMIZERS
+    from ..optimize import OptimizeSettings
+    from ..optimize.fidelity import check_fidelity
+    from ..optimize.optimizers import OPTIMIZERS
     from ..optimize.space import SPACES
 
     if st.optimizer not in OPTIMIZERS:
         raise ValueError(f"--optimizer must be one of {list(OPTIMIZERS)}; got {st.optimizer!r}")
-    if st.fidelity not in FIDELITIES:
-        raise ValueError(f"--fidelity must be one of {list(FIDELITIES)}; got {st.fidelity!r}")
-    if st.fidelity == "halving" and st.optimizer not in POPULATION_OPTIMIZERS:
-        raise ValueError(f"--fidelity halving needs a population optimiser "
-                         f"({', '.join(POPULATION_OPTIMIZERS)}); --optimizer is {st.optimizer!r}")
+    try:  # the optimiser's own check, before any cell runs (cells use its default rungs)
+        rungs = {f.name: f.default for f in fields(OptimizeSettings)}
+        check_fidelity(st.fidelity, rungs["low_fraction"], rungs["promote"], st.optimizer)
+    except ValueError as e:
+        raise ValueError(f"--fidelity {st.fidelity}: {e}") from None
     if st.space != "auto" and st.space not in SPACES:
         raise ValueError(f"--space must be 'auto' or one of {list(SPACES)}; got {st.space!r}")
     for f in st.formations:

@@ -56,7 +56,37 @@ def test_small_and_large_presets_are_ladder_levels():
                         "stairs_up_small"), ("stairs_down@0.06", "stairs_down"),
                         ("arc_hump@0.06", "arc_hump_large"), ("incline@10", "incline_10"),
                         ("rough@0.02", "rough_small")):
-        assert preset(level, seed=3).sidecar() == preset(name, seed=3).sidecar(), level
+        assert preset(level, seed=0).sidecar() == preset(name, seed=0).sidecar(), level
+
+
+@pytest.mark.parametrize("name", list(LADDERS))
+def test_instances_of_a_level_differ_but_keep_its_size_and_group(name):
+    """Held-out instances (seed >= 1) are other courses of the same level: the feature
+    starts elsewhere, μ and the stairs' treads or the arc's length change; the size and
+    group do not."""
+    from modrob_drake.terrain.ladders import NOMINAL, instance_variation
+
+    assert instance_variation(0) == NOMINAL
+    lv = ladder_levels(name)[-2]
+    nominal = preset(lv.preset, seed=0)
+    tops, starts, mus = set(), set(), set()
+    for seed in (1, 2, 1000, 1001, 2000):
+        v = instance_variation(seed)
+        assert abs(v.shift) <= 0.15 and 0.17 <= v.tread <= 0.23 and 0.7 <= v.mu <= 0.9
+        assert 0.85 <= v.landing <= 1.15 and 0.45 <= v.arc_b <= 0.55
+        course = preset(lv.preset, seed=seed)
+        assert course.sidecar() != nominal.sidecar()
+        assert _feature_group(course) == lv.group
+        assert course.mu == pytest.approx(v.mu)
+        starts.add(round(float(course.patches[0].bounds[0, 0]), 6))
+        mus.add(course.mu)
+        tops.add(round(float(max(p.bounds[1, 2] for p in course.patches)), 9))
+        assert preset(lv.preset, seed=seed).sidecar() == course.sidecar()  # seeded
+    assert len(mus) == 5
+    if name != "stairs_down":  # it starts on its top landing at x = 0
+        assert len(starts) == 5
+    if name in ("stairs_up", "stairs_down", "arc_hump", "incline"):
+        assert tops == {round(float(max(p.bounds[1, 2] for p in nominal.patches)), 9)}
 
 
 @pytest.mark.parametrize("name, why", [

@@ -29,53 +29,107 @@ ladder           course of level L                                           lev
                  tangent turns by 15.5° at 2 cm, 78° at 12 cm)
 ===============  ==========================================================  =========================
 
-Level 0.06 of ``stairs_up``, ``stairs_down`` and ``arc_hump`` is exactly the
-preset ``stairs_up_large``, ``stairs_down`` and ``arc_hump_large``; 0.02 of
+Instances (the ``seed``): seed 0 is the nominal course of the table above.
+Every other seed is another *instance* of the same level, as a held-out test
+needs: the level's size and group stay, what a robot could not have learnt
+by heart varies (:func:`instance_variation`): where the feature starts (± 15 cm,
+so the robot meets it at another phase of its gait), the tread depth of stairs
+(0.17–0.23 m) and the top landing of ``stairs_down`` (0.85–1.15 m), the arc's
+half-length b (0.45–0.55 m), the friction μ (0.7–0.9), and the height
+variation of ``rough`` (eq. 14's sectors, drawn from the seed as the presets do).
+
+At seed 0, level 0.06 of ``stairs_up``, ``stairs_down`` and ``arc_hump`` is exactly
+the preset ``stairs_up_large``, ``stairs_down`` and ``arc_hump_large``; 0.02 of
 ``stairs_up``, ``stairs_down`` and ``rough`` is ``stairs_up_small``,
 ``stairs_down_small`` and ``rough_small``; ``incline@10`` is ``incline_10``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Callable, NamedTuple
+
+import numpy as np
 
 from .classes import group_of, height_from_size, slope_from_tilt
 from .course import Course
 from .generators import arc_patch, stairs
 from .layout import START, WIDTH, ending_on_top, plane, ramp_plateau
 
-__all__ = ["LADDERS", "Ladder", "LadderLevel", "is_ladder_name", "ladder_course",
+__all__ = ["LADDERS", "NOMINAL", "Ladder", "LadderLevel", "Variation", "instance_variation",
+           "is_ladder_name", "ladder_course",
            "ladder_levels", "level_name", "parse_level_name"]
 
 
+class Variation(NamedTuple):
+    """What varies between instances of one ladder level (see the module docstring)."""
+
+    shift: float   # feature start moved along x [m]
+    tread: float   # stairs' tread depth D [m]
+    landing: float  # stairs_down's top landing [m]
+    arc_b: float   # arc hump's half-length b [m]
+    mu: float      # friction coefficient of the course
+
+
+#: The nominal instance (seed 0): the table's courses, equal to the presets.
+NOMINAL = Variation(0.0, 0.2, 1.0, 0.5, 0.8)
+
+
+def instance_variation(seed: int) -> Variation:
+    """The instance ``seed`` of a level: :data:`NOMINAL` at 0, else uniform draws.
+
+    Ranges: shift ±0.15 m, tread 0.17–0.23 m, landing 0.85–1.15 m, b 0.45–0.55 m,
+    μ 0.7–0.9; one stream per seed (``numpy.random.default_rng((seed, 14))``),
+    independent of the height-variation stream of eq. 14.
+    """
+    if int(seed) == 0:
+        return NOMINAL
+    u = np.random.default_rng((int(seed), 14)).uniform(-1.0, 1.0, 5)
+    return Variation(shift=0.15 * u[0], tread=0.2 + 0.03 * u[1], landing=1.0 + 0.15 * u[2],
+                     arc_b=0.5 + 0.05 * u[3], mu=0.8 + 0.1 * u[4])
+
+
+def _placed(course: Course, v: Variation) -> Course:
+    """``course`` with instance ``v``'s friction μ (the builders apply the rest of ``v``)."""
+    return dataclasses.replace(course, mu=v.mu)
+
+
 def _stairs_up(h: float, seed: int) -> Course:
-    return ending_on_top([stairs(1, WIDTH, 4, h, 0.2, landing_depth=1.0)])
+    v = instance_variation(seed)
+    return _placed(ending_on_top([stairs(1, WIDTH, 4, h, v.tread, landing_depth=1.0)],
+                                 start=START + v.shift), v)
 
 
 def _stairs_down(h: float, seed: int) -> Course:
-    return Course.along_x([stairs(-1, WIDTH, 3, h, 0.2, landing_depth=1.0)], start=0.0)
+    v = instance_variation(seed)
+    return _placed(Course.along_x([stairs(-1, WIDTH, 3, h, v.tread, landing_depth=v.landing)],
+                                  start=0.0), v)
 
 
 def _incline(tilt_deg: float, seed: int) -> Course:
-    return ramp_plateau(tilt_deg, 1.0, 1.5)
+    v = instance_variation(seed)
+    return _placed(ramp_plateau(tilt_deg, 1.0, 1.5, start=START + v.shift), v)
 
 
 def _rough(peak: float, seed: int) -> Course:
-    return Course.along_x([plane(2.0, height_amplitude=peak, seed=seed)], start=START)
+    v = instance_variation(seed)
+    return _placed(Course.along_x([plane(2.0, height_amplitude=peak, seed=seed)],
+                                  start=START + v.shift), v)
 
 
-#: Arc hump shape of the ladder: half-length b [m] and Cut / a.
-ARC_B = 0.5
+#: Arc hump shape of the ladder: half-length b [m] (nominal) and Cut / a.
+ARC_B = NOMINAL.arc_b
 ARC_CUT_RATIO = 0.7
 
 
 def _arc_hump(rise: float, seed: int) -> Course:
+    v = instance_variation(seed)
     # Rounded so that a level equal to a preset's rise gives that preset's numbers.
     a = round(rise / (1.0 - ARC_CUT_RATIO), 12)
-    return Course.along_x([arc_patch(a, ARC_B, WIDTH, round(ARC_CUT_RATIO * a, 12))],
-                          start=START)
+    return _placed(Course.along_x([arc_patch(a, v.arc_b, WIDTH, round(ARC_CUT_RATIO * a, 12))],
+                                  start=START + v.shift), v)
 
 
 def _height_group(slope: str, what: str) -> Callable[[float], tuple[int, int]]:

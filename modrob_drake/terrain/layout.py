@@ -42,14 +42,14 @@ def plane(length: float, *, z: float = 0.0, tilt_deg: float = 0.0,
 TOP_MARGIN = 0.4
 
 
-def ending_on_top(patches) -> Course:
-    """``patches`` along x from START, the route ending TOP_MARGIN before the last one's end."""
-    course = Course.along_x(patches, start=START)
+def ending_on_top(patches, *, start: float = START) -> Course:
+    """``patches`` along x from ``start``, the route ending TOP_MARGIN before the last one's end."""
+    course = Course.along_x(patches, start=start)
     end = float(course.patches[-1].bounds[1, 0])
     return dataclasses.replace(course, route_x=(0.0, end - TOP_MARGIN))
 
 
-def ramp_plateau(tilt_deg: float, run: float, plateau: float) -> Course:
+def ramp_plateau(tilt_deg: float, run: float, plateau: float, *, start: float = START) -> Course:
     """A ``tilt_deg`` ramp over ``run`` metres up to a ``plateau`` metres long, ending on top."""
     rise = run * math.tan(math.radians(tilt_deg))
-    return ending_on_top([plane(run, tilt_deg=tilt_deg), plane(plateau, z=rise)])
+    return ending_on_top([plane(run, tilt_deg=tilt_deg), plane(plateau, z=rise)], start=start)

@@ -4,6 +4,7 @@ reasons."""
 import csv
 import json
 import math
+import zlib
 
 import pytest
 
@@ -96,15 +97,17 @@ def test_curriculum_order_runs_each_ladder_easiest_first_from_the_easier_level()
             seen.add(t)
 
 
-def _cell(formation, terrain, success, val=10.0, instances=()):
+def _cell(formation, terrain, success, val=10.0, instances=(), gait=None, evaluations=10):
     from modrob_drake.controllers import vector_size
     from modrob_drake.formation import from_name
     from modrob_drake.study.cells import terrain_group
 
     n = vector_size("IjspeertCpg", from_name(formation).num_joints)
+    gait = zlib.crc32(terrain.encode()) if gait is None else gait  # one gait per terrain
     return Cell(formation=formation, terrain=terrain, group=terrain_group(terrain),
-                controller="IjspeertCpg", parameters=[1.0] * n, val_mean=val, val_std=0.5,
-                success=success, can_cross=success >= 0.8, instances=list(instances))
+                controller="IjspeertCpg", parameters=[1.0 + 1e-6 * gait] * n, val_mean=val,
+                val_std=0.5, success=success, can_cross=success >= 0.8,
+                instances=list(instances), evaluations=evaluations)
 
 
 def test_envelope_takes_the_hardest_level_crossed_by_80_percent():
@@ -338,3 +341,56 @@ def test_study_chooses_the_gait_space_per_formation_and_checks_the_search_settin
                        (dict(formations=("quadruped",), space="shape"), "--space shape")):
         with pytest.raises(ValueError, match=match):
             validate_settings(StudySettings(**{"terrains": ("flat",), **bad}))
+
+
+def test_cross_candidates_are_the_gaits_that_cross_their_own_level():
+    from modrob_drake.study.cross import cross_candidates
+
+    cells = [_cell("caterpillar-9", "stairs_up@0.05", 1.0),
+             _cell("caterpillar-9", "stairs_up@0.06", 0.0),       # fails its own level
+             _cell("caterpillar-9", "stairs_up@0.08", 1.0),
+             _cell("caterpillar-9", "stairs_up@0.10", 1.0, gait=1),
+             _cell("caterpillar-9", "stairs_up@0.12", 1.0, gait=1),  # the same gait again
+             _cell("caterpillar-9", "stairs_up@0.01", 0.0),       # (1;2): none crosses ...
+             _cell("caterpillar-9", "stairs_up@0.02", 0.0, evaluations=0),  # ... carried
+             _cell("snake-9", "stairs_up@0.05", 0.0, evaluations=0)]
+    got = [(c.formation, c.terrain) for c in cross_candidates(cells)]
+    assert got == [("caterpillar-9", "stairs_up@0.05"), ("caterpillar-9", "stairs_up@0.08"),
+                   ("caterpillar-9", "stairs_up@0.10"), ("caterpillar-9", "stairs_up@0.01"),
+                   ("snake-9", "stairs_up@0.05")]
+
+
+def test_ladder_stop_measures_the_harder_levels_with_the_last_optimised_gait(tmp_path):
+    st = StudySettings(formations=("caterpillar-9",),
+                       terrains=("stairs_up@0.01", "stairs_up@0.02", "stairs_up@0.03"),
+                       budget=2, instances=1, duration=2.0, cross_instances=0, ladder_stop=1)
+    study(st, tmp_path, executor="serial", progress=False, record=False)
+    cells = {t: json.loads((tmp_path / "cells" / f"caterpillar-9__{t}" / "cell.json")
+                           .read_text()) for t in st.terrains}
+    easy = cells["stairs_up@0.01"]
+    assert easy["evaluations"] == 2 and not easy["can_cross"]  # 2 s: not across
+    for t in ("stairs_up@0.02", "stairs_up@0.03"):
+        c = cells[t]
+        assert c["evaluations"] == 0 and c["warm_start"] == "stairs_up@0.01"
+        assert c["parameters"] == easy["parameters"]
+        assert c["note"].startswith("not optimised (the ladder stop: caterpillar-9 did not "
+                                    "cross stairs_up@0.01")
+        # measured on its own held-out instance, with the reason of a real run
+        assert c["holdout_seeds"] == easy["holdout_seeds"]
+        m = c["instances"][0]["measured"]
+        assert m["feature_height"] == pytest.approx(float(t.split("@")[1]))
+        assert not (tmp_path / "cells" / f"caterpillar-9__{t}" / "journal.jsonl").exists()
+    assert json.loads((tmp_path / "study.json").read_text())["settings"]["ladder_stop"] == 1
+    before = {p: p.stat().st_mtime_ns for p in tmp_path.glob("cells/*/cell.json")}
+    study(st, tmp_path, executor="serial", progress=False, record=False, resume=True)
+    assert {p: p.stat().st_mtime_ns for p in tmp_path.glob("cells/*/cell.json")} == before
+    with pytest.raises(ValueError, match="--ladder-stop"):
+        validate_settings(StudySettings(terrains=("flat",), ladder_stop=-1))
+
+
+def test_rescore_in_a_pool_gives_the_serial_rows():
+    from modrob_drake.study.cells import cell_scenario, rescore
+
+    s = cell_scenario("caterpillar-9", "stairs_up@0.02", duration=1.0)
+    seeds = [1000, 1001]
+    assert rescore(s, seeds, workers=2) == rescore(s, seeds)

@@ -3,6 +3,7 @@
     cell_scenario(formation, terrain)  the cell's scenario (preset gait, on the terrain)
     rescore(scenario, seeds)   Val and its terms on terrain instances (eq. 21)
     run_cell(...)              optimise + re-score one cell -> :class:`Cell` (``cell.json``)
+    carry_cell(...)            a ladder level not optimised: an easier level's gait re-scored
     gait_scenario(cell, terrain, ...)  a terrain's cell scenario with a cell's best gait
 """
 
@@ -26,7 +27,7 @@ from .settings import (HOLDOUT_SEED_BASE, MIN_SUCCESS, START_XY, TARGET_SPEED, S
                        space_for)
 
 __all__ = ["CELL_KEYS", "Cell", "cell_scenario", "terrain_group", "rescore", "stats", "run_cell",
-           "gait_scenario"]
+           "carry_cell", "gait_scenario"]
 
 
 def formation_kind(formation: str) -> str:
@@ -73,8 +74,18 @@ def terrain_group(terrain: str) -> tuple[int, int]:
     return (u, v)
 
 
-def rescore(scenario: sc.Scenario, seeds: Sequence[int], *, duration: float | None = None
-            ) -> list[dict]:
+def _init_rescore_worker() -> None:
+    """Pool initializer: load Drake (the pool then caps its OpenMP at one thread)."""
+    import pydrake.multibody.plant  # noqa: F401  (maps Drake's libgomp into the process)
+
+
+def _rescore_job(job: tuple[str, int, float | None]) -> list[dict]:
+    yaml_text, seed, duration = job  # a Scenario holds Drake objects that do not pickle
+    return rescore(sc.load_scenario(data=yaml_text, name="scenario"), [seed], duration=duration)
+
+
+def rescore(scenario: sc.Scenario, seeds: Sequence[int], *, duration: float | None = None,
+            workers: int | None = None) -> list[dict]:
     """Run ``scenario`` on each terrain seed; Val and its terms, speed, success per instance.
 
     Success (SPEC §6: "reached the route's end without falling or diverging"):
@@ -89,10 +100,22 @@ def rescore(scenario: sc.Scenario, seeds: Sequence[int], *, duration: float | No
     reached the route's end. An instance that did not cross carries ``measured``
     (:func:`.reasons.measure_stop`: where it stopped, torque limit, slip,
     feature height against lift) and ``reason`` (its text).
+    ``workers`` > 1 runs the instances in a pool of spawned processes (the
+    same rows: each instance is its own deterministic run).
     """
     from ..builder import build
     from ..simulate import SimulationDiverged, simulate
 
+    if workers is not None and workers > 1 and len(seeds) > 1:
+        from ..workers import spawned_pool, stop_pool
+
+        pool = spawned_pool(min(int(workers), len(seeds)), _init_rescore_worker)
+        try:
+            text = sc.dump_scenario(scenario, name="scenario")
+            jobs = [(text, int(seed), duration) for seed in seeds]
+            return [row for rows in pool.map(_rescore_job, jobs) for row in rows]
+        finally:
+            stop_pool(pool)
     rows = []
     for seed in seeds:
         s = copy.deepcopy(scenario)
@@ -248,9 +271,59 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
         holdout_instances=0, record=False, progress=progress, label=f"{formation}__{terrain}",
         early_stop=EarlyStop() if st.early_stop else None,
         gait_space=space_for(formation, st.space), fidelity=st.fidelity))
+    return _finish_cell(
+        formation, terrain, st, cell_dir, result.best_scenario, warm=warm, started=started,
+        workers=workers if executor == "process" else None,
+        train_val=float(result.best_objective), start_train_val=result.start_value(),
+        evaluations=result.evaluations)
+
+
+def carry_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, start: Cell,
+               failed: Sequence[str], *, workers: int | None = None) -> Cell:
+    """A ladder level not optimised: ``start``'s gait re-scored on it (the ladder stop).
+
+    The study stops optimising a formation's ladder after
+    :attr:`~.settings.StudySettings.ladder_stop` consecutive levels it could not
+    cross (``failed``): a harder level of the same feature is then measured with
+    the gait of the last level optimised (``start``: re-scored on this level's
+    held-out instances, so its Val, success and the measured reason for not
+    crossing are those of a real run), with ``evaluations`` 0, no training Val
+    and a ``note`` saying so. Its ``best.yaml`` is that gait on this terrain.
+    """
+    done = cell_dir / "cell.json"
+    if done.is_file():
+        old = json.loads(done.read_text())
+        if isinstance(old, dict) and old.get("settings") == st.key() \
+                and old.get("warm_start") == start.terrain and old.get("evaluations") == 0:
+            return Cell.from_dict(old, str(done))
+        raise ValueError(f"{done} exists for other settings; use another --out")
+    from .._io import atomic_write_text
+    from ..outdir import claim_dir, record_outputs
+
+    started = time.perf_counter()
+    scenario = gait_scenario(start, terrain, cell_dir.parent / f"{formation}__{start.terrain}",
+                             st.duration, st.seed)
+    claim_dir(cell_dir, own=("best.yaml", "cell.json"), command="study")
+    atomic_write_text(cell_dir / "best.yaml",
+                      f"# not optimised: the gait of {formation}__{start.terrain} "
+                      f"(ladder stop after {', '.join(failed)})\n"
+                      + sc.dump_scenario(scenario, name=f"{formation}__{terrain}"))
+    record_outputs(cell_dir, ["best.yaml"], command="study")
+    return _finish_cell(formation, terrain, st, cell_dir, scenario, warm=start.terrain,
+                        started=started, workers=workers, train_val=math.nan,
+                        start_train_val=math.nan, evaluations=0,
+                        note_prefix=f"not optimised (the ladder stop: {formation} did not "
+                                    f"cross {', '.join(failed)}); the gait of "
+                                    f"{start.terrain} re-scored; ")
+
+
+def _finish_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path,
+                 best: sc.Scenario, *, warm: str | None, started: float, workers: int | None,
+                 train_val: float, start_train_val: float, evaluations: int,
+                 note_prefix: str = "") -> Cell:
+    """Re-score ``best`` on the held-out instances and write the cell's ``cell.json``."""
     seeds = [HOLDOUT_SEED_BASE + st.seed * 100 + j for j in range(st.instances)]
-    best = result.best_scenario
-    rows = rescore(best, seeds)
+    rows = rescore(best, seeds, workers=workers)
     from ..controllers import parameter_vector
 
     n = from_name(formation).num_joints
@@ -265,13 +338,14 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
         formation=formation, terrain=terrain, group=terrain_group(terrain),
         settings=st.key(), warm_start=warm, holdout_seeds=seeds, instances=rows,
         controller=type(best.controller).__name__, parameters=vector.tolist(),
-        train_val=float(result.best_objective), start_train_val=result.start_value(),
-        evaluations=result.evaluations, wall_s=time.perf_counter() - started,
+        train_val=train_val, start_train_val=start_train_val,
+        evaluations=evaluations, wall_s=time.perf_counter() - started,
         success=success, can_cross=can_cross,
-        note="" if can_cross else
-        f"cannot cross: {success:.0%} of unseen instances succeeded ({'; '.join(reasons)})",
+        note=note_prefix + ("" if can_cross else
+                            f"cannot cross: {success:.0%} of unseen instances succeeded "
+                            f"({'; '.join(reasons)})"),
         space=space_for(formation, st.space), **means)
-    atomic_write_json(done, cell.to_dict())
+    atomic_write_json(cell_dir / "cell.json", cell.to_dict())
     from ..outdir import record_outputs
 
     record_outputs(cell_dir, ["cell.json"], command="study")  # ours: a rerun may replace it

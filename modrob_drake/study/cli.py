@@ -33,10 +33,11 @@ def register(subparsers) -> argparse.ArgumentParser:
                    "that picks each group's gait (default: --instances; 0: each terrain's "
                    "own gait)")
     p.add_argument("--cross-scope", choices=("all", "group"), default="group",
-                   help="cross-evaluate each gait only on the terrains of its own surface "
-                   "group (group, the default: 205 instead of 841 pairs per formation over "
-                   "the ladders; a gait of another group is then never chosen) or every "
-                   "gait on every terrain (all)")
+                   help="cross-evaluate only the gaits that cross their own level (or, "
+                   "where none of a formation's does in a group, its optimised ones), each "
+                   "on the terrains of its own surface group (group, the default: at most "
+                   "205 instead of 841 pairs per formation over the ladders; a gait of "
+                   "another group is then never chosen) or every gait on every terrain (all)")
     p.add_argument("--warm-start", metavar="TERRAIN",
                    help="optimise this terrain's cells first and start every other terrain's "
                    "optimisation from their best gait (with the curriculum: the presets' and "
@@ -44,6 +45,10 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--no-curriculum", action="store_true",
                    help="start every ladder level from the preset gait (or --warm-start) "
                    "instead of the next easier level's best gait")
+    p.add_argument("--ladder-stop", type=int, default=2, metavar="N",
+                   help="after N consecutive levels of a ladder a formation did not cross, "
+                   "measure its harder levels with the last optimised gait instead of "
+                   "optimising them (default 2; 0: optimise every level)")
     p.add_argument("--train-instances", type=int, default=1,
                    help="terrain instances averaged per evaluation during optimisation")
     p.add_argument("--optimizer", choices=OPTIMIZERS, default="bipop",
@@ -87,7 +92,7 @@ def _cmd_study(args: argparse.Namespace) -> int:
                        cross_instances=args.cross_instances, warm_start=args.warm_start,
                        curriculum=not args.no_curriculum, cross_scope=args.cross_scope,
                        early_stop=not args.no_early_stop, space=args.space,
-                       fidelity=args.fidelity)
+                       fidelity=args.fidelity, ladder_stop=args.ladder_stop)
     try:
         summary = study(st, args.out, workers=args.workers, executor=args.executor,
                         address=args.address, resume=args.resume, progress=not args.quiet,

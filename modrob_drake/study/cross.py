@@ -20,7 +20,7 @@ from ..policy import GaitPolicy, PolicyEntry
 from .cells import Cell, gait_scenario, rescore, stats, terrain_group
 from .settings import CROSS_SEED_BASE, MIN_SUCCESS, StudySettings
 
-__all__ = ["cross_evaluate", "choose_gaits", "choose_group_gaits", "difficulty", "make_policy"]
+__all__ = ["cross_evaluate", "cross_candidates", "choose_gaits", "choose_group_gaits", "difficulty", "make_policy"]
 
 
 def _init_cross_worker() -> None:
@@ -46,7 +46,7 @@ def cross_evaluate(cells: list[Cell], st: StudySettings, out: str | Path, *,
     route's end). One JSON per (formation, gait, terrain) under
     ``out/cross/``, reused when its gait, seeds and settings match (resumable).
     With ``st.cross_scope == "group"`` a gait runs only on the terrains of its
-    own terrain's group.
+    own terrain's group, and only the gaits of :func:`cross_candidates` run.
     Returns one dict per pair: ``formation``, ``gait_terrain`` (where the gait
     was optimised), ``terrain``, ``group`` (the terrain's), ``instances``,
     ``val_mean``, ``val_std``, ``success``.
@@ -60,7 +60,8 @@ def cross_evaluate(cells: list[Cell], st: StudySettings, out: str | Path, *,
     results: dict[tuple[str, str, str], dict] = {}
     todo = []
     groups = {t: terrain_group(t) for t in terrains}
-    for c in cells:
+    gaits = cross_candidates(cells) if st.cross_scope == "group" else cells
+    for c in gaits:
         for t in terrains:
             if st.cross_scope == "group" and groups[t] != tuple(c.group):
                 continue
@@ -105,6 +106,33 @@ def cross_evaluate(cells: list[Cell], st: StudySettings, out: str | Path, *,
             store(item, _cross_job(item[3]))
     return [results[(c.formation, c.terrain, t)] for c in cells for t in terrains
             if (c.formation, c.terrain, t) in results]
+
+
+def cross_candidates(cells: list[Cell]) -> list[Cell]:
+    """The gaits the group-scoped cross-evaluation runs, per (formation, group).
+
+    A gait that does not cross the level it was optimised for (held-out
+    success < 80 %) is not a candidate for the other levels of its group when
+    another gait of that formation crosses one: the candidates are the cells
+    that cross their own level; if none does, the optimised cells (ladder
+    levels not optimised, :func:`~.cells.carry_cell`, repeat a gait already
+    there); if none was optimised, every cell. Cells with the same gait are
+    run once (the first kept). The order of ``cells`` is kept.
+    """
+    by_group: dict[tuple[str, tuple[int, int]], list[Cell]] = {}
+    for c in cells:
+        by_group.setdefault((c.formation, tuple(c.group)), []).append(c)
+    keep: set[int] = set()
+    for group_cells in by_group.values():
+        chosen = ([c for c in group_cells if c.can_cross]
+                  or [c for c in group_cells if c.evaluations] or group_cells)
+        seen: set[tuple] = set()
+        for c in chosen:
+            gait = (c.controller, tuple(c.parameters))
+            if gait not in seen:
+                seen.add(gait)
+                keep.add(id(c))
+    return [c for c in cells if id(c) in keep]
 
 
 def difficulty(terrain: str) -> float:

@@ -43,6 +43,14 @@ optimisation starts from the best gait of the next easier level of the same
 ladder for the same formation (recorded as the cell's ``warm_start``); a
 ladder's easiest level and the presets follow the warm-start rule above.
 
+Ladder stop (``StudySettings.ladder_stop``, ``--ladder-stop N``, default 2;
+with the curriculum): once a formation's optimised gaits have failed N
+consecutive levels of a ladder (held-out success < 80 %), its harder levels
+of that ladder are not optimised but measured: the gait of the last level
+optimised re-scored on each (:func:`~.cells.carry_cell`; ``evaluations`` 0,
+the measured reason for not crossing kept). A level that is crossed resets
+the count.
+
 Modules: :mod:`.settings` (StudySettings, constants), :mod:`.cells` (a cell:
 its scenario, optimisation and re-scores, :class:`~.cells.Cell`),
 :mod:`.cross` (cross-evaluation, the gait per group, the policy),
@@ -61,9 +69,9 @@ from pathlib import Path
 
 from .. import scenario as sc
 from .._io import atomic_write_json, atomic_write_text
-from .cells import Cell, cell_scenario, rescore, run_cell, terrain_group
+from .cells import Cell, carry_cell, cell_scenario, rescore, run_cell, terrain_group
 from .cross import choose_gaits, choose_group_gaits, cross_evaluate, make_policy
-from .envelope import envelope, envelope_csv, envelope_md, plot_envelope
+from .envelope import envelope, envelope_csv, envelope_md, ladder_of, plot_envelope
 from .report import best_formation, cross_csv, cross_md, plot_heatmap, table_csv, table_md
 from .settings import DEFAULT_FORMATIONS, DEFAULT_TERRAINS, StudySettings, validate_settings
 
@@ -107,8 +115,6 @@ def cell_order(settings: StudySettings) -> list[tuple[str, str | None]]:
     (if set) or the preset gait. Without ``curriculum`` every terrain but
     ``warm_start`` starts from ``warm_start`` (or the preset gait).
     """
-    from .envelope import ladder_of
-
     warm = settings.warm_start
     order: list[tuple[str, str | None]] = [(warm, None)] if warm else []
     order += [(t, warm) for t in settings.terrains if ladder_of(t) is None and t != warm]
@@ -164,12 +170,31 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
     claim_dir(out, own=STUDY_OUTPUTS, force=force, command="study")
     atomic_write_json(prev, meta)
     by_key: dict[tuple[str, str], Cell] = {}
+    failed: dict[tuple[str, str], list[str]] = {}  # (formation, ladder): levels not crossed
     for t, start_terrain in cell_order(settings):
+        lad = ladder_of(t)
         for f in settings.formations:
             start = None if start_terrain is None else by_key[(f, start_terrain)]
-            by_key[(f, t)] = run_cell(f, t, settings, out / "cells" / f"{f}__{t}",
-                                      workers=workers, executor=executor, address=address,
-                                      resume=resume, progress=progress, start=start)
+            run_of = failed.setdefault((f, lad[0] if lad else t), [])
+            cell_dir = out / "cells" / f"{f}__{t}"
+            if lad and settings.curriculum and settings.ladder_stop \
+                    and len(run_of) >= settings.ladder_stop and start is not None:
+                # The ladder stop: the harder levels measured with the last optimised gait.
+                source = start if start.evaluations else by_key[(f, start.warm_start)]
+                if progress:
+                    print(f"{f} on {t}: not optimised (did not cross {', '.join(run_of)}); "
+                          f"re-scoring the gait of {source.terrain}", flush=True)
+                by_key[(f, t)] = carry_cell(
+                    f, t, settings, cell_dir, source, run_of,
+                    workers=workers if executor == "process" else None)
+                continue
+            cell = run_cell(f, t, settings, cell_dir, workers=workers, executor=executor,
+                            address=address, resume=resume, progress=progress, start=start)
+            by_key[(f, t)] = cell
+            if cell.can_cross:
+                run_of.clear()
+            else:
+                run_of.append(t)
     cells = [by_key[(f, t)] for t in settings.terrains for f in settings.formations]
     atomic_write_text(out / "table.csv", table_csv(cells))
     atomic_write_text(out / "table.md", table_md(cells, settings.formations, settings.terrains))

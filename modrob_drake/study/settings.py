@@ -77,8 +77,9 @@ class StudySettings:
     #: (``warm_start``).
     curriculum: bool = True
     #: Which gaits the cross-evaluation runs on which terrains: ``all`` (every gait of a
-    #: formation on every terrain) or ``group`` (only on the terrains of its own
-    #: group: over the default ladders 205 instead of 841 pairs per formation; a gait
+    #: formation on every terrain) or ``group`` (only the gaits of
+    #: :func:`~.cross.cross_candidates`, each on the terrains of its own group: over
+    #: the default ladders at most 205 instead of 841 pairs per formation; a gait
     #: of another group is then never chosen; the default, so that the default
     #: study fits one night). Not part of :meth:`key`.
     cross_scope: str = "group"
@@ -93,6 +94,12 @@ class StudySettings:
     #: ``full`` or ``halving`` (:mod:`modrob_drake.optimize.fidelity`: each batch on ⅓
     #: of the horizon and one instance first, the best ⅓ promoted to the full run).
     fidelity: str = "halving"
+    #: The ladder stop: after this many consecutive levels of one ladder that a
+    #: formation's optimised gait did not cross (held-out success < MIN_SUCCESS),
+    #: its harder levels of that ladder are not optimised; each is measured with
+    #: the gait of the last level optimised (:func:`~.cells.carry_cell`). 0: off
+    #: (every level optimised). Part of :meth:`key` (when on).
+    ladder_stop: int = 2
 
     def key(self) -> dict:
         """The settings that decide a cell's numbers (a cell is reused only for the same key)."""
@@ -105,7 +112,8 @@ class StudySettings:
                 # --fidelity full
                 **({"early_stop": True} if self.early_stop else {}),
                 **({"space": self.space} if self.space != "default" else {}),
-                **({"fidelity": self.fidelity} if self.fidelity != "full" else {})}
+                **({"fidelity": self.fidelity} if self.fidelity != "full" else {}),
+                **({"ladder_stop": self.ladder_stop} if self.ladder_stop else {})}
 
 
 def space_for(formation: str, space: str = "auto") -> str:
@@ -207,6 +215,9 @@ def validate_settings(st: StudySettings) -> StudySettings:
         if space_for(f, st.space) == "shape" and not from_name(f).is_chain():
             raise ValueError(f"--space shape needs chain formations; {f!r} is not one "
                              "(--space auto: shape for chains, per_joint otherwise)")
+    if isinstance(st.ladder_stop, bool) or not isinstance(st.ladder_stop, int) \
+            or st.ladder_stop < 0:
+        raise ValueError(f"--ladder-stop must be an integer >= 0; got {st.ladder_stop!r}")
     if st.cross_instances is not None and st.cross_instances < 0:
         raise ValueError(f"--cross-instances must be >= 0; got {st.cross_instances}")
     if not (math.isfinite(st.duration) and st.duration > 0):

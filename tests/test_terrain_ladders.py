@@ -152,3 +152,33 @@ def test_a_ladder_level_runs_in_a_scenario(tmp_path):
     # The route is the course's: it ends on the landing, 4 steps of 8 cm up.
     route = np.array(sidecar["route"])
     assert route[-1, 2] == pytest.approx(0.32)
+
+
+def test_an_instances_friction_reaches_the_plant(tmp_path):
+    """The instance's μ is what Drake's terrain geometries carry (not the text of a
+    numpy scalar, which SDFormat rejects, leaving the default friction)."""
+    from pydrake.geometry import SceneGraph
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from modrob_drake.terrain.ladders import instance_variation
+
+    v = instance_variation(1001)
+    course = preset("stairs_up@0.05", seed=1001)
+    assert type(course.mu) is float and course.mu == v.mu
+    course.write(tmp_path / "c")
+    (sdf,) = (tmp_path / "c").rglob("*.sdf")
+    plant = MultibodyPlant(0.004)
+    scene_graph = SceneGraph()
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    Parser(plant).AddModels(str(sdf))
+    inspector = scene_graph.model_inspector()
+    frictions = set()
+    plant.Finalize()
+    for gid in inspector.GetAllGeometryIds():
+        props = inspector.GetProximityProperties(gid)
+        if props is None:
+            continue
+        f = props.GetProperty("material", "coulomb_friction")
+        frictions |= {f.static_friction(), f.dynamic_friction()}
+    assert frictions == {v.mu}

@@ -194,8 +194,10 @@ class Course:
                 raise ValueError(f"patches[{i}] = {type(p).__name__}: must be a TerrainPatch")
         for field in ("mu", "margin", "run_out"):
             v = getattr(self, field)
-            if not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) \
+                    or not math.isfinite(v) or v < 0:
                 raise ValueError(f"{field} = {v!r}: must be a finite number >= 0")
+            setattr(self, field, float(v))  # a numpy scalar would reach the SDFormat as text
         if not (isinstance(self.route_step, (int, float)) and math.isfinite(self.route_step)
                 and self.route_step > 0):
             raise ValueError(f"route_step = {self.route_step!r}: must be > 0")

@@ -86,7 +86,7 @@ def instance_variation(seed: int) -> Variation:
     """
     if int(seed) == 0:
         return NOMINAL
-    u = np.random.default_rng((int(seed), 14)).uniform(-1.0, 1.0, 5)
+    u = np.random.default_rng((int(seed), 14)).uniform(-1.0, 1.0, 5).tolist()
     return Variation(shift=0.15 * u[0], tread=0.2 + 0.03 * u[1], landing=1.0 + 0.15 * u[2],
                      arc_b=0.5 + 0.05 * u[3], mu=0.8 + 0.1 * u[4])
 

@@ -305,8 +305,14 @@ def _surface_features(points_W: Any, K: int, r: dict, *, method: str = "robust",
             min_fraction=fp["support_min_fraction"], max_trend_r2=fp["support_max_trend_r2"],
             max_profile_r2=fp["support_max_profile_r2"],
             hypotheses=int(fp["support_hypotheses"]), rel_tol=fp["l1_rel_tol"],
-            confidence=fp["support_confidence"])
-    plane = support[0] if support is not None else fit_plane_l1(P, rel_tol=fp["l1_rel_tol"])
+            confidence=fp["support_confidence"], l1_steps=int(fp["support_l1_steps"]))
+    if support is not None:
+        plane = support[0]
+    elif method == "robust":        # no support plane: the L1 plane of all points, as capped
+        plane = fit_plane_l1(P, rel_tol=fp["l1_rel_tol"], max_iter=int(fp["support_l1_steps"]),
+                             final_iter=1)
+    else:                           # the report's eq. (4) plane of all points, converged
+        plane = fit_plane_l1(P, rel_tol=fp["l1_rel_tol"])
     geo = _Geo(P, axes, hull_area, sigma, rays, support is not None)
     feats, geom, chain = _features_with_plane(geo, K, fp, plane)
     feats["support_fraction"] = 0.0 if support is None else support[1]

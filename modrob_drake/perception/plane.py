@@ -128,12 +128,23 @@ def _grid_cells(xy: np.ndarray, size: float) -> tuple[np.ndarray, int]:
     return i * n_j + j, (int(i.max()) + 1) * n_j
 
 
+@functools.lru_cache(maxsize=64)
+def _seeded(seed: int) -> tuple[np.random.Generator, dict]:
+    """A generator and the state ``numpy.random.default_rng(seed)`` starts
+    from (seeding hashes the seed: restoring the state is 3x cheaper)."""
+    rng = np.random.default_rng(seed)
+    return rng, rng.bit_generator.state
+
+
 @functools.lru_cache(maxsize=2048)
 def _triples(seed: int, M: int, hypotheses: int) -> np.ndarray:
     """The MSAC draws of :func:`fit_support_plane`: ``hypotheses`` triples of
-    cell indices in [0, M) from ``numpy.random.default_rng(seed)`` (cached:
-    the same arguments draw the same triples; read-only)."""
-    idx = np.random.default_rng(seed).integers(0, M, size=(hypotheses, 3))
+    cell indices in [0, M) from ``numpy.random.default_rng(seed)`` (the same
+    draws, from its restored start state; cached: the same arguments draw
+    the same triples; read-only)."""
+    rng, state = _seeded(seed)
+    rng.bit_generator.state = state
+    idx = rng.integers(0, M, size=(hypotheses, 3))
     idx.setflags(write=False)
     return idx
 
@@ -163,7 +174,7 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
                       max_profile_r2: float = 0.65, profile_min_slope_deg: float = 3.0,
                       min_cell_points: int = 3,
                       hypotheses: int = 128, rel_tol: float = 1e-4, seed: int = 0,
-                      confidence: float = 0.99, block: int = 32
+                      confidence: float = 0.99, block: int = 32, l1_steps: int = 3
                       ) -> tuple[np.ndarray, float] | None:
     """The plane the robot walks on, found by consensus (SPEC §2 stage 2,
     issue 15): MSAC on cell centroids, then the eq. (4) L1 fit on the inliers.
@@ -181,13 +192,18 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
     replacement, from ``numpy.random.default_rng(seed)``: deterministic; a
     triple with a repeated cell is dropped) are scored by the MSAC cost
     Σ_c min((r_c/τ_c)², 1) (Torr & Zisserman 2000), ``block`` at a time,
-    stopping once the best one's inlier share w gives (1 − w³)^k ≤
-    1 − ``confidence`` after k hypotheses (the adaptive RANSAC bound: a
-    triple of inliers has then been drawn with that probability; 1 = all of
-    them); when the best one's inlier cells are at least ``min_fraction`` of
-    all, their points are what the L1 plane of eq. (3)–(4)
-    (:func:`fit_plane_l1`) is fitted to, and that plane's inlier cells are
-    counted again.
+    stopping once the best one's inlier share w, or ``min_fraction`` where
+    w is smaller, gives (1 − w³)^k ≤ 1 − ``confidence`` after k hypotheses
+    (the adaptive RANSAC bound: a triple of inliers has then been drawn with
+    that probability, and with w below ``min_fraction`` a plane holding that
+    share would have been drawn with it too; 1 = all of them); when the best
+    one's inlier cells are at least ``min_fraction`` of all, their points are
+    what the L1 plane of eq. (3)–(4) (:func:`fit_plane_l1`) is fitted to —
+    its IRLS limited to ``l1_steps`` steps on the stride subsample and one
+    on all inliers (each step lowers the mean absolute distance; the
+    consensus has already removed the relief, so the refinement only has
+    the within-cell outliers left to discount) — and that plane's inlier
+    cells are counted again.
 
     Returns (plane (A, B, C, D), inlier fraction of the cells) when the
     inliers cover at least ``min_fraction`` of the cells — a dominant support
@@ -237,7 +253,7 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
                                           cent, ray, sig_c, tau_min_m, tau_sigmas)
         if cost < best_cost:
             best_cost, inl = cost, r_k <= tau_k
-        w = float(np.mean(inl))
+        w = max(float(np.mean(inl)), min_fraction)
         if (1.0 - w ** 3) ** min(start + block, len(nrm)) <= 1.0 - confidence:
             break
     if float(np.mean(inl)) < min_fraction:      # no dominant plane: spare the L1 fit
@@ -247,7 +263,7 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
     sel = in_cell[cell]
     if int(sel.sum()) < 3:
         return None
-    plane = fit_plane_l1(P[sel], rel_tol=rel_tol)
+    plane = fit_plane_l1(P[sel], rel_tol=rel_tol, max_iter=l1_steps, final_iter=1)
     tau = np.maximum(tau_min_m, tau_sigmas * sig_c * np.abs(ray @ plane[:3]))
     frac = float(np.mean(np.abs(cent @ plane[:3] + plane[3]) <= tau))
     if frac < min_fraction:

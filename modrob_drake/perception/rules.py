@@ -73,6 +73,7 @@ _PARAM_DEFAULTS = {
     "support_max_profile_r2": 0.65,
     "support_hypotheses": 128,
     "support_confidence": 0.99,
+    "support_l1_steps": 3,
     "camera_height_m": 0.25,
     "noise_sigma_scale": 1.0,
 }

@@ -7,7 +7,9 @@ Pipeline for a patch Surf = {P_i} of world points (z up):
    tolerance is the camera model's noise at their range, then the L1 fit of
    eq. (4) on its inliers (:func:`~.plane.fit_support_plane`) — relief
    (blocks on a floor) does not tilt it; where no plane holds half the cells
-   (stairs, arcs) the L1 plane of all points. Method "baseline": the
+   (stairs, arcs) the L1 plane of all points (both L1 fits with at most
+   ``feature_params.support_l1_steps`` (3) IRLS steps on the stride
+   subsample and one on all points). Method "baseline": the
    report's eq. (3)–(4) as they stand, A x + B y + C z + D = 0 minimising the
    *mean absolute* point–plane distance of all points (:func:`fit_plane_l1`),
    with today's (range-blind) noise correction;

@@ -135,10 +135,12 @@ def _height_levels(z: np.ndarray, sigma_v: float, fp: Mapping[str, float]
 
     free = counts.copy()
     levels: list[float] = []
+    idx = np.arange(nb)
+    win_hi, win_lo = np.minimum(idx + 6, nb), np.maximum(idx - 5, 0)    # window [k−5, k+5]
+    fc = np.zeros(nb + 1, dtype=np.int64)
     for _ in range(8):
-        fc = np.concatenate(([0], np.cumsum(free)))
-        idx = np.arange(nb)
-        win = fc[np.minimum(idx + 6, nb)] - fc[np.maximum(idx - 5, 0)]
+        np.cumsum(free, out=fc[1:])
+        win = fc[win_hi] - fc[win_lo]
         k = int(np.argmax(win))
         if win[k] < min_count:
             break
@@ -445,11 +447,13 @@ def _relief(m: np.ndarray, sig_c: np.ndarray, C: float, fp: Mapping[str, float]
 def _profile_stats(prof: np.ndarray, C: float) -> tuple[float, float]:
     """max − min of the vertical profiles d_jk / C and their largest jump (NaN if empty)."""
     pv = prof / C
-    if not np.isfinite(pv).any():
+    filled = pv[np.isfinite(pv)]
+    if not filled.size:
         return float("nan"), float("nan")
     jumps = np.abs(np.diff(pv, axis=1))
-    return (float(np.nanmax(pv) - np.nanmin(pv)),
-            float(np.nanmax(jumps)) if np.isfinite(jumps).any() else float("nan"))
+    jumps = jumps[np.isfinite(jumps)]
+    return (float(filled.max() - filled.min()),
+            float(jumps.max()) if jumps.size else float("nan"))
 
 
 def _features_with_plane(geo: _Geo, K: int, fp: Mapping[str, float], plane: np.ndarray

@@ -62,8 +62,12 @@ def _weighted_tls(S: np.ndarray, o: np.ndarray, w: np.ndarray) -> np.ndarray:
     m = S @ w
     W = float(w.sum())
     c = m[:3] / W
-    sxx, sxy, sxz, syy, syz, szz = m[3:]
-    M = np.array([[sxx, sxy, sxz], [sxy, syy, syz], [sxz, syz, szz]]) - W * np.outer(c, c)
+    cx, cy, cz = c.tolist()
+    sxx, sxy, sxz, syy, syz, szz = m[3:].tolist()
+    # M_ij = s_ij − W·(c_i·c_j), in Python floats (the same IEEE operations).
+    mxy, mxz, myz = sxy - W * (cx * cy), sxz - W * (cx * cz), syz - W * (cy * cz)
+    M = np.array([[sxx - W * (cx * cx), mxy, mxz], [mxy, syy - W * (cy * cy), myz],
+                  [mxz, myz, szz - W * (cz * cz)]])
     n = np.linalg.eigh(M)[1][:, 0]
     return _orient(n, -float(n @ (c + o)))
 

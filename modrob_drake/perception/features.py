@@ -82,7 +82,7 @@ def _cell_means(cell: np.ndarray, vals: np.ndarray, n_cells: int, clip_sigmas: f
     cnt = np.bincount(cell, minlength=n_cells).astype(np.float64)
     mean = np.bincount(cell, weights=vals, minlength=n_cells) / np.maximum(cnt, 1)
     dev = vals - mean[cell]
-    sigma = 1.4826 * float(np.median(np.abs(dev)))
+    sigma = 1.4826 * _median(np.abs(dev))
     keep = np.abs(dev) <= max(clip_sigmas * sigma, clip_min)
     if not keep.all():
         cnt = np.bincount(cell[keep], minlength=n_cells).astype(np.float64)
@@ -172,6 +172,49 @@ def _height_levels(z: np.ndarray, sigma_v: float, fp: Mapping[str, float]
         return 0.0, len(levels), None
     i, j = best
     return float(np.median(np.diff(lv[i:j + 1]))), j - i + 1, (lv[i:j + 1], w)
+
+
+def _percentiles(a: np.ndarray, ps: tuple[float, ...]) -> list[float]:
+    """``np.percentile(a, ps)`` (method "linear") of a 1-D float array, by one
+    ``np.partition`` and numpy's own interpolation steps (virtual index
+    (n − 1)·p/100, lerp a + (b − a)·γ, or b − (b − a)·(1 − γ) for γ ≥ 0.5):
+    the same floats without percentile's per-call overhead (~15x slower on
+    a few hundred cells). Arrays holding NaN go to ``np.percentile``."""
+    n = a.size
+    if n == 0:
+        return [float(x) for x in np.percentile(a, ps)]
+    spots = []
+    for p in ps:
+        v = (n - 1) * (p / 100)
+        if v >= n - 1:
+            spots.append((n - 1, n - 1, 0.0))
+        elif v < 0:
+            spots.append((0, 0, 0.0))
+        else:
+            lo = math.floor(v)
+            spots.append((lo, lo + 1, v - lo))
+    kth = sorted({0, n - 1, *(i for sp in spots for i in sp[:2])})
+    part = np.partition(a, kth)
+    if math.isnan(part[n - 1]):
+        return [float(x) for x in np.percentile(a, ps)]
+    out = []
+    for lo, hi, g in spots:
+        x0, x1 = float(part[lo]), float(part[hi])
+        d = x1 - x0
+        out.append(x1 - d * (1 - g) if g >= 0.5 else x0 + d * g)
+    return out
+
+
+def _median(a: np.ndarray) -> float:
+    """``np.median`` of a non-empty 1-D float array (the middle element, or the
+    mean (x + y)/2 of the two middle ones) by one ``np.partition``; NaN
+    → ``np.median``."""
+    n = a.size
+    k = n // 2
+    part = np.partition(a, [k - 1, k, n - 1] if n % 2 == 0 else [k, n - 1])
+    if math.isnan(part[n - 1]):
+        return float(np.median(a))
+    return float(part[k]) if n % 2 else (float(part[k - 1]) + float(part[k])) / 2
 
 
 _Z_CACHE: dict[float, float] = {}
@@ -435,7 +478,7 @@ def _relief(m: np.ndarray, sig_c: np.ndarray, C: float, fp: Mapping[str, float]
     offset_peak_m, inlier_span_m, relief_m)."""
     p = fp["amplitude_percentile"]
     z = 0.5 * _normal_quantile_span(p)
-    peak = float(np.percentile(np.maximum(np.abs(m) - z * sig_c, 0.0), 100 - p)) / C
+    peak = _percentiles(np.maximum(np.abs(m) - z * sig_c, 0.0), (100 - p,))[0] / C
     inl = np.abs(m) <= np.maximum(fp["support_tau_min_m"], fp["support_tau_sigmas"] * sig_c)
     span = 0.0
     if int(inl.sum()) >= 2:
@@ -504,7 +547,7 @@ def _features_with_plane(geo: _Geo, K: int, fp: Mapping[str, float], plane: np.n
     trend_range = float(np.ptp(cs * e_s[2] + ct * e_t[2] + q * C))
     e = m - q
     p = fp["amplitude_percentile"]
-    lo, hi = np.percentile(e, [p, 100 - p])
+    lo, hi = _percentiles(e, (p, 100 - p))
     step_raw = float(hi - lo) / C
     # Noise variance of the cell means: per-cell variance / count (cells with
     # a single point take the global σ̂²); robust method: never less than the

@@ -44,8 +44,9 @@ def _patch_axes(xy: np.ndarray) -> tuple[np.ndarray, float]:
     world +x, b = z × a."""
     hv = _hull_vertices(xy)
     x, y = hv[:, 0], hv[:, 1]
-    area_hull = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
-    e = np.roll(hv, -1, axis=0) - hv
+    nxt = np.concatenate((hv[1:], hv[:1]))           # the next vertex of each
+    area_hull = 0.5 * abs(float(np.dot(x, nxt[:, 1]) - np.dot(y, nxt[:, 0])))
+    e = nxt - hv
     theta = np.mod(np.arctan2(e[:, 1], e[:, 0]), np.pi / 2)
     c, s = np.cos(theta), np.sin(theta)
     pa = hv @ np.stack((c, s))          # (V, E): coordinate along each direction
@@ -92,7 +93,7 @@ def _center(edge: np.ndarray, plane: np.ndarray) -> np.ndarray:
     p1, p2, p3, p4 = edge[:, :2]
     M = np.column_stack((p4 - p1, p2 - p3))
     scale = max(float(np.abs(M).max()), 1e-12)
-    if abs(np.linalg.det(M)) <= 1e-9 * scale * scale:
+    if abs(M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]) <= 1e-9 * scale * scale:   # det M
         c_xy = edge[:, :2].mean(axis=0)
     else:
         s, _ = np.linalg.solve(M, p2 - p1)

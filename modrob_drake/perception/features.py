@@ -437,7 +437,8 @@ def _plane_frame(P: np.ndarray, plane: np.ndarray, axes: np.ndarray, inclined: b
     up = np.array([0.0, 0.0, 1.0]) if inclined else np.array([axes[0, 0], axes[0, 1], 0.0])
     e_s = up - (up @ n) * n
     e_s /= np.linalg.norm(e_s)
-    e_t = np.cross(n, e_s)
+    (n0, n1, n2), (s0, s1, s2) = n.tolist(), e_s.tolist()
+    e_t = np.array([n1 * s2 - n2 * s1, n2 * s0 - n0 * s2, n0 * s1 - n1 * s0])   # n × e_s
     rel = P - (np.ones(len(P)) @ P) / len(P)
     return e_s, e_t, rel @ e_s, rel @ e_t
 

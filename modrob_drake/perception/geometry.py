@@ -81,6 +81,10 @@ def camera_intrinsics(camera_info: Any) -> dict[str, float]:
             f"camera_info: expected a pydrake CameraInfo, got {type(camera_info).__name__}") from exc
 
 
+_EYE3 = np.eye(3)
+_ORTHO_TOL = 1e-9 + 1e-5 * _EYE3
+
+
 def _pose_matrix(X_WC: Any) -> tuple[np.ndarray, np.ndarray]:
     """(R_WC, p_WC) from a pydrake ``RigidTransform`` or a (4, 4) array."""
     if hasattr(X_WC, "rotation") and hasattr(X_WC, "translation"):
@@ -91,7 +95,11 @@ def _pose_matrix(X_WC: Any) -> tuple[np.ndarray, np.ndarray]:
     if M.shape != (4, 4):
         raise ValueError(f"X_WC: expected a RigidTransform or a (4, 4) matrix, got shape {M.shape}")
     R = M[:3, :3]
-    if not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or np.linalg.det(R) <= 0:
+    # np.allclose(R Rᵀ, I, atol=1e-9) (its rtol 1e-5 on the unit diagonal) and
+    # det R > 0 by cofactor expansion, written out: the same tests without the two calls
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    if not (np.abs(R @ R.T - _EYE3) <= _ORTHO_TOL).all() \
+            or a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) <= 0:
         raise ValueError("X_WC: the rotation block is not a proper rotation matrix")
     return R, M[:3, 3].copy()
 

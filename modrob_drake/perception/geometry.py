@@ -170,18 +170,22 @@ def points_from_depth(depth: Any, camera_info: Any, X_WC: Any, *, model: str = "
             raise ValueError(f"mask: expected a bool array of shape {(H, W)}, "
                              f"got {mask.dtype} {mask.shape}")
         # The mask's pixels first, then their validity (the same pixels, in
-        # the same row-major order, without testing the whole image).
-        v_idx, u_idx = np.nonzero(mask)
-        z = z_img[v_idx, u_idx]
+        # the same row-major order, without testing the whole image); flat
+        # indices: a 2-D np.nonzero and gather cost 4x more.
+        flat = np.flatnonzero(mask)
+        z = z_img.ravel()[flat]
         ok = np.isfinite(z) & (z > 0)
-        v_idx, u_idx, z = v_idx[ok], u_idx[ok], z[ok].astype(np.float64)
+        flat, z = flat[ok], z[ok].astype(np.float64)
     else:
-        v_idx, u_idx = np.nonzero(np.isfinite(z_img) & (z_img > 0))
-        z = z_img[v_idx, u_idx].astype(np.float64)
+        flat = np.flatnonzero(np.isfinite(z_img) & (z_img > 0))
+        z = z_img.ravel()[flat].astype(np.float64)
+    v_idx, u_idx = np.divmod(flat, W)
     if model == "pinhole":
-        x = (u_idx - intr["center_x"]) * (z / intr["focal_x"])
-        y = (v_idx - intr["center_y"]) * (z / intr["focal_y"])
-        p_C = np.column_stack((x, y, z))
+        # x = (u − c_x)·z/f_x, y = (v − c_y)·z/f_y, with (u − c_x) from a per-column table
+        p_C = np.empty((len(z), 3))
+        np.multiply((np.arange(W) - intr["center_x"])[u_idx], z / intr["focal_x"], out=p_C[:, 0])
+        np.multiply((np.arange(H) - intr["center_y"])[v_idx], z / intr["focal_y"], out=p_C[:, 1])
+        p_C[:, 2] = z
     else:
         # Report eq. (1): per-column / per-row tables, then gather.
         ang_x = (np.arange(W) + 0.5 - W / 2.0) * (intr["fov_x"] / W)

@@ -154,16 +154,17 @@ def _triples(seed: int, M: int, hypotheses: int) -> np.ndarray:
 
 
 def _msac_block(nrm: np.ndarray, d: np.ndarray, cent: np.ndarray, ray: np.ndarray,
-                sig_c: np.ndarray, tau_min_m: float, tau_sigmas: float
+                sig_k: np.ndarray, tau_min_m: float
                 ) -> tuple[int, float, np.ndarray, np.ndarray]:
     """MSAC cost Σ_c min((r_c/τ_c)², 1) of the planes (nrm, d) (one row each)
-    over the cells: (index of the cheapest, its cost, its |r_c| and τ_c)."""
+    over the cells, τ_c = max(tau_min_m, |n·ū_c|·sig_k_c) with sig_k =
+    tau_sigmas·σ_c: (index of the cheapest, its cost, its |r_c| and τ_c)."""
     res = nrm @ cent.T
     res += d[:, None]
     np.abs(res, out=res)
     tau = nrm @ ray.T
     np.abs(tau, out=tau)
-    tau *= tau_sigmas * sig_c
+    tau *= sig_k
     np.maximum(tau, tau_min_m, out=tau)
     q = res / tau
     np.square(q, out=q)
@@ -240,8 +241,10 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
     sig_c = np.sqrt(var / cnt[use])
     M = len(cent)
     idx = _triples(int(seed), M, int(hypotheses))
-    a, b, c = cent[idx[:, 0]], cent[idx[:, 1]], cent[idx[:, 2]]
-    nrm = np.cross(b - a, c - a)         # repeated cells: no normal, dropped
+    a = cent[idx[:, 0]]
+    (ux, uy, uz), (vx, vy, vz) = (cent[idx[:, 1]] - a).T, (cent[idx[:, 2]] - a).T
+    # u × v (repeated cells: no normal, dropped), as np.cross computes it
+    nrm = np.column_stack((uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx))
     length = np.linalg.norm(nrm, axis=1)
     ok = length > 1e-12
     if not ok.any():
@@ -252,9 +255,10 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
     # better all-inlier triple unlikely to be still undrawn: (1 − w³)^k ≤
     # 1 − confidence after k hypotheses (the usual RANSAC bound).
     best_cost, inl = np.inf, None
+    sig_k = tau_sigmas * sig_c
     for start in range(0, len(nrm), block):
         k, cost, r_k, tau_k = _msac_block(nrm[start:start + block], d[start:start + block],
-                                          cent, ray, sig_c, tau_min_m, tau_sigmas)
+                                          cent, ray, sig_k, tau_min_m)
         if cost < best_cost:
             best_cost, inl = cost, r_k <= tau_k
         w = max(float(np.mean(inl)), min_fraction)

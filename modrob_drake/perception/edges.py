@@ -19,8 +19,11 @@ def _hull_vertices(xy: np.ndarray) -> np.ndarray:
     """Convex-hull vertices (counter-clockwise) of 2-D points; the points
     strictly inside the octagon of the extreme points in 8 directions are
     discarded first (Akl–Toussaint), then scipy's Qhull runs on the rest."""
-    x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
-    ext = xy[[int(np.argmax(c * x + s * y)) for c, s in _OCT]]
+    rows = np.array(xy.T, order="C")                 # x and y as contiguous rows
+    x, y = rows
+    # The extreme point in each direction: one (8, 2) @ (2, N) product (any
+    # points of the set make a valid filter; near-ties may pick another one)
+    ext = xy[np.argmax(_OCT @ rows, axis=1)]
     cand = np.ones(len(xy), dtype=bool)
     inside = np.ones(len(xy), dtype=bool)
     nxt = np.roll(ext, -1, axis=0)

@@ -13,9 +13,15 @@ __all__ = ["fit_plane_lsq", "fit_plane_l1", "fit_support_plane"]
 
 def _orient(n: np.ndarray, d: float) -> np.ndarray:
     n = n / np.linalg.norm(n)
-    if n[2] < 0 or (n[2] == 0 and (n[1] < 0 or (n[1] == 0 and n[0] < 0))):
-        n, d = -n, -d
-    return np.array([n[0], n[1], n[2], d])
+    n0, n1, n2 = n.tolist()
+    out = np.empty(4)
+    if n2 < 0 or (n2 == 0 and (n1 < 0 or (n1 == 0 and n0 < 0))):
+        np.negative(n, out=out[:3])
+        out[3] = -d
+    else:
+        out[:3] = n
+        out[3] = d
+    return out
 
 
 def fit_plane_lsq(points: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
@@ -98,14 +104,21 @@ def fit_plane_l1(points: np.ndarray, *, max_iter: int = 50, rel_tol: float = 1e-
     else:
         P = P_all
 
+    def residuals(plane: np.ndarray, o: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        r = plane[:3] @ Q                   # |n·(q + o) + D| without temporaries
+        r += o @ plane[:3] + plane[3]
+        return np.abs(r, out=r)
+
     def iterate(moments: tuple, plane: np.ndarray, steps: int) -> np.ndarray:
         o, Q, S = moments
-        r = np.abs(plane[:3] @ Q + (o @ plane[:3] + plane[3]))
-        f = float(r.mean())
+        n = Q.shape[1]
+        r = residuals(plane, o, Q)
+        f = float(r.sum()) / n              # r.mean(): the same sum and division
         for _ in range(steps):
-            new = _weighted_tls(S, o, 1.0 / np.maximum(r, eps))
-            r_new = np.abs(new[:3] @ Q + (o @ new[:3] + new[3]))
-            f_new = float(r_new.mean())
+            w = np.maximum(r, eps)
+            new = _weighted_tls(S, o, np.divide(1.0, w, out=w))
+            r_new = residuals(new, o, Q)
+            f_new = float(r_new.sum()) / n
             if f_new > f:
                 break
             done = f - f_new <= rel_tol * max(f, eps)

@@ -77,8 +77,14 @@ def edge_points(points_W: np.ndarray, axes_xy: np.ndarray | None = None
     (their labels may permute when the heading passes 45°).
     """
     P = np.asarray(points_W, dtype=np.float64)
+    axes = _patch_axes(P[:, :2])[0] if axes_xy is None else np.asarray(axes_xy, dtype=float)
+    return _edge_points(P, axes)[0], axes
+
+
+def _edge_points(P: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, float]:
+    """:func:`edge_points` in the frame ``axes`` (rows a, b), and the longer
+    side of the points' bounding box in it (max − min along a or b)."""
     xy = P[:, :2]
-    axes = _patch_axes(xy)[0] if axes_xy is None else np.asarray(axes_xy, dtype=float)
     a = xy @ axes[0]
     b = xy @ axes[1]
     amax, amin, bmax, bmin = a.max(), a.min(), b.max(), b.min()
@@ -86,7 +92,7 @@ def edge_points(points_W: np.ndarray, axes_xy: np.ndarray | None = None
     db_hi, db_lo = (b - bmax) ** 2, (b - bmin) ** 2
     idx = [int(np.argmin(da + db)) for da, db in
            ((da_hi, db_hi), (da_hi, db_lo), (da_lo, db_hi), (da_lo, db_lo))]
-    return P[idx], axes
+    return P[idx], float(max(amax - amin, bmax - bmin))
 
 
 def _center(edge: np.ndarray, plane: np.ndarray) -> np.ndarray:

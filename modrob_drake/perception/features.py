@@ -14,7 +14,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from modrob_drake.perception.edges import _center, _patch_axes, edge_points, profiles
+from modrob_drake.perception.edges import _center, _edge_points, _patch_axes, profiles
 from modrob_drake.perception.geometry import d435_depth_sigma
 from modrob_drake.perception.plane import _orient, fit_plane_l1, fit_support_plane
 from modrob_drake.perception.rules import METHODS, MIN_POINTS, _rules_for_reading
@@ -512,7 +512,7 @@ def _features_with_plane(geo: _Geo, K: int, fp: Mapping[str, float], plane: np.n
         raise ValueError(f"points_W: fitted plane slope {slope_deg:.1f}° exceeds "
                          f"{MAX_PLANE_SLOPE_DEG}° (a wall, not a surface)")
     C = float(n[2])
-    edge, _ = edge_points(P, axes)
+    edge, extent = _edge_points(P, axes)
     center = _center(edge, plane)
     prof = profiles(P, plane, center, edge, K, fp["profile_strip_halfwidth"])
     inclined = slope_deg >= fp["cell_aspect_min_slope_deg"]
@@ -569,7 +569,6 @@ def _features_with_plane(geo: _Geo, K: int, fp: Mapping[str, float], plane: np.n
     height = (max(relief["relief_m"], level_step) if geo.support
               else max(trend["trend_rise_m"], step_amp, level_step))
     profile_range, profile_jump = _profile_stats(prof, C)
-    pa, pb = P[:, :2] @ axes[0], P[:, :2] @ axes[1]
     features = {
         "slope_deg": slope_deg,
         "mean_abs_distance_m": float(np.mean(np.abs(h))),
@@ -586,7 +585,7 @@ def _features_with_plane(geo: _Geo, K: int, fp: Mapping[str, float], plane: np.n
         "height_m": height,
         "profile_range_m": profile_range,
         "profile_max_jump_m": profile_jump,
-        "extent_m": float(max(np.ptp(pa), np.ptp(pb))),
+        "extent_m": extent,
         "area_m2": geo.hull_area,
         "cell_size_m": float(size),
         "num_cells": float(len(m)),

@@ -65,7 +65,12 @@ tread holding most points (features ``level_step_m``, ``staircase_plane``).
 Speed: at most ``feature_params.max_points`` (8192) points are used, taken
 by a deterministic stride; the IRLS of the L1 fit stops at a relative
 decrease of ``feature_params.l1_rel_tol`` (1e-4: ≤ 0.16° from the 1e-5
-optimum on rendered frames, 1 ms faster). Measured (``python
+optimum on rendered frames, 1 ms faster); the robust method caps it at
+``support_l1_steps`` (3) steps (measured on 720 frames of both evaluation
+families: no group changed; the support plane within 0.3° (ds2) / 0.8°
+(ind12) of the converged one, the no-support fallback median 0.03 / 0.22°,
+p95 1.4°, at most 2.2° on arcs and stairs, whose L1 minimum is shallow).
+Measured (``python
 bench/perception.py``, one BLAS thread, shared 2-core VM): see the report of
 that command; the rendered evaluation frames take a few ms each.
 """

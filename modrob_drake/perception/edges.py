@@ -19,8 +19,11 @@ def _hull_vertices(xy: np.ndarray) -> np.ndarray:
     """Convex-hull vertices (counter-clockwise) of 2-D points; the points
     strictly inside the octagon of the extreme points in 8 directions are
     discarded first (Akl–Toussaint), then scipy's Qhull runs on the rest."""
-    x, y = np.ascontiguousarray(xy[:, 0]), np.ascontiguousarray(xy[:, 1])
-    ext = xy[[int(np.argmax(c * x + s * y)) for c, s in _OCT]]
+    rows = np.array(xy.T, order="C")                 # x and y as contiguous rows
+    x, y = rows
+    # The extreme point in each direction: one (8, 2) @ (2, N) product (any
+    # points of the set make a valid filter; near-ties may pick another one)
+    ext = xy[np.argmax(_OCT @ rows, axis=1)]
     cand = np.ones(len(xy), dtype=bool)
     inside = np.ones(len(xy), dtype=bool)
     nxt = np.roll(ext, -1, axis=0)
@@ -44,8 +47,9 @@ def _patch_axes(xy: np.ndarray) -> tuple[np.ndarray, float]:
     world +x, b = z × a."""
     hv = _hull_vertices(xy)
     x, y = hv[:, 0], hv[:, 1]
-    area_hull = 0.5 * abs(float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
-    e = np.roll(hv, -1, axis=0) - hv
+    nxt = np.concatenate((hv[1:], hv[:1]))           # the next vertex of each
+    area_hull = 0.5 * abs(float(np.dot(x, nxt[:, 1]) - np.dot(y, nxt[:, 0])))
+    e = nxt - hv
     theta = np.mod(np.arctan2(e[:, 1], e[:, 0]), np.pi / 2)
     c, s = np.cos(theta), np.sin(theta)
     pa = hv @ np.stack((c, s))          # (V, E): coordinate along each direction
@@ -73,8 +77,14 @@ def edge_points(points_W: np.ndarray, axes_xy: np.ndarray | None = None
     (their labels may permute when the heading passes 45°).
     """
     P = np.asarray(points_W, dtype=np.float64)
+    axes = _patch_axes(P[:, :2])[0] if axes_xy is None else np.asarray(axes_xy, dtype=float)
+    return _edge_points(P, axes)[0], axes
+
+
+def _edge_points(P: np.ndarray, axes: np.ndarray) -> tuple[np.ndarray, float]:
+    """:func:`edge_points` in the frame ``axes`` (rows a, b), and the longer
+    side of the points' bounding box in it (max − min along a or b)."""
     xy = P[:, :2]
-    axes = _patch_axes(xy)[0] if axes_xy is None else np.asarray(axes_xy, dtype=float)
     a = xy @ axes[0]
     b = xy @ axes[1]
     amax, amin, bmax, bmin = a.max(), a.min(), b.max(), b.min()
@@ -82,7 +92,7 @@ def edge_points(points_W: np.ndarray, axes_xy: np.ndarray | None = None
     db_hi, db_lo = (b - bmax) ** 2, (b - bmin) ** 2
     idx = [int(np.argmin(da + db)) for da, db in
            ((da_hi, db_hi), (da_hi, db_lo), (da_lo, db_hi), (da_lo, db_lo))]
-    return P[idx], axes
+    return P[idx], float(max(amax - amin, bmax - bmin))
 
 
 def _center(edge: np.ndarray, plane: np.ndarray) -> np.ndarray:
@@ -92,7 +102,7 @@ def _center(edge: np.ndarray, plane: np.ndarray) -> np.ndarray:
     p1, p2, p3, p4 = edge[:, :2]
     M = np.column_stack((p4 - p1, p2 - p3))
     scale = max(float(np.abs(M).max()), 1e-12)
-    if abs(np.linalg.det(M)) <= 1e-9 * scale * scale:
+    if abs(M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]) <= 1e-9 * scale * scale:   # det M
         c_xy = edge[:, :2].mean(axis=0)
     else:
         s, _ = np.linalg.solve(M, p2 - p1)

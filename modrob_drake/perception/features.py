@@ -14,7 +14,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from modrob_drake.perception.edges import _center, _patch_axes, edge_points, profiles
+from modrob_drake.perception.edges import _center, _edge_points, _patch_axes, profiles
 from modrob_drake.perception.geometry import d435_depth_sigma
 from modrob_drake.perception.plane import _orient, fit_plane_l1, fit_support_plane
 from modrob_drake.perception.rules import METHODS, MIN_POINTS, _rules_for_reading
@@ -82,7 +82,7 @@ def _cell_means(cell: np.ndarray, vals: np.ndarray, n_cells: int, clip_sigmas: f
     cnt = np.bincount(cell, minlength=n_cells).astype(np.float64)
     mean = np.bincount(cell, weights=vals, minlength=n_cells) / np.maximum(cnt, 1)
     dev = vals - mean[cell]
-    sigma = 1.4826 * float(np.median(np.abs(dev)))
+    sigma = 1.4826 * _median(np.abs(dev))
     keep = np.abs(dev) <= max(clip_sigmas * sigma, clip_min)
     if not keep.all():
         cnt = np.bincount(cell[keep], minlength=n_cells).astype(np.float64)
@@ -135,10 +135,12 @@ def _height_levels(z: np.ndarray, sigma_v: float, fp: Mapping[str, float]
 
     free = counts.copy()
     levels: list[float] = []
+    idx = np.arange(nb)
+    win_hi, win_lo = np.minimum(idx + 6, nb), np.maximum(idx - 5, 0)    # window [k−5, k+5]
+    fc = np.zeros(nb + 1, dtype=np.int64)
     for _ in range(8):
-        fc = np.concatenate(([0], np.cumsum(free)))
-        idx = np.arange(nb)
-        win = fc[np.minimum(idx + 6, nb)] - fc[np.maximum(idx - 5, 0)]
+        np.cumsum(free, out=fc[1:])
+        win = fc[win_hi] - fc[win_lo]
         k = int(np.argmax(win))
         if win[k] < min_count:
             break
@@ -170,6 +172,49 @@ def _height_levels(z: np.ndarray, sigma_v: float, fp: Mapping[str, float]
         return 0.0, len(levels), None
     i, j = best
     return float(np.median(np.diff(lv[i:j + 1]))), j - i + 1, (lv[i:j + 1], w)
+
+
+def _percentiles(a: np.ndarray, ps: tuple[float, ...]) -> list[float]:
+    """``np.percentile(a, ps)`` (method "linear") of a 1-D float array, by one
+    ``np.partition`` and numpy's own interpolation steps (virtual index
+    (n − 1)·p/100, lerp a + (b − a)·γ, or b − (b − a)·(1 − γ) for γ ≥ 0.5):
+    the same floats without percentile's per-call overhead (~15x slower on
+    a few hundred cells). Arrays holding NaN go to ``np.percentile``."""
+    n = a.size
+    if n == 0:
+        return [float(x) for x in np.percentile(a, ps)]
+    spots = []
+    for p in ps:
+        v = (n - 1) * (p / 100)
+        if v >= n - 1:
+            spots.append((n - 1, n - 1, 0.0))
+        elif v < 0:
+            spots.append((0, 0, 0.0))
+        else:
+            lo = math.floor(v)
+            spots.append((lo, lo + 1, v - lo))
+    kth = sorted({0, n - 1, *(i for sp in spots for i in sp[:2])})
+    part = np.partition(a, kth)
+    if math.isnan(part[n - 1]):
+        return [float(x) for x in np.percentile(a, ps)]
+    out = []
+    for lo, hi, g in spots:
+        x0, x1 = float(part[lo]), float(part[hi])
+        d = x1 - x0
+        out.append(x1 - d * (1 - g) if g >= 0.5 else x0 + d * g)
+    return out
+
+
+def _median(a: np.ndarray) -> float:
+    """``np.median`` of a non-empty 1-D float array (the middle element, or the
+    mean (x + y)/2 of the two middle ones) by one ``np.partition``; NaN
+    → ``np.median``."""
+    n = a.size
+    k = n // 2
+    part = np.partition(a, [k - 1, k, n - 1] if n % 2 == 0 else [k, n - 1])
+    if math.isnan(part[n - 1]):
+        return float(np.median(a))
+    return float(part[k]) if n % 2 else (float(part[k - 1]) + float(part[k])) / 2
 
 
 _Z_CACHE: dict[float, float] = {}
@@ -305,8 +350,14 @@ def _surface_features(points_W: Any, K: int, r: dict, *, method: str = "robust",
             min_fraction=fp["support_min_fraction"], max_trend_r2=fp["support_max_trend_r2"],
             max_profile_r2=fp["support_max_profile_r2"],
             hypotheses=int(fp["support_hypotheses"]), rel_tol=fp["l1_rel_tol"],
-            confidence=fp["support_confidence"])
-    plane = support[0] if support is not None else fit_plane_l1(P, rel_tol=fp["l1_rel_tol"])
+            confidence=fp["support_confidence"], l1_steps=int(fp["support_l1_steps"]))
+    if support is not None:
+        plane = support[0]
+    elif method == "robust":        # no support plane: the L1 plane of all points, as capped
+        plane = fit_plane_l1(P, rel_tol=fp["l1_rel_tol"], max_iter=int(fp["support_l1_steps"]),
+                             final_iter=1)
+    else:                           # the report's eq. (4) plane of all points, converged
+        plane = fit_plane_l1(P, rel_tol=fp["l1_rel_tol"])
     geo = _Geo(P, axes, hull_area, sigma, rays, support is not None)
     feats, geom, chain = _features_with_plane(geo, K, fp, plane)
     feats["support_fraction"] = 0.0 if support is None else support[1]
@@ -386,7 +437,8 @@ def _plane_frame(P: np.ndarray, plane: np.ndarray, axes: np.ndarray, inclined: b
     up = np.array([0.0, 0.0, 1.0]) if inclined else np.array([axes[0, 0], axes[0, 1], 0.0])
     e_s = up - (up @ n) * n
     e_s /= np.linalg.norm(e_s)
-    e_t = np.cross(n, e_s)
+    (n0, n1, n2), (s0, s1, s2) = n.tolist(), e_s.tolist()
+    e_t = np.array([n1 * s2 - n2 * s1, n2 * s0 - n0 * s2, n0 * s1 - n1 * s0])   # n × e_s
     rel = P - (np.ones(len(P)) @ P) / len(P)
     return e_s, e_t, rel @ e_s, rel @ e_t
 
@@ -427,7 +479,7 @@ def _relief(m: np.ndarray, sig_c: np.ndarray, C: float, fp: Mapping[str, float]
     offset_peak_m, inlier_span_m, relief_m)."""
     p = fp["amplitude_percentile"]
     z = 0.5 * _normal_quantile_span(p)
-    peak = float(np.percentile(np.maximum(np.abs(m) - z * sig_c, 0.0), 100 - p)) / C
+    peak = _percentiles(np.maximum(np.abs(m) - z * sig_c, 0.0), (100 - p,))[0] / C
     inl = np.abs(m) <= np.maximum(fp["support_tau_min_m"], fp["support_tau_sigmas"] * sig_c)
     span = 0.0
     if int(inl.sum()) >= 2:
@@ -439,11 +491,13 @@ def _relief(m: np.ndarray, sig_c: np.ndarray, C: float, fp: Mapping[str, float]
 def _profile_stats(prof: np.ndarray, C: float) -> tuple[float, float]:
     """max − min of the vertical profiles d_jk / C and their largest jump (NaN if empty)."""
     pv = prof / C
-    if not np.isfinite(pv).any():
+    filled = pv[np.isfinite(pv)]
+    if not filled.size:
         return float("nan"), float("nan")
     jumps = np.abs(np.diff(pv, axis=1))
-    return (float(np.nanmax(pv) - np.nanmin(pv)),
-            float(np.nanmax(jumps)) if np.isfinite(jumps).any() else float("nan"))
+    jumps = jumps[np.isfinite(jumps)]
+    return (float(filled.max() - filled.min()),
+            float(jumps.max()) if jumps.size else float("nan"))
 
 
 def _features_with_plane(geo: _Geo, K: int, fp: Mapping[str, float], plane: np.ndarray
@@ -458,7 +512,7 @@ def _features_with_plane(geo: _Geo, K: int, fp: Mapping[str, float], plane: np.n
         raise ValueError(f"points_W: fitted plane slope {slope_deg:.1f}° exceeds "
                          f"{MAX_PLANE_SLOPE_DEG}° (a wall, not a surface)")
     C = float(n[2])
-    edge, _ = edge_points(P, axes)
+    edge, extent = _edge_points(P, axes)
     center = _center(edge, plane)
     prof = profiles(P, plane, center, edge, K, fp["profile_strip_halfwidth"])
     inclined = slope_deg >= fp["cell_aspect_min_slope_deg"]
@@ -494,7 +548,7 @@ def _features_with_plane(geo: _Geo, K: int, fp: Mapping[str, float], plane: np.n
     trend_range = float(np.ptp(cs * e_s[2] + ct * e_t[2] + q * C))
     e = m - q
     p = fp["amplitude_percentile"]
-    lo, hi = np.percentile(e, [p, 100 - p])
+    lo, hi = _percentiles(e, (p, 100 - p))
     step_raw = float(hi - lo) / C
     # Noise variance of the cell means: per-cell variance / count (cells with
     # a single point take the global σ̂²); robust method: never less than the
@@ -515,7 +569,6 @@ def _features_with_plane(geo: _Geo, K: int, fp: Mapping[str, float], plane: np.n
     height = (max(relief["relief_m"], level_step) if geo.support
               else max(trend["trend_rise_m"], step_amp, level_step))
     profile_range, profile_jump = _profile_stats(prof, C)
-    pa, pb = P[:, :2] @ axes[0], P[:, :2] @ axes[1]
     features = {
         "slope_deg": slope_deg,
         "mean_abs_distance_m": float(np.mean(np.abs(h))),
@@ -532,7 +585,7 @@ def _features_with_plane(geo: _Geo, K: int, fp: Mapping[str, float], plane: np.n
         "height_m": height,
         "profile_range_m": profile_range,
         "profile_max_jump_m": profile_jump,
-        "extent_m": float(max(np.ptp(pa), np.ptp(pb))),
+        "extent_m": extent,
         "area_m2": geo.hull_area,
         "cell_size_m": float(size),
         "num_cells": float(len(m)),

@@ -81,6 +81,10 @@ def camera_intrinsics(camera_info: Any) -> dict[str, float]:
             f"camera_info: expected a pydrake CameraInfo, got {type(camera_info).__name__}") from exc
 
 
+_EYE3 = np.eye(3)
+_ORTHO_TOL = 1e-9 + 1e-5 * _EYE3
+
+
 def _pose_matrix(X_WC: Any) -> tuple[np.ndarray, np.ndarray]:
     """(R_WC, p_WC) from a pydrake ``RigidTransform`` or a (4, 4) array."""
     if hasattr(X_WC, "rotation") and hasattr(X_WC, "translation"):
@@ -91,7 +95,11 @@ def _pose_matrix(X_WC: Any) -> tuple[np.ndarray, np.ndarray]:
     if M.shape != (4, 4):
         raise ValueError(f"X_WC: expected a RigidTransform or a (4, 4) matrix, got shape {M.shape}")
     R = M[:3, :3]
-    if not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or np.linalg.det(R) <= 0:
+    # np.allclose(R Rᵀ, I, atol=1e-9) (its rtol 1e-5 on the unit diagonal) and
+    # det R > 0 by cofactor expansion, written out: the same tests without the two calls
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    if not (np.abs(R @ R.T - _EYE3) <= _ORTHO_TOL).all() \
+            or a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) <= 0:
         raise ValueError("X_WC: the rotation block is not a proper rotation matrix")
     return R, M[:3, 3].copy()
 
@@ -162,18 +170,22 @@ def points_from_depth(depth: Any, camera_info: Any, X_WC: Any, *, model: str = "
             raise ValueError(f"mask: expected a bool array of shape {(H, W)}, "
                              f"got {mask.dtype} {mask.shape}")
         # The mask's pixels first, then their validity (the same pixels, in
-        # the same row-major order, without testing the whole image).
-        v_idx, u_idx = np.nonzero(mask)
-        z = z_img[v_idx, u_idx]
+        # the same row-major order, without testing the whole image); flat
+        # indices: a 2-D np.nonzero and gather cost 4x more.
+        flat = np.flatnonzero(mask)
+        z = z_img.ravel()[flat]
         ok = np.isfinite(z) & (z > 0)
-        v_idx, u_idx, z = v_idx[ok], u_idx[ok], z[ok].astype(np.float64)
+        flat, z = flat[ok], z[ok].astype(np.float64)
     else:
-        v_idx, u_idx = np.nonzero(np.isfinite(z_img) & (z_img > 0))
-        z = z_img[v_idx, u_idx].astype(np.float64)
+        flat = np.flatnonzero(np.isfinite(z_img) & (z_img > 0))
+        z = z_img.ravel()[flat].astype(np.float64)
+    v_idx, u_idx = np.divmod(flat, W)
     if model == "pinhole":
-        x = (u_idx - intr["center_x"]) * (z / intr["focal_x"])
-        y = (v_idx - intr["center_y"]) * (z / intr["focal_y"])
-        p_C = np.column_stack((x, y, z))
+        # x = (u − c_x)·z/f_x, y = (v − c_y)·z/f_y, with (u − c_x) from a per-column table
+        p_C = np.empty((len(z), 3))
+        np.multiply((np.arange(W) - intr["center_x"])[u_idx], z / intr["focal_x"], out=p_C[:, 0])
+        np.multiply((np.arange(H) - intr["center_y"])[v_idx], z / intr["focal_y"], out=p_C[:, 1])
+        p_C[:, 2] = z
     else:
         # Report eq. (1): per-column / per-row tables, then gather.
         ang_x = (np.arange(W) + 0.5 - W / 2.0) * (intr["fov_x"] / W)

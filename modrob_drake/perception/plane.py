@@ -13,9 +13,15 @@ __all__ = ["fit_plane_lsq", "fit_plane_l1", "fit_support_plane"]
 
 def _orient(n: np.ndarray, d: float) -> np.ndarray:
     n = n / np.linalg.norm(n)
-    if n[2] < 0 or (n[2] == 0 and (n[1] < 0 or (n[1] == 0 and n[0] < 0))):
-        n, d = -n, -d
-    return np.array([n[0], n[1], n[2], d])
+    n0, n1, n2 = n.tolist()
+    out = np.empty(4)
+    if n2 < 0 or (n2 == 0 and (n1 < 0 or (n1 == 0 and n0 < 0))):
+        np.negative(n, out=out[:3])
+        out[3] = -d
+    else:
+        out[:3] = n
+        out[3] = d
+    return out
 
 
 def fit_plane_lsq(points: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
@@ -62,8 +68,12 @@ def _weighted_tls(S: np.ndarray, o: np.ndarray, w: np.ndarray) -> np.ndarray:
     m = S @ w
     W = float(w.sum())
     c = m[:3] / W
-    sxx, sxy, sxz, syy, syz, szz = m[3:]
-    M = np.array([[sxx, sxy, sxz], [sxy, syy, syz], [sxz, syz, szz]]) - W * np.outer(c, c)
+    cx, cy, cz = c.tolist()
+    sxx, sxy, sxz, syy, syz, szz = m[3:].tolist()
+    # M_ij = s_ij − W·(c_i·c_j), in Python floats (the same IEEE operations).
+    mxy, mxz, myz = sxy - W * (cx * cy), sxz - W * (cx * cz), syz - W * (cy * cz)
+    M = np.array([[sxx - W * (cx * cx), mxy, mxz], [mxy, syy - W * (cy * cy), myz],
+                  [mxz, myz, szz - W * (cz * cz)]])
     n = np.linalg.eigh(M)[1][:, 0]
     return _orient(n, -float(n @ (c + o)))
 
@@ -94,14 +104,21 @@ def fit_plane_l1(points: np.ndarray, *, max_iter: int = 50, rel_tol: float = 1e-
     else:
         P = P_all
 
+    def residuals(plane: np.ndarray, o: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        r = plane[:3] @ Q                   # |n·(q + o) + D| without temporaries
+        r += o @ plane[:3] + plane[3]
+        return np.abs(r, out=r)
+
     def iterate(moments: tuple, plane: np.ndarray, steps: int) -> np.ndarray:
         o, Q, S = moments
-        r = np.abs(plane[:3] @ Q + (o @ plane[:3] + plane[3]))
-        f = float(r.mean())
+        n = Q.shape[1]
+        r = residuals(plane, o, Q)
+        f = float(r.sum()) / n              # r.mean(): the same sum and division
         for _ in range(steps):
-            new = _weighted_tls(S, o, 1.0 / np.maximum(r, eps))
-            r_new = np.abs(new[:3] @ Q + (o @ new[:3] + new[3]))
-            f_new = float(r_new.mean())
+            w = np.maximum(r, eps)
+            new = _weighted_tls(S, o, np.divide(1.0, w, out=w))
+            r_new = residuals(new, o, Q)
+            f_new = float(r_new.sum()) / n
             if f_new > f:
                 break
             done = f - f_new <= rel_tol * max(f, eps)
@@ -128,27 +145,39 @@ def _grid_cells(xy: np.ndarray, size: float) -> tuple[np.ndarray, int]:
     return i * n_j + j, (int(i.max()) + 1) * n_j
 
 
+@functools.lru_cache(maxsize=64)
+def _seeded(seed: int) -> tuple[np.random.Generator, dict]:
+    """A generator and the state ``numpy.random.default_rng(seed)`` starts
+    from (seeding hashes the seed: restoring the state is 3x cheaper)."""
+    rng = np.random.default_rng(seed)
+    return rng, rng.bit_generator.state
+
+
 @functools.lru_cache(maxsize=2048)
 def _triples(seed: int, M: int, hypotheses: int) -> np.ndarray:
     """The MSAC draws of :func:`fit_support_plane`: ``hypotheses`` triples of
-    cell indices in [0, M) from ``numpy.random.default_rng(seed)`` (cached:
-    the same arguments draw the same triples; read-only)."""
-    idx = np.random.default_rng(seed).integers(0, M, size=(hypotheses, 3))
+    cell indices in [0, M) from ``numpy.random.default_rng(seed)`` (the same
+    draws, from its restored start state; cached: the same arguments draw
+    the same triples; read-only)."""
+    rng, state = _seeded(seed)
+    rng.bit_generator.state = state
+    idx = rng.integers(0, M, size=(hypotheses, 3))
     idx.setflags(write=False)
     return idx
 
 
 def _msac_block(nrm: np.ndarray, d: np.ndarray, cent: np.ndarray, ray: np.ndarray,
-                sig_c: np.ndarray, tau_min_m: float, tau_sigmas: float
+                sig_k: np.ndarray, tau_min_m: float
                 ) -> tuple[int, float, np.ndarray, np.ndarray]:
     """MSAC cost Σ_c min((r_c/τ_c)², 1) of the planes (nrm, d) (one row each)
-    over the cells: (index of the cheapest, its cost, its |r_c| and τ_c)."""
+    over the cells, τ_c = max(tau_min_m, |n·ū_c|·sig_k_c) with sig_k =
+    tau_sigmas·σ_c: (index of the cheapest, its cost, its |r_c| and τ_c)."""
     res = nrm @ cent.T
     res += d[:, None]
     np.abs(res, out=res)
     tau = nrm @ ray.T
     np.abs(tau, out=tau)
-    tau *= tau_sigmas * sig_c
+    tau *= sig_k
     np.maximum(tau, tau_min_m, out=tau)
     q = res / tau
     np.square(q, out=q)
@@ -163,7 +192,7 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
                       max_profile_r2: float = 0.65, profile_min_slope_deg: float = 3.0,
                       min_cell_points: int = 3,
                       hypotheses: int = 128, rel_tol: float = 1e-4, seed: int = 0,
-                      confidence: float = 0.99, block: int = 32
+                      confidence: float = 0.99, block: int = 32, l1_steps: int = 3
                       ) -> tuple[np.ndarray, float] | None:
     """The plane the robot walks on, found by consensus (SPEC §2 stage 2,
     issue 15): MSAC on cell centroids, then the eq. (4) L1 fit on the inliers.
@@ -181,13 +210,18 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
     replacement, from ``numpy.random.default_rng(seed)``: deterministic; a
     triple with a repeated cell is dropped) are scored by the MSAC cost
     Σ_c min((r_c/τ_c)², 1) (Torr & Zisserman 2000), ``block`` at a time,
-    stopping once the best one's inlier share w gives (1 − w³)^k ≤
-    1 − ``confidence`` after k hypotheses (the adaptive RANSAC bound: a
-    triple of inliers has then been drawn with that probability; 1 = all of
-    them); when the best one's inlier cells are at least ``min_fraction`` of
-    all, their points are what the L1 plane of eq. (3)–(4)
-    (:func:`fit_plane_l1`) is fitted to, and that plane's inlier cells are
-    counted again.
+    stopping once the best one's inlier share w, or ``min_fraction`` where
+    w is smaller, gives (1 − w³)^k ≤ 1 − ``confidence`` after k hypotheses
+    (the adaptive RANSAC bound: a triple of inliers has then been drawn with
+    that probability, and with w below ``min_fraction`` a plane holding that
+    share would have been drawn with it too; 1 = all of them); when the best
+    one's inlier cells are at least ``min_fraction`` of all, their points are
+    what the L1 plane of eq. (3)–(4) (:func:`fit_plane_l1`) is fitted to —
+    its IRLS limited to ``l1_steps`` steps on the stride subsample and one
+    on all inliers (each step lowers the mean absolute distance; the
+    consensus has already removed the relief, so the refinement only has
+    the within-cell outliers left to discount) — and that plane's inlier
+    cells are counted again.
 
     Returns (plane (A, B, C, D), inlier fraction of the cells) when the
     inliers cover at least ``min_fraction`` of the cells — a dominant support
@@ -220,8 +254,10 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
     sig_c = np.sqrt(var / cnt[use])
     M = len(cent)
     idx = _triples(int(seed), M, int(hypotheses))
-    a, b, c = cent[idx[:, 0]], cent[idx[:, 1]], cent[idx[:, 2]]
-    nrm = np.cross(b - a, c - a)         # repeated cells: no normal, dropped
+    a = cent[idx[:, 0]]
+    (ux, uy, uz), (vx, vy, vz) = (cent[idx[:, 1]] - a).T, (cent[idx[:, 2]] - a).T
+    # u × v (repeated cells: no normal, dropped), as np.cross computes it
+    nrm = np.column_stack((uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx))
     length = np.linalg.norm(nrm, axis=1)
     ok = length > 1e-12
     if not ok.any():
@@ -232,12 +268,13 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
     # better all-inlier triple unlikely to be still undrawn: (1 − w³)^k ≤
     # 1 − confidence after k hypotheses (the usual RANSAC bound).
     best_cost, inl = np.inf, None
+    sig_k = tau_sigmas * sig_c
     for start in range(0, len(nrm), block):
         k, cost, r_k, tau_k = _msac_block(nrm[start:start + block], d[start:start + block],
-                                          cent, ray, sig_c, tau_min_m, tau_sigmas)
+                                          cent, ray, sig_k, tau_min_m)
         if cost < best_cost:
             best_cost, inl = cost, r_k <= tau_k
-        w = float(np.mean(inl))
+        w = max(float(np.mean(inl)), min_fraction)
         if (1.0 - w ** 3) ** min(start + block, len(nrm)) <= 1.0 - confidence:
             break
     if float(np.mean(inl)) < min_fraction:      # no dominant plane: spare the L1 fit
@@ -247,7 +284,7 @@ def fit_support_plane(points: np.ndarray, sigma: np.ndarray, rays: np.ndarray, *
     sel = in_cell[cell]
     if int(sel.sum()) < 3:
         return None
-    plane = fit_plane_l1(P[sel], rel_tol=rel_tol)
+    plane = fit_plane_l1(P[sel], rel_tol=rel_tol, max_iter=l1_steps, final_iter=1)
     tau = np.maximum(tau_min_m, tau_sigmas * sig_c * np.abs(ray @ plane[:3]))
     frac = float(np.mean(np.abs(cent @ plane[:3] + plane[3]) <= tau))
     if frac < min_fraction:

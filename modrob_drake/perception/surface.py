@@ -7,7 +7,9 @@ Pipeline for a patch Surf = {P_i} of world points (z up):
    tolerance is the camera model's noise at their range, then the L1 fit of
    eq. (4) on its inliers (:func:`~.plane.fit_support_plane`) — relief
    (blocks on a floor) does not tilt it; where no plane holds half the cells
-   (stairs, arcs) the L1 plane of all points. Method "baseline": the
+   (stairs, arcs) the L1 plane of all points (both L1 fits with at most
+   ``feature_params.support_l1_steps`` (3) IRLS steps on the stride
+   subsample and one on all points). Method "baseline": the
    report's eq. (3)–(4) as they stand, A x + B y + C z + D = 0 minimising the
    *mean absolute* point–plane distance of all points (:func:`fit_plane_l1`),
    with today's (range-blind) noise correction;
@@ -63,7 +65,12 @@ tread holding most points (features ``level_step_m``, ``staircase_plane``).
 Speed: at most ``feature_params.max_points`` (8192) points are used, taken
 by a deterministic stride; the IRLS of the L1 fit stops at a relative
 decrease of ``feature_params.l1_rel_tol`` (1e-4: ≤ 0.16° from the 1e-5
-optimum on rendered frames, 1 ms faster). Measured (``python
+optimum on rendered frames, 1 ms faster); the robust method caps it at
+``support_l1_steps`` (3) steps (measured on 720 frames of both evaluation
+families: no group changed; the support plane within 0.3° (ds2) / 0.8°
+(ind12) of the converged one, the no-support fallback median 0.03 / 0.22°,
+p95 1.4°, at most 2.2° on arcs and stairs, whose L1 minimum is shallow).
+Measured (``python
 bench/perception.py``, one BLAS thread, shared 2-core VM): see the report of
 that command; the rendered evaluation frames take a few ms each.
 """

@@ -10,6 +10,12 @@ the median and p95 of the wall time (``perf_counter``) and of the thread's
 CPU time (``thread_time``: less sensitive to the other processes), how
 many frames got the same group in both checkouts, and the load average.
 
+A checkout from before the robust method (e.g. the commit issue 15's 3.9 ms
+was measured on, ``git worktree add --detach OLD 637e11f``) has only the
+report's pipeline (eqs. 4–9, no ``method``/``camera_position_W`` keywords, the
+samples reader in ``perception.dataset``): both of its variants then run that
+one pipeline, and ``pipelines`` in the JSON says so.
+
     python bench/perception_ab.py --data DIR [--a /work/main] [--b .] [--frames 150] [--repeat 3]
 """
 
@@ -29,10 +35,16 @@ import os, sys, time, json
 for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[v] = "1"
 import numpy as np
+import inspect
 from modrob_drake.perception.geometry import points_from_depth
-from modrob_drake.perception.samples import list_samples, load_sample
+try:
+    from modrob_drake.perception.samples import list_samples, load_sample
+except ImportError:  # a checkout from before the samples module
+    from modrob_drake.perception.dataset import list_samples, load_sample
 from modrob_drake.perception.surface import estimate_surface, load_rules
 rules = load_rules()
+has_method = "method" in inspect.signature(estimate_surface).parameters
+print(json.dumps(has_method), flush=True)
 files = list_samples(sys.argv[1])
 cache = {}
 for line in sys.stdin:
@@ -49,8 +61,9 @@ for line in sys.stdin:
         P = points_from_depth(s["depth_noisy"], s["camera_info"], s["X_WC"], model="pinhole",
                               mask=mask)
         try:
-            grp = list(estimate_surface(P, rules=rules, method=method,
-                                        camera_position_W=s["X_WC"][:3, 3]).group)
+            kw = (dict(method=method, camera_position_W=s["X_WC"][:3, 3]) if has_method
+                  else {})
+            grp = list(estimate_surface(P, rules=rules, **kw).group)
         except ValueError:
             grp = None
         wall = min(wall, time.perf_counter() - t0)
@@ -75,6 +88,8 @@ def main() -> int:
         text=True, cwd=Path(data).parent,      # not a checkout: PYTHONPATH decides the code
         env=dict(os.environ, PYTHONPATH=root, PYTHONDONTWRITEBYTECODE="1"))
         for k, root in trees.items()}
+    pipelines = {k: "robust, baseline" if json.loads(p.stdout.readline()) else
+                 "only the report's (eqs. 4-9) for both" for k, p in procs.items()}
     keys = [(k, m) for k in trees for m in ("robust", "baseline")]
     wall = {f"{k}:{m}": [] for k, m in keys}
     cpu = {key: [] for key in wall}
@@ -94,7 +109,7 @@ def main() -> int:
     def stats(v):
         return {"median": float(np.median(v)), "p95": float(np.percentile(v, 95))}
 
-    out = {"trees": trees, "frames": args.frames,
+    out = {"trees": trees, "pipelines": pipelines, "frames": args.frames,
            "wall_ms": {k: stats(v) for k, v in wall.items()},
            "cpu_ms": {k: stats(v) for k, v in cpu.items()},
            "same_group": {m: int(sum(x == y for x, y in zip(grp[f"a:{m}"], grp[f"b:{m}"])))

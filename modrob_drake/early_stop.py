@@ -258,7 +258,7 @@ def extend_logs(stopped: dict, horizon: float, period: float, com_t: np.ndarray,
 
     ``com_t`` (N,), ``com_p``/``com_v`` (N, 3): the centre-of-mass log at
     ``period``; ``rows``: other per-sample arrays at the same times (state,
-    set-points, body rotations), whose rows are repeated with the same
+    set-points), whose rows are repeated with the same
     source samples. The last ``stopped["replay"]`` seconds of samples are
     repeated, in place, or (``stopped["drift"]`` true) with the positions
     shifted at each repetition by the CoM displacement over that stretch.

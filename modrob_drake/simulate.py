@@ -316,18 +316,11 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     finally:
         if bar is not None:
             bar.close()
-    rotations = None
     if playback is not None:
         start = time.perf_counter()
         start_cpu = time.process_time()
-        from .validity import tilt_bodies
-
-        tilted = tilt_bodies(built)
-        com_log = com_from_state_log(built, built.metric_logger.FindLog(context),
-                                     bodies=tilted.values(), scratch=scratch)
-        built.sink.set_log(*com_log[:3])
-        if built.metric_logger is built.state_logger:
-            rotations = dict(zip(tilted, com_log[3]))
+        built.sink.set_log(*com_from_state_log(built, built.metric_logger.FindLog(context),
+                                               scratch=scratch))
         wall += time.perf_counter() - start
         cpu += time.process_time() - start_cpu
     html = None
@@ -347,15 +340,11 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     if stopped is not None:  # score the run as extended to the horizon (early_stop docstring)
         from .early_stop import extend_run
 
-        rows = {"state": state, "desired": desired,
-                **{f"rot:{k}": r for k, r in (rotations or {}).items()}}
         com_t, com_p, com_v, scored_state_t, rows, horizon = extend_run(
             built, stopped, duration, chunk, stop_at_route_end, (com_t, com_p, com_v),
-            state_t, rows, route_completion_index)
+            state_t, {"state": state, "desired": desired}, route_completion_index)
         built.sink.set_log(com_t, com_p, com_v)
         scored_state, desired = rows["state"], rows.get("desired")
-        if rotations is not None:
-            rotations = {k: rows[f"rot:{k}"] for k in rotations}
     completed_at = route_completion_index(np.asarray(com_p), built.sink.route)
     score = built.sink.score(until_index=completed_at)
     tracking = None
@@ -370,7 +359,7 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     from .validity import measure
 
     validity = measure(built, scored_state_t, scored_state, np.asarray(com_t),
-                       np.asarray(com_v), desired, rotations=rotations)
+                       np.asarray(com_v), desired)
     return RunResult(score=score, sim_time=horizon, wall_time=wall, cpu_time=cpu,
                      stopped_early=None if stopped is None else dict(stopped),
                      tracking_error=tracking, timeline=timeline, validity=validity,
@@ -404,47 +393,40 @@ def last_logged_com(built: BuiltDiagram, log, scratch=None) -> np.ndarray | None
     return np.asarray(plant.CalcCenterOfMassPositionInWorld(ctx, [mi]))
 
 
-def com_from_state_log(built: BuiltDiagram, log, bodies=(), scratch=None) -> tuple:
-    """``(t, p_WScm, v_WScm, rotations)`` of the formation at the samples of a state log (SPEC §5).
+def com_from_state_log(built: BuiltDiagram, log, scratch=None) -> tuple:
+    """``(t, p_WScm, v_WScm)`` of the formation at the samples of a state log (SPEC §5).
 
     The robot's position is its centre of mass (SPEC §5), computed by the
     plant's ``CalcCenterOfMassPositionInWorld`` / ``…TranslationalVelocityInWorld``
     on each logged state of the formation's model instance: the same
     functions and the same states the closed-loop probe and sink use, so the
-    same numbers. ``rotations``: for each of ``bodies``, the (N, 3, 3)
-    rotation matrices R_WB at the samples, from the same pass (the tilts of
-    :mod:`modrob_drake.validity`). A sample with a non-finite state gives NaN.
+    same numbers. A sample with a non-finite state gives NaN. (The tilts of
+    :mod:`modrob_drake.validity` come from the logged positions in one
+    vectorised pass, :func:`~modrob_drake.validity.up_vectors`.)
     ``scratch``: a plant context to compute in (overwritten), else a new one.
     """
     plant, mi = built.plant, built.model_instance
     ctx = plant.CreateDefaultContext() if scratch is None else scratch
     t = log.sample_times().copy()
     x = log.data().T
-    bodies = list(bodies)
     p = np.full((len(t), 3), np.nan)
     v = np.full((len(t), 3), np.nan)
-    rot = [np.full((len(t), 3, 3), np.nan) for _ in bodies]
     instances = [mi]
     set_state = plant.SetPositionsAndVelocities
     com_p = plant.CalcCenterOfMassPositionInWorld
     com_v = plant.CalcCenterOfMassTranslationalVelocityInWorld
-    pose = plant.EvalBodyPoseInWorld
     ok = np.flatnonzero(np.isfinite(x).all(axis=1))
     # Lists filled per sample and stacked once (fewer Python calls per
     # sample than writing rows; the same values).
-    ps, vs, poses = [], [], [[] for _ in bodies]
+    ps, vs = [], []
     for xk in np.ascontiguousarray(x[ok]):
         set_state(ctx, mi, xk)
         ps.append(com_p(ctx, instances))
         vs.append(com_v(ctx, instances))
-        for lst, body in zip(poses, bodies):
-            lst.append(pose(ctx, body).GetAsMatrix34())
     if len(ok):
         p[ok] = ps
         v[ok] = vs
-        for r, lst in zip(rot, poses):
-            r[ok] = np.array(lst)[:, :, :3]
-    return t, p, v, rot
+    return t, p, v
 
 
 #: The route counts as completed when the CoM is this close (along it) to its end [m].

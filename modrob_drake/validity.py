@@ -15,7 +15,8 @@ evaluates them for a built diagram):
   the camera module (``scenario.camera.module``'s far half ``m<i>_b``, the
   body the camera is fixed to — also when the scenario has no camera, then
   it is the module that would carry one). From the logged positions by
-  forward kinematics on a separate plant context.
+  the orientation part of the forward kinematics, for all samples at once
+  (:func:`up_vectors`).
 * **flipped**: tilt of the base or of the camera module above
   :data:`FLIP_TILT_DEG` = 120°: the module's top faces more than 30° below
   the horizon, so it is on its back on any surface the ladders generate
@@ -77,7 +78,8 @@ import numpy as np
 __all__ = ["FLIP_TILT_DEG", "MAX_FLIP_STRETCH", "MAX_FLIP_SHARE", "MIN_FLIP_TIME",
            "AIRBORNE_SUPPORT", "MAX_FLIGHT_STRETCH", "MAX_AIRBORNE_SHARE", "MIN_AIRBORNE_TIME",
            "TORQUE_LIMIT_TOLERANCE", "tilt_deg", "longest_run", "airborne_intervals",
-           "torque_limit_share", "pd_torques", "measure", "figures", "check"]
+           "torque_limit_share", "pd_torques", "up_vectors", "measure", "figures",
+           "check"]
 
 #: Tilt beyond which a body counts as flipped [deg] (module docstring).
 FLIP_TILT_DEG = 120.0
@@ -97,7 +99,12 @@ TORQUE_LIMIT_TOLERANCE = 1e-3
 
 def tilt_deg(R_WB: np.ndarray) -> np.ndarray:
     """Tilt [deg] of bodies with rotation matrices ``R_WB`` (…, 3, 3): angle of body z to world z."""
-    zz = np.asarray(R_WB, dtype=float)[..., 2, 2]
+    return _tilt_of_up(np.asarray(R_WB, dtype=float)[..., 2, :])
+
+
+def _tilt_of_up(up: np.ndarray) -> np.ndarray:
+    """:func:`tilt_deg` of the third rows ``R_WB[2, :]`` (…, 3) (:func:`up_vectors`)."""
+    zz = np.asarray(up, dtype=float)[..., 2]
     return np.degrees(np.arccos(np.clip(zz, -1.0, 1.0)))
 
 
@@ -213,6 +220,114 @@ def pd_torques(built, state: np.ndarray, desired: np.ndarray) -> tuple[np.ndarra
     return u, np.array([a.effort_limit() for a in acts])
 
 
+def _joint_rotation_path(plant, body) -> list | None:
+    """The joints from the world to ``body``, root first (None: a joint type
+    :func:`up_vectors` does not handle, or a path that does not reach the world)."""
+    from pydrake.multibody.tree import ModelInstanceIndex
+
+    by_child = {}
+    for m in range(plant.num_model_instances()):
+        for j in plant.GetJointIndices(ModelInstanceIndex(m)):
+            joint = plant.get_joint(j)
+            by_child[int(joint.child_body().index())] = joint
+    world = int(plant.world_body().index())
+    path, b = [], int(body.index())
+    while b != world:
+        joint = by_child.get(b)
+        if joint is None or joint.type_name() not in _ROTATION_JOINTS:
+            return None
+        path.append(joint)
+        b = int(joint.parent_body().index())
+    return path[::-1]
+
+
+#: Joint types whose orientation :func:`up_vectors` composes.
+_ROTATION_JOINTS = ("quaternion_floating", "revolute", "weld", "prismatic")
+
+
+def _plant_up_vectors(built, q: np.ndarray, bodies: list) -> list[np.ndarray]:
+    """:func:`up_vectors` by the plant, one sample at a time (``EvalBodyPoseInWorld``)."""
+    plant, mi = built.plant, built.model_instance
+    ctx = plant.CreateDefaultContext()
+    up = [np.empty((len(q), 3)) for _ in bodies]
+    for i, x in enumerate(q):
+        plant.SetPositions(ctx, mi, x)
+        for u, body in zip(up, bodies):
+            u[i] = plant.EvalBodyPoseInWorld(ctx, body).rotation().matrix()[2]
+    return up
+
+
+def up_vectors(built, q: np.ndarray, bodies: list) -> list[np.ndarray]:
+    """The world's z axis in each of ``bodies``' frames, (N, 3), at the formation's positions ``q``.
+
+    ``q`` (N, nq): logged positions of the formation's model instance. The
+    result is the third row of each body's ``R_WB`` (so ``[:, 2]`` is the
+    ``R_WB[2, 2]`` of :func:`tilt_deg`), from the orientation part of the
+    plant's forward kinematics for all samples at once: along the body's
+    joint path from the world, ``R_WC = R_WP · R_PF · R_FM(q) · R_CM⁻¹``, so
+    ``u_C = R_CM R_FMᵀ R_PFᵀ u_P`` from ``u_W = e_z``, where ``R_PF``,
+    ``R_CM`` are the joint frames' fixed rotations and ``R_FM`` the joint's
+    rotation: a quaternion-floating joint's quaternion (normalised, as
+    Drake's ``RotationMatrix`` of a quaternion is), the angle about a
+    revolute joint's axis, a weld's fixed ``X_FM``, none for a prismatic
+    joint; scipy's ``Rotation`` applies them to all samples at once. The same
+    values as ``EvalBodyPoseInWorld`` to rounding (``tests/test_validity.py``).
+    Rows with a non-finite position give NaN. A path through another joint
+    type is evaluated by the plant, sample by sample.
+    """
+    from scipy.spatial.transform import Rotation
+
+    plant, mi = built.plant, built.model_instance
+    q = np.asarray(q, dtype=float)
+    out = [np.full((len(q), 3), np.nan) for _ in bodies]
+    ok = np.flatnonzero(np.isfinite(q).all(axis=1))
+    qs = q[ok]
+    paths = [_joint_rotation_path(plant, b) for b in bodies]
+    if len(qs) == 0:
+        return out
+    if any(p is None for p in paths):
+        for u, v in zip(out, _plant_up_vectors(built, qs, bodies)):
+            u[ok] = v
+        return out
+    # Column of each plant position index in the instance's q.
+    column = {int(i): k for k, i in enumerate(
+        plant.GetPositionsFromArray(mi, np.arange(plant.num_positions())))}
+    eye = np.eye(3)
+
+    def fixed(R) -> np.ndarray | None:
+        m = R.matrix()
+        return None if np.array_equal(m, eye) else m
+
+    def to_child(joint, u: np.ndarray) -> np.ndarray:
+        """u_C from u_P across ``joint`` (the docstring's product)."""
+        R_PF = fixed(joint.frame_on_parent().GetFixedPoseInBodyFrame().rotation())
+        if R_PF is not None:
+            u = u @ R_PF                                   # R_PFᵀ u, row-wise
+        kind, start = joint.type_name(), joint.position_start()
+        if kind == "quaternion_floating":
+            u = Rotation.from_quat(qs[:, [column[start + i] for i in range(4)]],
+                                   scalar_first=True).apply(u, inverse=True)
+        elif kind == "revolute":
+            u = Rotation.from_rotvec(qs[:, [column[start]]] * joint.revolute_axis()).apply(
+                u, inverse=True)
+        elif kind == "weld":
+            R_FM = fixed(joint.X_FM().rotation())
+            u = u if R_FM is None else u @ R_FM
+        R_CM = fixed(joint.frame_on_child().GetFixedPoseInBodyFrame().rotation())
+        return u if R_CM is None else u @ R_CM.T
+
+    done: dict[int, np.ndarray] = {}      # u_B by body index, shared by the paths' common joints
+    for u_out, path in zip(out, paths):
+        u = np.tile([0.0, 0.0, 1.0], (len(qs), 1))                  # u_W = e_z
+        for joint in path:
+            key = int(joint.child_body().index())
+            if key not in done:
+                done[key] = to_child(joint, u)
+            u = done[key]
+        u_out[ok] = u
+    return out
+
+
 def tilt_bodies(built) -> dict[str, Any]:
     """The bodies whose tilt is measured: ``base`` (m0_a) and ``camera`` (the camera's module)."""
     plant, mi = built.plant, built.model_instance
@@ -222,34 +337,25 @@ def tilt_bodies(built) -> dict[str, Any]:
 
 
 def measure(built, state_t: np.ndarray, state: np.ndarray, com_t: np.ndarray,
-            com_v: np.ndarray, desired: np.ndarray | None = None, *,
-            rotations: dict[str, np.ndarray] | None = None) -> dict[str, Any] | None:
+            com_v: np.ndarray, desired: np.ndarray | None = None) -> dict[str, Any] | None:
     """Validity figures of a run of ``built`` from its logs, plus ``valid`` and ``invalid_reason``.
 
     ``state`` (N, nq + nv) the formation's logged state at ``state_t``;
     ``com_t``, ``com_v`` the metric sink's CoM log; ``desired`` the
     controller's logged set-points (same sample times) or None (then no
-    ``torque_limit_share``); ``rotations``: the :func:`tilt_bodies`' rotation
-    matrices at ``state_t`` when the caller has them already (an open-loop
-    run's centre-of-mass pass), else they are computed here. ``None`` for a
+    ``torque_limit_share``). The tilts come from the logged positions
+    (:func:`up_vectors`). ``None`` for a
     fixed-base formation (welded to the world: it cannot flip or fly).
     """
     if built.formation.fixed_base or len(state_t) == 0:
         return None
     plant, mi = built.plant, built.model_instance
-    rot = rotations
-    if rot is None:
-        ctx = plant.CreateDefaultContext()
-        nq = plant.num_positions(mi)
-        bodies = tilt_bodies(built)
-        rot = {k: np.empty((len(state_t), 3, 3)) for k in bodies}
-        for i, x in enumerate(np.asarray(state)):
-            plant.SetPositions(ctx, mi, x[:nq])
-            for k, body in bodies.items():
-                rot[k][i] = plant.EvalBodyPoseInWorld(ctx, body).rotation().matrix()
+    bodies = tilt_bodies(built)
+    up = up_vectors(built, np.asarray(state)[:, :plant.num_positions(mi)],
+                    list(bodies.values()))
     u, limit = (None, None) if desired is None else pd_torques(built, state, desired)
     gravity = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
-    fig = figures(tilt_t=state_t, tilts={k: tilt_deg(r) for k, r in rot.items()},
+    fig = figures(tilt_t=state_t, tilts={k: _tilt_of_up(u) for k, u in zip(bodies, up)},
                   com_t=com_t, com_v=com_v, actuation=u, effort_limit=limit,
                   gravity=gravity)
     valid, reason = check(fig)

@@ -118,3 +118,51 @@ def test_classify_without_validity_figures_is_unchanged():
                         route_W=np.array([[-1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]),
                         score=SimpleNamespace(val=3.0, distance=0.1, mean_speed=0.1))
     assert classify(r, EvalConfig(objective="speed", duration=1.0), 0.1)["status"] == "ok"
+
+
+@pytest.mark.parametrize("file", ["caterpillar_flat.yaml", "snake_flat.yaml",
+                                  "quadruped_flat.yaml", "manipulator_wave.yaml"])
+def test_vectorised_tilts_equal_the_plants_pose_sample_by_sample(file):
+    """``up_vectors`` (one numpy/scipy pass over a log) against ``EvalBodyPoseInWorld``.
+
+    A random log: joint angles over the whole circle and non-unit quaternions
+    (Drake normalises them); every body of the formation, a chain, a branching
+    tree and a welded base. The rows of R_WB agree to rounding (1e-12), the
+    tilts to 1e-12 rad away from 0 and 180 deg (where acos turns a 1-ulp
+    difference of R_WB[2, 2] into ~1e-10 deg).
+    """
+    built = build(sc.load_scenario(f"systems/{file}"))
+    plant, mi = built.plant, built.model_instance
+    rng = np.random.default_rng(7)
+    q = rng.uniform(-np.pi, np.pi, (400, plant.num_positions(mi)))
+    if not built.formation.fixed_base:
+        q[:, :4] = rng.normal(size=(400, 4)) * rng.uniform(0.5, 2.0, (400, 1))
+    q[5] = np.nan                                   # a non-finite sample gives NaN
+    bodies = [plant.get_body(i) for i in plant.GetBodyIndices(mi)]
+    fast = vl.up_vectors(built, q, bodies)
+    ctx = plant.CreateDefaultContext()
+    for i in range(len(q)):
+        if i == 5:
+            assert all(np.isnan(u[i]).all() for u in fast)
+            continue
+        plant.SetPositions(ctx, mi, q[i])
+        for u, body in zip(fast, bodies):
+            R = plant.EvalBodyPoseInWorld(ctx, body).rotation().matrix()
+            np.testing.assert_allclose(u[i], R[2], rtol=0, atol=1e-12)
+            tilt = np.arccos(np.clip(R[2, 2], -1, 1))
+            if np.radians(1) < tilt < np.radians(179):
+                assert abs(np.radians(vl.tilt_deg(R)) - np.arccos(u[i, 2])) < 1e-12
+    # The check can fail: the last body's tilt varies from sample to sample.
+    assert np.nanstd(fast[-1][:, 2]) > 0.1
+
+
+def test_vectorised_tilts_fall_back_to_the_plant_for_other_joints(monkeypatch):
+    built = build(_caterpillar(1.0, 0.5, 1.0))
+    plant, mi = built.plant, built.model_instance
+    q = np.random.default_rng(1).uniform(-1, 1, (20, plant.num_positions(mi)))
+    bodies = list(vl.tilt_bodies(built).values())
+    fast = vl.up_vectors(built, q, bodies)
+    monkeypatch.setattr(vl, "_ROTATION_JOINTS", ("quaternion_floating",))   # revolute "unknown"
+    slow = vl.up_vectors(built, q, bodies)
+    for a, b in zip(fast, slow):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)

@@ -176,8 +176,8 @@ class StopMonitor:
         self._h0: float | None = None
         self.stopped: dict | None = None
 
-    def _record(self, t: float, plant_context) -> tuple[float, float]:
-        p = self._com(plant_context)
+    def _record(self, t: float, plant_context, com=None) -> tuple[float, float]:
+        p = self._com(plant_context) if com is None else np.asarray(com)
         h, s = self._height_and_s(p)
         self._t.append(float(t))
         self._s.append(s)
@@ -209,11 +209,16 @@ class StopMonitor:
         """Whether ``t`` is a check time."""
         return t >= self.next_check - 1e-9
 
-    def check(self, t: float, plant_context) -> bool:
-        """Apply the rules at check time ``t``; True (and :attr:`stopped` set) to stop."""
+    def check(self, t: float, plant_context, com=None) -> bool:
+        """Apply the rules at check time ``t``; True (and :attr:`stopped` set) to stop.
+
+        ``com``: the centre of mass of the state in ``plant_context`` when the
+        caller has computed it already (the open loop's route-end check), so
+        it is not computed twice; None = computed here.
+        """
         cfg = self.cfg
         self.next_check += self._period
-        h, s = self._record(t, plant_context)
+        h, s = self._record(t, plant_context, com)
         eps = 1e-9
         self._fallen_since = self._since(self._fallen_since,
                                          self._h0 is not None and self._h0 - h > self._fall_drop)

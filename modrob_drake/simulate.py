@@ -296,6 +296,7 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
             if bar is not None:
                 bar.update(t_next - t)
             t = t_next
+            p_last = None    # the open loop's CoM at the log's last sample, once per chunk
             if stop_at_route_end:
                 if playback is not None:
                     # The last sample of the state log: the one the closed
@@ -309,9 +310,11 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
                     if len(p_log) > 1 and at_route_end(np.asarray(p_log[-1]), built.sink.route):
                         break
             if monitor is not None and monitor.due(t):
-                if playback is not None:  # the state of the log's last sample, into scratch
-                    last_logged_com(built, built.metric_logger.FindLog(context), scratch)
-                if monitor.check(t, scratch if playback is not None else plant_context):
+                if playback is not None and p_last is None:
+                    # the state of the log's last sample, into scratch
+                    p_last = last_logged_com(built, built.metric_logger.FindLog(context), scratch)
+                if monitor.check(t, scratch if playback is not None else plant_context,
+                                 com=p_last):
                     break
     finally:
         if bar is not None:

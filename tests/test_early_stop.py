@@ -210,3 +210,31 @@ def test_the_journal_header_records_the_rules(tmp_path, rules):
     assert got == (None if rules is None else rules.to_dict())
     entry = next(x for x in lines if x.get("kind") == "evaluation" or "objective" in x)
     assert entry["figures"]["sim_s"] == pytest.approx(0.6)
+
+
+def test_the_open_loop_hands_the_monitor_the_centre_of_mass_it_computed(monkeypatch):
+    """One CoM per check (the route-end check's), not a second one; the same stop and figures."""
+    from modrob_drake.builder import build
+    from modrob_drake.early_stop import StopMonitor
+    from modrob_drake.optimize.evaluation import simulate_gait
+
+    s = sc.load_scenario(CATERPILLAR)
+    rules = EarlyStop(window=2.0)
+
+    def run():  # zero amplitude: the formation does not move
+        return simulate_gait(build(s), np.r_[1.0, np.zeros(12), 1.0], duration=5.0,
+                             stop_at_route_end=True, early_stop=rules)
+
+    calls = []
+    com = StopMonitor._com
+    monkeypatch.setattr(StopMonitor, "_com", lambda self, c: calls.append(1) or com(self, c))
+    handed = run()
+    assert handed.stopped_early["rule"] == "stuck" and len(calls) == 1   # the start only
+    # The same run with the monitor computing every CoM itself (as before).
+    check = StopMonitor.check
+    monkeypatch.setattr(StopMonitor, "check", lambda self, t, c, com=None: check(self, t, c))
+    own = run()
+    assert len(calls) > 3
+    assert own.stopped_early == handed.stopped_early
+    np.testing.assert_array_equal(own.com_p, handed.com_p)
+    assert own.score.val == handed.score.val

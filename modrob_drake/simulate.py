@@ -188,7 +188,8 @@ def _describe_nonfinite(built: BuiltDiagram, x: np.ndarray) -> str:
 
 
 def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bool = True,
-             chunk: float = 0.25, record: bool = False, simulator: Simulator | None = None,
+             chunk: float | None = None, record: bool = False,
+             simulator: Simulator | None = None,
              initial_state: Callable[[Any, Any], None] | None = None,
              stop_at_route_end: bool = False, early_stop=None) -> RunResult:
     """Simulate ``built`` for ``duration`` seconds (default: the scenario's) and score it.
@@ -197,7 +198,9 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
         built: from :func:`modrob_drake.builder.build`.
         duration: simulated time [s].
         progress: show a progress bar in simulated time (on a terminal).
-        chunk: simulated seconds between divergence checks / bar updates.
+        chunk: simulated seconds between divergence checks / bar updates;
+            None = :func:`default_chunk` (0.5 s; 0.25 s where the route-end stop or
+            the early-stop checks need that grid).
         record: record a Meshcat animation (needs ``built.meshcat``).
         simulator: reuse a simulator (its context is reset to the defaults).
         initial_state: ``f(plant, plant_context)`` called after the reset and
@@ -219,6 +222,10 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     duration = built.scenario.duration if duration is None else float(duration)
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be a positive number of seconds; got {duration!r}")
+    if chunk is None:
+        chunk = default_chunk(stop_at_route_end, early_stop)
+    elif not (isinstance(chunk, (int, float)) and math.isfinite(chunk) and chunk > 0):
+        raise ValueError(f"chunk must be a positive number of seconds; got {chunk!r}")
     if record and built.visualizer is None:
         raise ValueError("record=True needs a diagram built with a Meshcat instance")
     sim = simulator or Simulator(built.diagram)
@@ -377,6 +384,34 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
 
 #: Simulated seconds between two checks that the formation is still in the world [s].
 WORLD_CHECK_PERIOD = 1.0
+
+#: Simulated seconds per ``AdvanceTo`` of a run (:func:`default_chunk`) [s].
+CHUNK = 0.5
+#: ... of a run that stops at the route's end, or with early-stop checks off the 0.5 s grid [s].
+FINE_CHUNK = 0.25
+
+
+def default_chunk(stop_at_route_end: bool = False, early_stop=None) -> float:
+    """Simulated seconds per ``AdvanceTo`` of :func:`simulate` when ``chunk`` is not given.
+
+    :data:`CHUNK` (0.5 s): Python runs between chunks (the checks, the bar,
+    the open loop's next set-points), and each return from the C++ loop costs
+    (measured on the caterpillar's 30 s rollout, ``bench/rollout.py``: 0.5 s
+    chunks took about 10 ms less CPU than 0.25 s, 1 s no less than 0.5 s).
+    The chunk grid does not change the simulation (discrete plant and
+    controllers; the same states bit for bit, ``tests/test_simulate_chunks.py``).
+    :data:`FINE_CHUNK` (0.25 s) where the grid is part of the result: a run
+    that stops at the first chunk boundary after reaching the route's end
+    (``stop_at_route_end``: its stop time and logs), and early-stop checks
+    whose period 0.5 s does not divide.
+    """
+    if stop_at_route_end:
+        return FINE_CHUNK
+    if early_stop is not None:
+        k = early_stop.check_period / CHUNK
+        if abs(k - round(k)) > 1e-9:
+            return FINE_CHUNK
+    return CHUNK
 
 #: Simulated seconds of set-points an open-loop run prepares at a time [s].
 PLAYBACK_WINDOW = 2.0

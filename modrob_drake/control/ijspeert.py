@@ -103,6 +103,23 @@ def rk4_integrate(fun: Callable[[np.ndarray], np.ndarray], y0: np.ndarray, dt: f
     return y
 
 
+def rk4_increment(k1, k2, k3, k4, k_mid, two, sixth, out) -> None:
+    """``out = (h / 6) (k1 + 2 k2 + 2 k3 + k4)``, :func:`rk4_integrate`'s increment, in buffers.
+
+    The same operations in the same order as the expression there (so the
+    same values bit for bit); ``k_mid`` is the (2, m) view holding ``k2``
+    and ``k3`` (doubled in place), ``two`` a (2, m) array of 2.0 and
+    ``sixth`` an (m,) array of ``h / 6`` (array operands make cheaper numpy
+    calls than Python floats).
+    """
+    mul, add = np.multiply, np.add
+    mul(k_mid, two, k_mid)
+    add(k1, k2, out)
+    add(out, k3, out)
+    add(out, k4, out)
+    mul(out, sixth, out)
+
+
 def sequence_arguments(state: np.ndarray, dt: float, count: int) -> tuple[np.ndarray, float, int]:
     """``(copy of state, dt, count)`` of the cores' ``output_sequence``, checked (ValueError names them)."""
     dt = _positive("dt", dt)
@@ -379,10 +396,15 @@ class IjspeertCore:
         def rhs(y):
             return concat((phase_rate(y[:n], y[n:2 * n]), matvec(lin, y[n:]) + const))
 
-        pq, sc, rs2 = np.empty(2 * n), np.empty(2 * n), np.empty(2 * n)
+        # One buffer [sin φ; cos φ; r sin φ; r cos φ; φ̇] of the last phase_into
+        # call writing its φ̇ into ``stage[4n:]``: _phase_only keeps it per row.
+        stage = np.empty(5 * n)
+        sc, rs2 = stage[:2 * n], stage[2 * n:4 * n]
+        pq = np.empty(2 * n)
         pq_a, pq_b, s_, c_ = pq[:n], pq[n:], sc[:n], sc[n:]
         tmp = np.empty(n)
         add, sub, coupling_dot = np.add, np.subtract, coupling.dot
+        omega_n = np.full(n, omega)       # an array operand: cheaper than a Python float
 
         def phase_into(phi, r2, out):
             # rhs_into's phase part with r2 = [r; r]: the same operations on
@@ -395,11 +417,12 @@ class IjspeertCore:
             mul(r2, sc, rs2)
             coupling_dot(rs2, pq)
             mul(c_, pq_a, out)
-            add(omega, out, out)
+            add(omega_n, out, out)
             mul(s_, pq_b, tmp)
             sub(out, tmp, out)
 
-        phase_into.sc, phase_into.rs = sc, rs2
+        phase_into.sc, phase_into.rs, phase_into.stage = sc, rs2, stage
+        phase_into.lin, phase_into.const = lin, const
         self._cache = (params, (rhs, phase_rate, rhs_into, phase_into))
         return rhs, phase_rate, rhs_into, phase_into
 
@@ -448,40 +471,90 @@ class IjspeertCore:
         ``output`` and ``step`` called in turn, so the same values bit for bit
         (``tests/test_playback.py``), validated once instead of at every
         period (θ̇'s phase rate is RK4's first stage, the same function of
-        the same state). Once ``[r, ṙ, x, ẋ]`` stops changing bit for bit
-        only the phases are stepped (:meth:`_phase_only`).
+        the same state), in preallocated buffers (:meth:`_until_fixed`).
+        Once ``[r, ṙ, x, ẋ]`` stops changing bit for bit only the phases are
+        stepped (:meth:`_phase_only`).
         """
         y, dt, count = sequence_arguments(self._check(state, params), dt, count)
         n = params.num_joints
-        rhs = self._rhs_into(params)
         m = max(1, int(math.ceil(dt / MAX_SUBSTEP - 1e-9)))
         h = dt / m
         out = np.empty((count, 2 * n))
-        cos, sin = np.cos, np.sin
-        k1, k2, k3, k4 = (np.empty(5 * n) for _ in range(4))
-        k = 0
-        fixed = False
-        while k < count and not fixed:
-            rhs(y, k1)
-            phi, r, dr, x, dx = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n], y[4 * n:]
-            c, si = cos(phi), sin(phi)
-            out[k, :n] = x + r * c
-            out[k, n:] = dx + dr * c - r * si * k1[:n]
-            for sub in range(m):
-                if sub:
-                    rhs(y, k1)
-                rhs(y + 0.5 * h * k1, k2)
-                rhs(y + 0.5 * h * k2, k3)
-                rhs(y + h * k3, k4)
-                y_next = y + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-                # A substep that leaves [r, ṙ, x, ẋ] unchanged bit for bit
-                # leaves it unchanged forever (that part is autonomous).
-                fixed = fixed or bool((y_next[n:] == y[n:]).all())
-                y = y_next
-            k += 1
+        k = self._until_fixed(y, params, h, m, out) if count else 0
         if k < count:
             self._phase_only(y, params, h, m, out[k:])
         return out, y
+
+    def _until_fixed(self, y, params: IjspeertParams, h: float, m: int, out: np.ndarray) -> int:
+        """:meth:`output_sequence`'s rows until ``[r, ṙ, x, ẋ]`` is a fixed point of the RK4 substep.
+
+        The RK4 of :meth:`step` on the whole state (``rk4_integrate``'s
+        expressions, operation by operation, into buffers): each stage's
+        phase part by ``phase_into``, its linear part ``lin @ [r, ṙ, x, ẋ] +
+        const`` (:meth:`_compiled`'s ``rhs_into``). Writes rows of ``out`` up to and including a period whose substeps
+        left ``[r, ṙ, x, ẋ]`` unchanged bit for bit, updates ``y`` in place
+        and returns the number of rows written.
+        """
+        n = params.num_joints
+        phase = self._compiled(params)[3]
+        lin, const = phase.lin, phase.const
+        c_, r_sin, r_cos = phase.sc[n:], phase.rs[:n], phase.rs[n:]
+        K = np.empty((4, 5 * n))
+        kphi = [k_[:n] for k_ in K]
+        klin = [k_[n:] for k_ in K]
+        arg, step, y_next = np.empty(5 * n), np.empty(5 * n), np.empty(5 * n)
+        tmp, r2 = np.empty(n), np.empty(2 * n)
+        r2_a, r2_b = r2[:n], r2[n:]
+        y_phi, y_r, y_dr, y_x, y_dx, y_lin = (y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n],
+                                              y[4 * n:], y[n:])
+        a_phi, a_r, a_lin = arg[:n], arg[n:2 * n], arg[n:]
+        # The scalars as arrays (the same products; a cheaper numpy call).
+        half, full, sixth = (np.full(5 * n, v) for v in (0.5 * h, h, h / 6.0))
+        two = np.full((2, 5 * n), 2.0)
+        add, sub, mul, lin_dot, copyto = np.add, np.subtract, np.multiply, lin.dot, np.copyto
+        k1, k2, k3, k4 = K
+        K_mid, y_next_lin = K[1:3], y_next[n:]
+
+        def stage(i, phi, r, lin_part):          # k_i = rhs(stage state)
+            copyto(r2_a, r)
+            copyto(r2_b, r)
+            phase(phi, r2, kphi[i])
+            lin_dot(lin_part, klin[i])
+            add(klin[i], const, klin[i])
+
+        k = 0
+        fixed = False
+        count = len(out)
+        while k < count and not fixed:
+            stage(0, y_phi, y_r, y_lin)
+            row = out[k]
+            add(y_x, r_cos, row[:n])             # x + r cos φ
+            dtheta = row[n:]
+            mul(y_dr, c_, tmp)
+            add(y_dx, tmp, dtheta)
+            mul(r_sin, kphi[0], tmp)
+            sub(dtheta, tmp, dtheta)             # ẋ + ṙ cos φ − r sin φ · φ̇
+            for sub_k in range(m):
+                if sub_k:
+                    stage(0, y_phi, y_r, y_lin)
+                mul(k1, half, step)
+                add(y, step, arg)
+                stage(1, a_phi, a_r, a_lin)
+                mul(k2, half, step)
+                add(y, step, arg)
+                stage(2, a_phi, a_r, a_lin)
+                mul(k3, full, step)
+                add(y, step, arg)
+                stage(3, a_phi, a_r, a_lin)
+                rk4_increment(k1, k2, k3, k4, K_mid, two, sixth, step)
+                add(y, step, y_next)
+                # A substep that leaves [r, ṙ, x, ẋ] unchanged (==, as numpy
+                # compares; Python floats compare alike and faster) leaves it
+                # unchanged forever (that part is autonomous).
+                fixed = fixed or y_next_lin.tolist() == y_lin.tolist()
+                copyto(y, y_next)
+            k += 1
+        return k
 
     def _phase_only(self, y, params: IjspeertParams, h: float, m: int, out: np.ndarray) -> None:
         """:meth:`output_sequence` once ``[r, ṙ, x, ẋ]`` is a fixed point of the RK4 substep.
@@ -493,26 +566,29 @@ class IjspeertCore:
         the same RK4 arithmetic on the φ entries alone (elementwise, so the
         same values bit for bit, ``tests/test_playback.py``), in preallocated
         buffers, reusing RK4's first stage for θ and θ̇ (``r cos φ``,
-        ``r sin φ`` and φ̇ of :meth:`output`). Writes the rows of ``out`` and
-        the phases of ``y`` in place.
+        ``r sin φ`` and φ̇ of :meth:`output`): that stage's buffer is kept
+        per row, and θ, θ̇ are computed for all rows at once after the loop
+        (elementwise, the same values). Writes the rows of ``out`` and the
+        phases of ``y`` in place.
         """
         n = params.num_joints
         phase = self._compiled(params)[3]
-        s, c = phase.sc[:n], phase.sc[n:]
-        r_sin, r_cos = phase.rs[:n], phase.rs[n:]
+        first = phase.stage                      # [sin φ; cos φ; r sin φ; r cos φ; φ̇]
+        k1 = first[4 * n:]
         phi, r, dr, x, dx = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n], y[4 * n:]
         r2 = np.concatenate([r, r])
-        k1, k2, k3, k4, arg, tmp, acc = (np.empty(n) for _ in range(7))
-        half, sixth = 0.5 * h, h / 6.0
-        add, sub, mul = np.add, np.subtract, np.multiply
-        for row in out:
+        stages = np.empty((len(out), 5 * n))
+        K = np.empty((3, n))                     # k2, k3, k4
+        k2, k3, k4 = K
+        K_mid = K[:2]
+        arg, tmp, acc = (np.empty(n) for _ in range(3))
+        # The scalars as arrays (the same products; a cheaper numpy call).
+        half, full, sixth = (np.full(n, v) for v in (0.5 * h, h, h / 6.0))
+        two = np.full((2, n), 2.0)
+        add, mul, copyto = np.add, np.multiply, np.copyto
+        for row in stages:
             phase(phi, r2, k1)
-            theta, dtheta = row[:n], row[n:]
-            add(x, r_cos, theta)                 # x + r cos φ
-            mul(dr, c, tmp)
-            add(dx, tmp, dtheta)
-            mul(r_sin, k1, tmp)
-            sub(dtheta, tmp, dtheta)             # ẋ + ṙ cos φ − r sin φ · φ̇
+            copyto(row, first)
             for sub_k in range(m):
                 if sub_k:
                     phase(phi, r2, k1)
@@ -522,13 +598,14 @@ class IjspeertCore:
                 mul(k2, half, tmp)
                 add(phi, tmp, arg)
                 phase(arg, r2, k3)
-                mul(k3, h, tmp)
+                mul(k3, full, tmp)
                 add(phi, tmp, arg)
                 phase(arg, r2, k4)
-                mul(k2, 2.0, tmp)
-                add(k1, tmp, acc)
-                mul(k3, 2.0, tmp)
-                add(acc, tmp, acc)
-                add(acc, k4, acc)
-                mul(acc, sixth, acc)
+                rk4_increment(k1, k2, k3, k4, K_mid, two, sixth, acc)
                 add(phi, acc, phi)
+        c, r_sin, r_cos, dphi = (stages[:, n:2 * n], stages[:, 2 * n:3 * n],
+                                 stages[:, 3 * n:4 * n], stages[:, 4 * n:])
+        add(x, r_cos, out[:, :n])                # x + r cos φ
+        dtheta = out[:, n:]
+        add(dx, mul(dr, c), dtheta)
+        dtheta -= mul(r_sin, dphi)               # ẋ + ṙ cos φ − r sin φ · φ̇

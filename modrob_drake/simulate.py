@@ -397,7 +397,7 @@ def default_chunk(stop_at_route_end: bool = False, early_stop=None) -> float:
     :data:`CHUNK` (0.5 s): Python runs between chunks (the checks, the bar,
     the open loop's next set-points), and each return from the C++ loop costs
     (measured on the caterpillar's 30 s rollout, ``bench/rollout.py``: 0.5 s
-    chunks took about 10 ms less CPU than 0.25 s, 1 s no less than 0.5 s).
+    chunks took about 10 ms less CPU than 0.25 s, 1 s not measurably less than 0.5 s).
     The chunk grid does not change the simulation (discrete plant and
     controllers; the same states bit for bit, ``tests/test_simulate_chunks.py``).
     :data:`FINE_CHUNK` (0.25 s) where the grid is part of the result: a run
@@ -412,6 +412,7 @@ def default_chunk(stop_at_route_end: bool = False, early_stop=None) -> float:
         if abs(k - round(k)) > 1e-9:
             return FINE_CHUNK
     return CHUNK
+
 
 #: Simulated seconds of set-points an open-loop run prepares at a time [s].
 PLAYBACK_WINDOW = 2.0

@@ -1,4 +1,4 @@
-"""The chunk grid of ``simulate`` (``default_chunk``): 0.5 s, or 0.25 s where it is part of the result."""
+"""The chunk grid of ``simulate`` (``default_chunk``): 0.5 s, or 0.25 s where results need it."""
 
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ def _figures(r) -> dict:
 
 @pytest.mark.parametrize("open_loop", [True, False])
 def test_the_chunk_grid_does_not_change_the_run(open_loop):
-    """0.5 s chunks (the default) and 0.25 s / 0.37 s chunks: the same states and score, bit for bit."""
+    """0.5 s chunks (the default), 0.25 s and 0.37 s: the same states and score, bit for bit."""
     s = _caterpillar()
     runs = [simulate(build(s, open_loop=open_loop), 2.6, progress=False, chunk=c)
             for c in (None, FINE_CHUNK, 0.37)]

@@ -486,14 +486,15 @@ class IjspeertCore:
         return out, y
 
     def _until_fixed(self, y, params: IjspeertParams, h: float, m: int, out: np.ndarray) -> int:
-        """:meth:`output_sequence`'s rows until ``[r, ṙ, x, ẋ]`` is a fixed point of the RK4 substep.
+        """:meth:`output_sequence`'s rows until ``[r, ṙ, x, ẋ]`` is a fixed point of RK4.
 
         The RK4 of :meth:`step` on the whole state (``rk4_integrate``'s
         expressions, operation by operation, into buffers): each stage's
         phase part by ``phase_into``, its linear part ``lin @ [r, ṙ, x, ẋ] +
-        const`` (:meth:`_compiled`'s ``rhs_into``). Writes rows of ``out`` up to and including a period whose substeps
-        left ``[r, ṙ, x, ẋ]`` unchanged bit for bit, updates ``y`` in place
-        and returns the number of rows written.
+        const`` (:meth:`_compiled`'s ``rhs_into``), the increment by
+        :func:`rk4_increment`. Writes rows of ``out`` up to and including a
+        period whose substeps left ``[r, ṙ, x, ẋ]`` unchanged, updates ``y``
+        in place and returns the number of rows written.
         """
         n = params.num_joints
         phase = self._compiled(params)[3]

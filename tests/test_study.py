@@ -221,3 +221,25 @@ def test_warm_start_cells_start_from_the_named_terrains_gait(tmp_path):
     assert first["parameters"]["frequency"] == pytest.approx(1.3)
     with pytest.raises(ValueError, match="--warm-start"):
         study(StudySettings(terrains=("flat",), warm_start="rough_small"), tmp_path / "bad")
+
+
+def test_fixed_runs_on_one_diagram_are_the_fresh_builds_runs():
+    """compare_adaptive's fixed gaits: one build re-run with each gait gives each fresh run."""
+    import numpy as np
+
+    from modrob_drake.study.adaptive import FixedRuns, run_fixed
+
+    s = load_scenario("systems/caterpillar_flat.yaml")
+    s.duration = 2.0
+    other = np.r_[1.3, np.full(6, 0.4), np.zeros(6), 0.8]
+    runs = FixedRuns(s)
+    got = [runs.run(), runs.run(other), runs.run()]
+    want = [run_fixed(s), run_fixed(s, other), run_fixed(s)]
+    for g, w in zip(got, want):
+        np.testing.assert_array_equal(g.state, w.state)
+        np.testing.assert_array_equal(g.com_p, w.com_p)
+        assert g.score.val == w.score.val
+    # The check can fail: the two gaits move differently.
+    assert got[1].score.val != got[0].score.val
+    with pytest.raises(ValueError, match="frequency"):
+        runs.run(np.r_[-1.0, other[1:]])

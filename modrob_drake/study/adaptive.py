@@ -21,7 +21,7 @@ import numpy as np
 from .. import scenario as sc
 from ..policy import GaitPolicy
 
-__all__ = ["compare_adaptive", "run_fixed", "run_figures"]
+__all__ = ["FixedRuns", "compare_adaptive", "run_fixed", "run_figures"]
 
 #: The figures of a run kept by :func:`compare_adaptive`.
 FIGURES = ("val", "val_to_route_end", "route_completed", "completion_time", "progress",
@@ -42,6 +42,35 @@ def _without_supervisor(scenario: sc.Scenario) -> sc.Scenario:
     return s.validate()
 
 
+class FixedRuns:
+    """Runs of ``scenario`` without camera and supervisor, one fixed gait each, on one diagram.
+
+    The diagram is built once and every run re-uses it and its simulator
+    (reset to the defaults, then the gait written in), as the optimiser's
+    rollouts do (:class:`~modrob_drake.optimize.evaluation.RolloutWorker`):
+    the same runs as fresh builds bit for bit (``tests/test_playback.py``,
+    ``tests/test_study.py``), without a build per gait.
+    """
+
+    def __init__(self, scenario: sc.Scenario):
+        from pydrake.systems.analysis import Simulator
+
+        from ..builder import build
+
+        self.built = build(_without_supervisor(scenario))
+        self.simulator = Simulator(self.built.diagram)
+
+    def run(self, parameters: Any | None = None):
+        """One run with the CPG held at ``parameters`` (:func:`run_fixed`)."""
+        from ..optimize.evaluation import simulate_gait
+        from ..simulate import simulate
+
+        if parameters is None:
+            return simulate(self.built, progress=False, simulator=self.simulator)
+        self.built.controller.params.with_vector(parameters)  # validates (ValueError names it)
+        return simulate_gait(self.built, parameters, self.simulator)
+
+
 def run_fixed(scenario: sc.Scenario, parameters: Any | None = None):
     """``scenario`` without camera and supervisor, its CPG held at ``parameters``.
 
@@ -49,16 +78,9 @@ def run_fixed(scenario: sc.Scenario, parameters: Any | None = None):
     entry's); None = the scenario's own gait. The vector is written into the
     controller's numeric parameter before the run starts, as an optimisation
     rollout does, so any controller a policy can name is covered exactly.
+    Several gaits on one scenario: :class:`FixedRuns` (one build).
     """
-    from ..builder import build
-    from ..optimize.evaluation import simulate_gait
-    from ..simulate import simulate
-
-    built = build(_without_supervisor(scenario))
-    if parameters is None:
-        return simulate(built, progress=False)
-    built.controller.params.with_vector(parameters)  # validates (ValueError names the field)
-    return simulate_gait(built, parameters)
+    return FixedRuns(scenario).run(parameters)
 
 
 def compare_adaptive(scenario: sc.Scenario, policy: GaitPolicy | None = None) -> dict:
@@ -91,7 +113,8 @@ def compare_adaptive(scenario: sc.Scenario, policy: GaitPolicy | None = None) ->
     runs["adaptive"]["switches"] = [
         (float(t[k]), [int(v) for v in g[k]], round(float(x[k]), 3))
         for k in range(1, len(t)) if np.any(g[k] != g[k - 1])]
-    runs["fixed: preset gait"] = run_figures(run_fixed(scenario))
+    fixed_runs = FixedRuns(scenario)          # one diagram for every fixed gait
+    runs["fixed: preset gait"] = run_figures(fixed_runs.run())
     formation = built.formation.name
     gaits: dict[tuple, dict] = {}
     for e in policy.entries:
@@ -109,7 +132,7 @@ def compare_adaptive(scenario: sc.Scenario, policy: GaitPolicy | None = None) ->
             runs["fixed: preset gait"]["policy_groups"] = gi["used_for"]
             continue
         name = f"fixed: gait of {gi['terrain']}"
-        runs[name] = run_figures(run_fixed(scenario, params))
+        runs[name] = run_figures(fixed_runs.run(params))
         runs[name]["policy_groups"] = gi["used_for"]
     fixed = {k: v["val_to_route_end"] for k, v in runs.items() if k.startswith("fixed")}
     best_fixed = min(fixed, key=fixed.get)

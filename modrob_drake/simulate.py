@@ -26,6 +26,7 @@ from .builder import BuiltDiagram
 from .metrics import MotionScore
 from .route import route_length
 from .summary_plot import plot_summary
+from .validity import measure
 
 
 class SimulationDiverged(RuntimeError):
@@ -366,8 +367,6 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
         for name, logger in built.timeline_loggers.items():
             lg = logger.FindLog(context)
             timeline[name] = (lg.sample_times().copy(), lg.data().T.copy())
-    from .validity import measure
-
     validity = measure(built, scored_state_t, scored_state, np.asarray(com_t),
                        np.asarray(com_v), desired)
     return RunResult(score=score, sim_time=horizon, wall_time=wall, cpu_time=cpu,

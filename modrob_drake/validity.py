@@ -257,6 +257,19 @@ def _plant_up_vectors(built, q: np.ndarray, bodies: list) -> list[np.ndarray]:
     return up
 
 
+def _rotate_about_axis_inverse(axis: np.ndarray, angle: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Rows ``R(axis, angle)ᵀ u`` (Rodrigues): ``u cos θ + (u × a) sin θ + a (a · u)(1 − cos θ)``."""
+    a = np.asarray(axis, dtype=float)
+    c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
+    return u * c + np.cross(u, a) * s + np.outer(u @ a, a) * (1.0 - c)
+
+
+def _rotate_by_quaternion_inverse(w: np.ndarray, v: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Rows ``R(q)ᵀ u`` of unit quaternions ``q = (w, v)``: ``u − 2w (v × u) + 2 v × (v × u)``."""
+    vxu = np.cross(v, u)
+    return u - 2.0 * w[:, None] * vxu + 2.0 * np.cross(v, vxu)
+
+
 def up_vectors(built, q: np.ndarray, bodies: list) -> list[np.ndarray]:
     """The world's z axis in each of ``bodies``' frames, (N, 3), at the formation's positions ``q``.
 
@@ -270,18 +283,19 @@ def up_vectors(built, q: np.ndarray, bodies: list) -> list[np.ndarray]:
     rotation: a quaternion-floating joint's quaternion (normalised, as
     Drake's ``RotationMatrix`` of a quaternion is), the angle about a
     revolute joint's axis, a weld's fixed ``X_FM``, none for a prismatic
-    joint; scipy's ``Rotation`` applies them to all samples at once. The same
-    values as ``EvalBodyPoseInWorld`` to rounding (``tests/test_validity.py``).
+    joint; applied to all samples at once (Rodrigues' formula and the
+    quaternion rotation, in numpy: scipy's ``Rotation`` passes its inputs
+    through its array-API layer, which fails where torch is blocked, the
+    light install of ``tests/test_light_install.py``). The same values as
+    ``EvalBodyPoseInWorld`` to rounding (``tests/test_validity.py``).
     Rows with a non-finite position give NaN. A path through another joint
     type is evaluated by the plant, sample by sample.
     """
-    from scipy.spatial.transform import Rotation
-
     plant, mi = built.plant, built.model_instance
     q = np.asarray(q, dtype=float)
     out = [np.full((len(q), 3), np.nan) for _ in bodies]
     ok = np.flatnonzero(np.isfinite(q).all(axis=1))
-    qs = q[ok]
+    qs = q if len(ok) == len(q) else q[ok]    # no copy of a log with only finite rows
     paths = [_joint_rotation_path(plant, b) for b in bodies]
     if len(qs) == 0:
         return out
@@ -305,11 +319,11 @@ def up_vectors(built, q: np.ndarray, bodies: list) -> list[np.ndarray]:
             u = u @ R_PF                                   # R_PFᵀ u, row-wise
         kind, start = joint.type_name(), joint.position_start()
         if kind == "quaternion_floating":
-            u = Rotation.from_quat(qs[:, [column[start + i] for i in range(4)]],
-                                   scalar_first=True).apply(u, inverse=True)
+            q = qs[:, [column[start + i] for i in range(4)]]
+            q = q / np.linalg.norm(q, axis=1, keepdims=True)
+            u = _rotate_by_quaternion_inverse(q[:, 0], q[:, 1:], u)
         elif kind == "revolute":
-            u = Rotation.from_rotvec(qs[:, [column[start]]] * joint.revolute_axis()).apply(
-                u, inverse=True)
+            u = _rotate_about_axis_inverse(joint.revolute_axis(), qs[:, column[start]], u)
         elif kind == "weld":
             R_FM = fixed(joint.X_FM().rotation())
             u = u if R_FM is None else u @ R_FM

@@ -123,7 +123,7 @@ def test_classify_without_validity_figures_is_unchanged():
 @pytest.mark.parametrize("file", ["caterpillar_flat.yaml", "snake_flat.yaml",
                                   "quadruped_flat.yaml", "manipulator_wave.yaml"])
 def test_vectorised_tilts_equal_the_plants_pose_sample_by_sample(file):
-    """``up_vectors`` (one numpy/scipy pass over a log) against ``EvalBodyPoseInWorld``.
+    """``up_vectors`` (one numpy pass over a log) against ``EvalBodyPoseInWorld``.
 
     A random log: joint angles over the whole circle and non-unit quaternions
     (Drake normalises them); every body of the formation, a chain, a branching

@@ -176,8 +176,8 @@ class StopMonitor:
         self._h0: float | None = None
         self.stopped: dict | None = None
 
-    def _record(self, t: float, plant_context) -> tuple[float, float]:
-        p = self._com(plant_context)
+    def _record(self, t: float, plant_context, com=None) -> tuple[float, float]:
+        p = self._com(plant_context) if com is None else np.asarray(com)
         h, s = self._height_and_s(p)
         self._t.append(float(t))
         self._s.append(s)
@@ -209,11 +209,16 @@ class StopMonitor:
         """Whether ``t`` is a check time."""
         return t >= self.next_check - 1e-9
 
-    def check(self, t: float, plant_context) -> bool:
-        """Apply the rules at check time ``t``; True (and :attr:`stopped` set) to stop."""
+    def check(self, t: float, plant_context, com=None) -> bool:
+        """Apply the rules at check time ``t``; True (and :attr:`stopped` set) to stop.
+
+        ``com``: the centre of mass of the state in ``plant_context`` when the
+        caller has computed it already (the open loop's route-end check), so
+        it is not computed twice; None = computed here.
+        """
         cfg = self.cfg
         self.next_check += self._period
-        h, s = self._record(t, plant_context)
+        h, s = self._record(t, plant_context, com)
         eps = 1e-9
         self._fallen_since = self._since(self._fallen_since,
                                          self._h0 is not None and self._h0 - h > self._fall_drop)
@@ -258,7 +263,7 @@ def extend_logs(stopped: dict, horizon: float, period: float, com_t: np.ndarray,
 
     ``com_t`` (N,), ``com_p``/``com_v`` (N, 3): the centre-of-mass log at
     ``period``; ``rows``: other per-sample arrays at the same times (state,
-    set-points, body rotations), whose rows are repeated with the same
+    set-points), whose rows are repeated with the same
     source samples. The last ``stopped["replay"]`` seconds of samples are
     repeated, in place, or (``stopped["drift"]`` true) with the positions
     shifted at each repetition by the CoM displacement over that stretch.

@@ -26,6 +26,7 @@ from .builder import BuiltDiagram
 from .metrics import MotionScore
 from .route import route_length
 from .summary_plot import plot_summary
+from .validity import measure
 
 
 class SimulationDiverged(RuntimeError):
@@ -188,7 +189,8 @@ def _describe_nonfinite(built: BuiltDiagram, x: np.ndarray) -> str:
 
 
 def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bool = True,
-             chunk: float = 0.25, record: bool = False, simulator: Simulator | None = None,
+             chunk: float | None = None, record: bool = False,
+             simulator: Simulator | None = None,
              initial_state: Callable[[Any, Any], None] | None = None,
              stop_at_route_end: bool = False, early_stop=None) -> RunResult:
     """Simulate ``built`` for ``duration`` seconds (default: the scenario's) and score it.
@@ -197,7 +199,9 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
         built: from :func:`modrob_drake.builder.build`.
         duration: simulated time [s].
         progress: show a progress bar in simulated time (on a terminal).
-        chunk: simulated seconds between divergence checks / bar updates.
+        chunk: simulated seconds between divergence checks / bar updates;
+            None = :func:`default_chunk` (0.5 s; 0.25 s where the route-end stop or
+            the early-stop checks need that grid).
         record: record a Meshcat animation (needs ``built.meshcat``).
         simulator: reuse a simulator (its context is reset to the defaults).
         initial_state: ``f(plant, plant_context)`` called after the reset and
@@ -219,6 +223,10 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     duration = built.scenario.duration if duration is None else float(duration)
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be a positive number of seconds; got {duration!r}")
+    if chunk is None:
+        chunk = default_chunk(stop_at_route_end, early_stop)
+    elif not (isinstance(chunk, (int, float)) and math.isfinite(chunk) and chunk > 0):
+        raise ValueError(f"chunk must be a positive number of seconds; got {chunk!r}")
     if record and built.visualizer is None:
         raise ValueError("record=True needs a diagram built with a Meshcat instance")
     sim = simulator or Simulator(built.diagram)
@@ -296,6 +304,7 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
             if bar is not None:
                 bar.update(t_next - t)
             t = t_next
+            p_last = None    # the open loop's CoM at the log's last sample, once per chunk
             if stop_at_route_end:
                 if playback is not None:
                     # The last sample of the state log: the one the closed
@@ -309,25 +318,20 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
                     if len(p_log) > 1 and at_route_end(np.asarray(p_log[-1]), built.sink.route):
                         break
             if monitor is not None and monitor.due(t):
-                if playback is not None:  # the state of the log's last sample, into scratch
-                    last_logged_com(built, built.metric_logger.FindLog(context), scratch)
-                if monitor.check(t, scratch if playback is not None else plant_context):
+                if playback is not None and p_last is None:
+                    # the state of the log's last sample, into scratch
+                    p_last = last_logged_com(built, built.metric_logger.FindLog(context), scratch)
+                if monitor.check(t, scratch if playback is not None else plant_context,
+                                 com=p_last):
                     break
     finally:
         if bar is not None:
             bar.close()
-    rotations = None
     if playback is not None:
         start = time.perf_counter()
         start_cpu = time.process_time()
-        from .validity import tilt_bodies
-
-        tilted = tilt_bodies(built)
-        com_log = com_from_state_log(built, built.metric_logger.FindLog(context),
-                                     bodies=tilted.values(), scratch=scratch)
-        built.sink.set_log(*com_log[:3])
-        if built.metric_logger is built.state_logger:
-            rotations = dict(zip(tilted, com_log[3]))
+        built.sink.set_log(*com_from_state_log(built, built.metric_logger.FindLog(context),
+                                               scratch=scratch))
         wall += time.perf_counter() - start
         cpu += time.process_time() - start_cpu
     html = None
@@ -347,15 +351,11 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
     if stopped is not None:  # score the run as extended to the horizon (early_stop docstring)
         from .early_stop import extend_run
 
-        rows = {"state": state, "desired": desired,
-                **{f"rot:{k}": r for k, r in (rotations or {}).items()}}
         com_t, com_p, com_v, scored_state_t, rows, horizon = extend_run(
             built, stopped, duration, chunk, stop_at_route_end, (com_t, com_p, com_v),
-            state_t, rows, route_completion_index)
+            state_t, {"state": state, "desired": desired}, route_completion_index)
         built.sink.set_log(com_t, com_p, com_v)
         scored_state, desired = rows["state"], rows.get("desired")
-        if rotations is not None:
-            rotations = {k: rows[f"rot:{k}"] for k in rotations}
     completed_at = route_completion_index(np.asarray(com_p), built.sink.route)
     score = built.sink.score(until_index=completed_at)
     tracking = None
@@ -367,10 +367,8 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
         for name, logger in built.timeline_loggers.items():
             lg = logger.FindLog(context)
             timeline[name] = (lg.sample_times().copy(), lg.data().T.copy())
-    from .validity import measure
-
     validity = measure(built, scored_state_t, scored_state, np.asarray(com_t),
-                       np.asarray(com_v), desired, rotations=rotations)
+                       np.asarray(com_v), desired)
     return RunResult(score=score, sim_time=horizon, wall_time=wall, cpu_time=cpu,
                      stopped_early=None if stopped is None else dict(stopped),
                      tracking_error=tracking, timeline=timeline, validity=validity,
@@ -385,6 +383,35 @@ def simulate(built: BuiltDiagram, duration: float | None = None, *, progress: bo
 
 #: Simulated seconds between two checks that the formation is still in the world [s].
 WORLD_CHECK_PERIOD = 1.0
+
+#: Simulated seconds per ``AdvanceTo`` of a run (:func:`default_chunk`) [s].
+CHUNK = 0.5
+#: ... of a run that stops at the route's end, or with early-stop checks off the 0.5 s grid [s].
+FINE_CHUNK = 0.25
+
+
+def default_chunk(stop_at_route_end: bool = False, early_stop=None) -> float:
+    """Simulated seconds per ``AdvanceTo`` of :func:`simulate` when ``chunk`` is not given.
+
+    :data:`CHUNK` (0.5 s): Python runs between chunks (the checks, the bar,
+    the open loop's next set-points), and each return from the C++ loop costs
+    (measured on the caterpillar's 30 s rollout, ``bench/rollout.py``: 0.5 s
+    chunks took about 10 ms less CPU than 0.25 s, 1 s not measurably less than 0.5 s).
+    The chunk grid does not change the simulation (discrete plant and
+    controllers; the same states bit for bit, ``tests/test_simulate_chunks.py``).
+    :data:`FINE_CHUNK` (0.25 s) where the grid is part of the result: a run
+    that stops at the first chunk boundary after reaching the route's end
+    (``stop_at_route_end``: its stop time and logs), and early-stop checks
+    whose period 0.5 s does not divide.
+    """
+    if stop_at_route_end:
+        return FINE_CHUNK
+    if early_stop is not None:
+        k = early_stop.check_period / CHUNK
+        if abs(k - round(k)) > 1e-9:
+            return FINE_CHUNK
+    return CHUNK
+
 
 #: Simulated seconds of set-points an open-loop run prepares at a time [s].
 PLAYBACK_WINDOW = 2.0
@@ -404,47 +431,40 @@ def last_logged_com(built: BuiltDiagram, log, scratch=None) -> np.ndarray | None
     return np.asarray(plant.CalcCenterOfMassPositionInWorld(ctx, [mi]))
 
 
-def com_from_state_log(built: BuiltDiagram, log, bodies=(), scratch=None) -> tuple:
-    """``(t, p_WScm, v_WScm, rotations)`` of the formation at the samples of a state log (SPEC §5).
+def com_from_state_log(built: BuiltDiagram, log, scratch=None) -> tuple:
+    """``(t, p_WScm, v_WScm)`` of the formation at the samples of a state log (SPEC §5).
 
     The robot's position is its centre of mass (SPEC §5), computed by the
     plant's ``CalcCenterOfMassPositionInWorld`` / ``…TranslationalVelocityInWorld``
     on each logged state of the formation's model instance: the same
     functions and the same states the closed-loop probe and sink use, so the
-    same numbers. ``rotations``: for each of ``bodies``, the (N, 3, 3)
-    rotation matrices R_WB at the samples, from the same pass (the tilts of
-    :mod:`modrob_drake.validity`). A sample with a non-finite state gives NaN.
+    same numbers. A sample with a non-finite state gives NaN. (The tilts of
+    :mod:`modrob_drake.validity` come from the logged positions in one
+    vectorised pass, :func:`~modrob_drake.validity.up_vectors`.)
     ``scratch``: a plant context to compute in (overwritten), else a new one.
     """
     plant, mi = built.plant, built.model_instance
     ctx = plant.CreateDefaultContext() if scratch is None else scratch
     t = log.sample_times().copy()
     x = log.data().T
-    bodies = list(bodies)
     p = np.full((len(t), 3), np.nan)
     v = np.full((len(t), 3), np.nan)
-    rot = [np.full((len(t), 3, 3), np.nan) for _ in bodies]
     instances = [mi]
     set_state = plant.SetPositionsAndVelocities
     com_p = plant.CalcCenterOfMassPositionInWorld
     com_v = plant.CalcCenterOfMassTranslationalVelocityInWorld
-    pose = plant.EvalBodyPoseInWorld
     ok = np.flatnonzero(np.isfinite(x).all(axis=1))
     # Lists filled per sample and stacked once (fewer Python calls per
     # sample than writing rows; the same values).
-    ps, vs, poses = [], [], [[] for _ in bodies]
+    ps, vs = [], []
     for xk in np.ascontiguousarray(x[ok]):
         set_state(ctx, mi, xk)
         ps.append(com_p(ctx, instances))
         vs.append(com_v(ctx, instances))
-        for lst, body in zip(poses, bodies):
-            lst.append(pose(ctx, body).GetAsMatrix34())
     if len(ok):
         p[ok] = ps
         v[ok] = vs
-        for r, lst in zip(rot, poses):
-            r[ok] = np.array(lst)[:, :, :3]
-    return t, p, v, rot
+    return t, p, v
 
 
 #: The route counts as completed when the CoM is this close (along it) to its end [m].

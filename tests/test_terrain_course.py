@@ -272,3 +272,16 @@ def test_cache_verifies_its_files_and_regenerates_corrupted_ones(tmp_path):
     (bad / "course.json").write_text("")
     with pytest.raises(ValueError, match="course.json.*not a course sidecar"):
         load_sidecar(bad)
+
+
+def test_a_changed_generator_does_not_reuse_the_old_cache_folder(tmp_path, monkeypatch):
+    """The cache key holds the terrain package's code hash: a course cached by another
+    version of the generators is not served for the same name and seed."""
+    from modrob_drake.terrain import cache as cache_mod
+
+    old = generate_cached("stairs_up@0.05", {"seed": 1001}, tmp_path)
+    assert generate_cached("stairs_up@0.05", {"seed": 1001}, tmp_path) == old
+    assert len(cache_mod.generator_code_hash()) == 16
+    monkeypatch.setattr(cache_mod, "_CODE_HASH", "0123456789abcdef")  # another version
+    new = generate_cached("stairs_up@0.05", {"seed": 1001}, tmp_path)
+    assert new != old and old.is_file() and new.is_file()

@@ -26,7 +26,8 @@ from .._io import atomic_write_json
 from .course import FORMAT, Course, _json_ready, canonical_json
 from .presets import check_name, preset
 
-__all__ = ["course_from_spec_data", "generate_cached", "terrain_cache_dir", "verify_cached"]
+__all__ = ["course_from_spec_data", "generate_cached", "generator_code_hash", "terrain_cache_dir",
+           "verify_cached"]
 
 
 def terrain_cache_dir(spec: Any) -> Path:
@@ -47,6 +48,26 @@ def course_from_spec_data(spec: dict) -> Course:
     from .spec import course_from_spec
 
     return course_from_spec(spec)
+
+_CODE_HASH: str | None = None
+
+
+def generator_code_hash() -> str:
+    """SHA-256 (16 hex digits) of the terrain package's source files: part of every cache key.
+
+    The courses a name or callable makes change when the generators change
+    (e.g. the ladders' instance variation); keying the cache by this hash makes a
+    new version of the package generate its courses anew instead of reusing a
+    folder written by the old code. Computed once per process.
+    """
+    global _CODE_HASH
+    if _CODE_HASH is None:
+        h = hashlib.sha256()
+        for src in sorted(Path(__file__).parent.glob("*.py")):
+            h.update(src.name.encode() + b"\0" + src.read_bytes())
+        _CODE_HASH = h.hexdigest()[:16]
+    return _CODE_HASH
+
 
 def _file_hashes(root: Path) -> dict[str, str]:
     """SHA-256 of every file under ``root`` but ``cache_key.json``, by relative path."""
@@ -85,7 +106,9 @@ def generate_cached(spec_or_preset_name: str | Callable[..., Course],
     ``{"seed": 3}``) or a callable returning a :class:`Course` from
     ``**params_dict`` (its ``__module__.__qualname__`` is part of the key). The
     folder is ``cache_dir/<sha256 of the canonical JSON of {format, spec,
-    params}>[:16]``; it is generated only if it does not hold a verified
+    params, code}>[:16]`` (code: :func:`generator_code_hash`, so a changed
+    generator does not reuse an old folder; a callable's own code outside the
+    terrain package is not hashed); it is generated only if it does not hold a verified
     course: ``cache_key.json`` lists the SHA-256 of every file written, and a
     folder whose files are missing, truncated or altered (or whose key file is
     unreadable) is discarded and generated again.
@@ -111,8 +134,9 @@ def generate_cached(spec_or_preset_name: str | Callable[..., Course],
     else:
         raise ValueError(f"spec_or_preset_name = {spec_or_preset_name!r}: must be a preset "
                          "name or a callable returning a Course")
-    key = hashlib.sha256(canonical_json({"format": FORMAT, "spec": spec_name,
-                                         "params": params}).encode()).hexdigest()[:16]
+    key = hashlib.sha256(canonical_json({"format": FORMAT, "spec": spec_name, "params": params,
+                                         "code": generator_code_hash()}
+                                        ).encode()).hexdigest()[:16]
     cache_dir = Path(cache_dir)
     target = cache_dir / key
     if verify_cached(target):

@@ -17,7 +17,7 @@ from modrob_drake.study.run import cell_order
 from modrob_drake.study.settings import (DEFAULT_FORMATIONS, DEFAULT_TERRAINS, expand_terrains,
                                          validate_settings)
 from modrob_drake.terrain import preset
-from modrob_drake.terrain.ladders import LADDERS, ladder_levels
+from modrob_drake.terrain.ladders import LADDERS, NOMINAL, instance_variation, ladder_levels
 
 
 def test_default_study_is_the_9_module_formations_on_every_ladder_level():
@@ -255,8 +255,12 @@ def test_tiny_ladder_study_writes_the_envelope_and_reasons(ladder_study):
     for t, c in cells.items():
         assert not c["can_cross"]
         m = c["instances"][0]["measured"]
-        assert m["feature"] == "riser 1 of 4" and m["feature_x"] == pytest.approx(1.2)
-        assert m["to_feature"] == pytest.approx(1.2 - m["front_x"])
+        # the held-out instance's first riser: its feature start + one tread
+        v = instance_variation(c["holdout_seeds"][0])
+        riser = 1.0 + v.shift + v.tread
+        assert v != NOMINAL
+        assert m["feature"] == "riser 1 of 4" and m["feature_x"] == pytest.approx(riser)
+        assert m["to_feature"] == pytest.approx(riser - m["front_x"])
         assert 0.0 <= m["torque_limit_share"] <= 1.0
         assert m["feature_height"] == pytest.approx(float(t.split("@")[1]))
         assert math.isfinite(m["max_lift"])

@@ -74,8 +74,9 @@ def terrain_group(terrain: str) -> tuple[int, int]:
     return (u, v)
 
 
-def _init_rescore_worker() -> None:
-    """Pool initializer: load Drake (the pool then caps its OpenMP at one thread)."""
+def init_study_worker() -> None:
+    """Pool initializer of the study's re-scores and cross-evaluation: load Drake (the
+    pool then caps its OpenMP at one thread)."""
     import pydrake.multibody.plant  # noqa: F401  (maps Drake's libgomp into the process)
 
 
@@ -109,7 +110,7 @@ def rescore(scenario: sc.Scenario, seeds: Sequence[int], *, duration: float | No
     if workers is not None and workers > 1 and len(seeds) > 1:
         from ..workers import spawned_pool, stop_pool
 
-        pool = spawned_pool(min(int(workers), len(seeds)), _init_rescore_worker)
+        pool = spawned_pool(min(int(workers), len(seeds)), init_study_worker)
         try:
             text = sc.dump_scenario(scenario, name="scenario")
             jobs = [(text, int(seed), duration) for seed in seeds]

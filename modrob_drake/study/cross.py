@@ -17,15 +17,10 @@ import numpy as np
 
 from .._io import atomic_write_json
 from ..policy import GaitPolicy, PolicyEntry
-from .cells import Cell, gait_scenario, rescore, stats, terrain_group
+from .cells import Cell, gait_scenario, init_study_worker, rescore, stats, terrain_group
 from .settings import CROSS_SEED_BASE, MIN_SUCCESS, StudySettings
 
 __all__ = ["cross_evaluate", "cross_candidates", "choose_gaits", "choose_group_gaits", "difficulty", "make_policy"]
-
-
-def _init_cross_worker() -> None:
-    """Pool initializer: load Drake (the pool then caps its OpenMP at one thread)."""
-    import pydrake.multibody.plant  # noqa: F401  (maps Drake's libgomp into the process)
 
 
 def _cross_job(job: tuple[Cell, str, Path, float, int, list[int]]) -> list[dict]:
@@ -92,7 +87,7 @@ def cross_evaluate(cells: list[Cell], st: StudySettings, out: str | Path, *,
         # The optimiser's pool: spawned workers (no forked Drake state), one OpenMP
         # thread each (two workers on two cores otherwise oversubscribe them),
         # stopped at once on Ctrl-C / SIGTERM.
-        pool = spawned_pool(min(workers, len(todo)), _init_cross_worker)
+        pool = spawned_pool(min(workers, len(todo)), init_study_worker)
         try:
             for item, rows in zip(todo, pool.map(_cross_job, [j[3] for j in todo])):
                 store(item, rows)

@@ -94,6 +94,34 @@ def test_study_resume_skips_finished_cells(tiny_study, capsys):
     assert before == after
 
 
+def test_existing_cell_is_reused_only_for_its_own_settings(tiny_study, tmp_path):
+    """A finished cell is reused for the same settings and warm start; other settings or a
+    broken cell.json are refused (a resumed optimised cell may be redone)."""
+    import dataclasses
+    import shutil
+
+    from modrob_drake.study.cells import _existing_cell
+
+    st, out, _ = tiny_study
+    src = out / "cells" / "quadruped__flat"
+    d = tmp_path / "quadruped__flat"
+    shutil.copytree(src, d)
+    cell = _existing_cell(d, st, None)
+    assert cell is not None and cell.to_dict() == json.loads((d / "cell.json").read_text())
+    other = dataclasses.replace(st, budget=st.budget + 1)
+    with pytest.raises(ValueError, match="exists for other settings"):
+        _existing_cell(d, other, None)
+    assert _existing_cell(d, other, None, may_redo=True) is None
+    with pytest.raises(ValueError, match="exists for other settings"):
+        _existing_cell(d, st, "stairs_up_small")  # another warm start
+    with pytest.raises(ValueError, match="exists for other settings"):
+        _existing_cell(d, st, None, carried=True)  # an optimised cell is not a carried one
+    (d / "cell.json").write_text("{not json")
+    with pytest.raises(ValueError, match="not a study cell"):
+        _existing_cell(d, st, None)
+    assert _existing_cell(tmp_path / "none", st, None) is None
+
+
 def test_study_bad_input(tmp_path, capsys):
     assert main(["study", "--formations", "worm-3", "--terrains", "flat", "--budget", "1",
                  "--out", str(tmp_path / "s"), "--quiet"]) == 2

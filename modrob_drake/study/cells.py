@@ -236,6 +236,30 @@ class Cell:
         return cls(**{**d, "group": tuple(int(v) for v in d["group"])})
 
 
+def _existing_cell(cell_dir: Path, st: StudySettings, warm: str | None, *,
+                   carried: bool = False, may_redo: bool = False) -> Cell | None:
+    """The finished cell in ``cell_dir`` if it was made with these settings, else None.
+
+    A cell made with the same settings key and warm start (and, for a carried
+    cell, with no evaluations) is reused. A ``cell.json`` of other settings
+    raises ``ValueError`` unless ``may_redo`` (``--resume`` of an optimised
+    cell redoes it); so does one that is not a study cell.
+    """
+    done = cell_dir / "cell.json"
+    if not done.is_file():
+        return None
+    try:
+        old = json.loads(done.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise ValueError(f"{done}: not a study cell ({e}); use another --out") from None
+    if isinstance(old, dict) and old.get("settings") == st.key() \
+            and old.get("warm_start") == warm and (not carried or old.get("evaluations") == 0):
+        return Cell.from_dict(old, str(done))
+    if may_redo:
+        return None
+    raise ValueError(f"{done} exists for other settings; use another --out")
+
+
 def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
              workers: int | None, executor: str, address: str | None, resume: bool,
              progress: bool, start: Cell | None = None) -> Cell:
@@ -248,15 +272,10 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
     from ..early_stop import EarlyStop
     from ..optimize import OptimizeSettings, optimize
 
-    done = cell_dir / "cell.json"
     warm = None if start is None else start.terrain
-    if done.is_file():
-        old = json.loads(done.read_text())
-        if isinstance(old, dict) and old.get("settings") == st.key() \
-                and old.get("warm_start") == warm:
-            return Cell.from_dict(old, str(done))
-        if not resume:
-            raise ValueError(f"{done} exists for other settings; use another --out")
+    existing = _existing_cell(cell_dir, st, warm, may_redo=resume)
+    if existing is not None:
+        return existing
     if start is None:
         scenario = cell_scenario(formation, terrain, duration=st.duration, seed=st.seed)
     else:
@@ -291,13 +310,9 @@ def carry_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, 
     crossing are those of a real run), with ``evaluations`` 0, no training Val
     and a ``note`` saying so. Its ``best.yaml`` is that gait on this terrain.
     """
-    done = cell_dir / "cell.json"
-    if done.is_file():
-        old = json.loads(done.read_text())
-        if isinstance(old, dict) and old.get("settings") == st.key() \
-                and old.get("warm_start") == start.terrain and old.get("evaluations") == 0:
-            return Cell.from_dict(old, str(done))
-        raise ValueError(f"{done} exists for other settings; use another --out")
+    existing = _existing_cell(cell_dir, st, start.terrain, carried=True)
+    if existing is not None:
+        return existing
     from .._io import atomic_write_text
     from ..outdir import claim_dir, record_outputs
 

@@ -125,16 +125,21 @@ class GaitPolicy:
         e = self.best(group)
         return None if e is None else e.formation
 
-    def to_yaml(self) -> str:
-        """The policy file's text (see the module docstring for the layout)."""
+    def to_yaml(self, header: str = "") -> str:
+        """The policy file's text (see the module docstring for the layout).
+
+        ``header``: text written first as ``#`` comment lines (for example the
+        command that made the policy); reading the file ignores it.
+        """
         import yaml
 
-        return yaml.safe_dump({"version": 1, "entries": [e.to_dict() for e in self.entries]},
-                              sort_keys=False)
+        lines = "".join(f"# {line}".rstrip() + "\n" for line in header.splitlines())
+        return lines + yaml.safe_dump(
+            {"version": 1, "entries": [e.to_dict() for e in self.entries]}, sort_keys=False)
 
-    def write(self, path: str | Path) -> Path:
-        """Write the policy file whole."""
-        return atomic_write_text(path, self.to_yaml())
+    def write(self, path: str | Path, header: str = "") -> Path:
+        """Write the policy file whole (``header``: see :meth:`to_yaml`)."""
+        return atomic_write_text(path, self.to_yaml(header))
 
     @classmethod
     def from_dict(cls, data: Any, where: str = "policy") -> "GaitPolicy":

@@ -122,6 +122,42 @@ def test_existing_cell_is_reused_only_for_its_own_settings(tiny_study, tmp_path)
     assert _existing_cell(tmp_path / "none", st, None) is None
 
 
+@pytest.mark.parametrize("st", [
+    StudySettings(),
+    StudySettings(formations=("caterpillar-6", "quadruped"), terrains=("flat", "stairs_up"),
+                  budget=7, instances=2, duration=0.6, cross_scope="all", seed=3,
+                  cross_instances=0, optimizer="powell", space="default", fidelity="full",
+                  ladder_stop=0, curriculum=False, early_stop=False, train_instances=2,
+                  warm_start="flat"),
+    StudySettings(terrains=("incline@20", "stairs_down@all"), duration=12.5, cross_instances=4),
+])
+def test_study_command_args_give_the_settings_back(st):
+    """The command a policy header names makes the same study (settings and cell key)."""
+    import dataclasses
+
+    from modrob_drake.cli import make_parser
+    from modrob_drake.study.cli import settings_from_args
+    from modrob_drake.study.settings import validate_settings
+
+    args = make_parser().parse_args(["study", *st.command_args(), "--out", "x"])
+    back = settings_from_args(args)
+    assert validate_settings(back) == validate_settings(st)
+    assert back.key() == st.key()
+    assert dataclasses.asdict(validate_settings(back)) == dataclasses.asdict(validate_settings(st))
+
+
+def test_policy_header_names_the_command_and_reads_back(tiny_study):
+    st, out, _ = tiny_study
+    text = (out / "policy.yaml").read_text()
+    head = [ln for ln in text.splitlines() if ln.startswith("#")]
+    assert head and text.startswith("# Gait policy of a modrob study")
+    cmd = next(ln for ln in head if ln.startswith("#   modrob study "))
+    assert "--budget 2" in cmd and "--terrains flat,stairs_up_small" in cmd \
+        and "--cross-scope all" in cmd and "--duration 0.6" in cmd
+    assert GaitPolicy.load(out / "policy.yaml").to_yaml() == \
+        "\n".join(ln for ln in text.splitlines() if not ln.startswith("#")) + "\n"
+
+
 def test_study_bad_input(tmp_path, capsys):
     assert main(["study", "--formations", "worm-3", "--terrains", "flat", "--budget", "1",
                  "--out", str(tmp_path / "s"), "--quiet"]) == 2

@@ -80,11 +80,11 @@ def register(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _cmd_study(args: argparse.Namespace) -> int:
-    from ..cli_common import CliError
-    from .run import StudySettings, study
+def settings_from_args(args: argparse.Namespace):
+    """The :class:`~.settings.StudySettings` that ``modrob study``'s options ask for."""
+    from .settings import StudySettings
 
-    st = StudySettings(formations=tuple(s for s in args.formations.split(",") if s),
+    return StudySettings(formations=tuple(s for s in args.formations.split(",") if s),
                        terrains=tuple(s for s in args.terrains.split(",") if s),
                        budget=args.budget, instances=args.instances,
                        train_instances=args.train_instances, optimizer=args.optimizer,
@@ -93,6 +93,13 @@ def _cmd_study(args: argparse.Namespace) -> int:
                        curriculum=not args.no_curriculum, cross_scope=args.cross_scope,
                        early_stop=not args.no_early_stop, space=args.space,
                        fidelity=args.fidelity, ladder_stop=args.ladder_stop)
+
+
+def _cmd_study(args: argparse.Namespace) -> int:
+    from ..cli_common import CliError
+    from .run import study
+
+    st = settings_from_args(args)
     try:
         summary = study(st, args.out, workers=args.workers, executor=args.executor,
                         address=args.address, resume=args.resume, progress=not args.quiet,

@@ -104,6 +104,21 @@ STUDY_OUTPUTS = ("study.json", "table.csv", "table.md", "cross.csv", "cross.md",
                  "cross/", "recordings/")
 
 
+def policy_header(settings: StudySettings, chosen: dict | None) -> str:
+    """The comment on top of a study's ``policy.yaml``: what made it and how it was chosen."""
+    import shlex
+
+    from .. import __version__
+
+    cmd = shlex.join(["modrob", "study", *settings.command_args()])
+    how = ("each (group, formation) entry chosen by the cross-evaluation on held-out "
+           "instances (cross.md; success >= 80 % first, then the lowest Val)" if chosen else
+           "one entry per cell: each terrain's own gait, scored on that terrain")
+    return (f"Gait policy of a modrob study (SPEC §6), modrob_drake {__version__}, made by:\n"
+            f"  {cmd} --out DIR\n"
+            f"{len(settings.formations)} formations x {len(settings.terrains)} terrains; {how}.")
+
+
 def cell_order(settings: StudySettings) -> list[tuple[str, str | None]]:
     """The terrains in the order their cells run, each with the terrain whose cell's best
     gait starts its optimisation (None: the preset gait).
@@ -204,7 +219,7 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
     if cross:
         atomic_write_text(out / "cross.csv", cross_csv(cross, chosen))
         atomic_write_text(out / "cross.md", cross_md(cross, chosen))
-    make_policy(cells, chosen).write(out / "policy.yaml")
+    make_policy(cells, chosen).write(out / "policy.yaml", policy_header(settings, chosen))
     plot_heatmap(cells, settings.formations, settings.terrains, out / "heatmap.png")
     env = envelope(cells, cross or None)
     per_group = choose_group_gaits(chosen) if chosen else None

@@ -116,6 +116,38 @@ class StudySettings:
                 **({"ladder_stop": self.ladder_stop} if self.ladder_stop else {})}
 
 
+    def command_args(self) -> list[str]:
+        """The ``modrob study`` options that make these settings (defaults left out).
+
+        ``terrains`` is given as the expanded course list unless it is the
+        default; ``--out``, ``--workers`` and the executor are not settings.
+        Parsing the result with ``modrob study`` gives these settings back
+        (tested), so a study's outputs can name the command that made them.
+        """
+        d = StudySettings()
+        args: list[str] = []
+        if tuple(self.formations) != d.formations:
+            args += ["--formations", ",".join(self.formations)]
+        if expand_terrains(self.terrains) != d.terrains:
+            args += ["--terrains", ",".join(expand_terrains(self.terrains))]
+        for name, flag in (("budget", "--budget"), ("instances", "--instances"),
+                           ("cross_instances", "--cross-instances"),
+                           ("cross_scope", "--cross-scope"), ("warm_start", "--warm-start"),
+                           ("ladder_stop", "--ladder-stop"),
+                           ("train_instances", "--train-instances"),
+                           ("optimizer", "--optimizer"), ("space", "--space"),
+                           ("fidelity", "--fidelity"), ("duration", "--duration"),
+                           ("seed", "--seed")):
+            v = getattr(self, name)
+            if v != getattr(d, name) and v is not None:
+                args += [flag, repr(v) if isinstance(v, float) else str(v)]
+        if not self.curriculum:
+            args.append("--no-curriculum")
+        if not self.early_stop:
+            args.append("--no-early-stop")
+        return args
+
+
 def space_for(formation: str, space: str = "auto") -> str:
     """The gait space a study cell of ``formation`` searches (issue 14 §3).
 

@@ -158,6 +158,33 @@ def test_policy_header_names_the_command_and_reads_back(tiny_study):
         "\n".join(ln for ln in text.splitlines() if not ln.startswith("#")) + "\n"
 
 
+def test_study_status_reads_a_study_folder(tiny_study, tmp_path, capsys):
+    """--status counts done, started and missing cells from the folder, and writes nothing."""
+    import shutil
+
+    st, out, _ = tiny_study
+    copy = tmp_path / "s"
+    shutil.copytree(out, copy)
+    (copy / "cells" / "quadruped__flat" / "cell.json").unlink()  # as if stopped mid-cell
+    shutil.rmtree(copy / "cells" / "quadruped__stairs_up_small")  # not started
+    (copy / "policy.yaml").unlink()
+    before = sorted((p, p.stat().st_mtime_ns) for p in copy.rglob("*"))
+    assert main(["study", "--status", "--out", str(copy)]) == 0
+    text = capsys.readouterr().out
+    assert sorted((p, p.stat().st_mtime_ns) for p in copy.rglob("*")) == before
+    assert "2 of 4 cells done (2 optimised, 0 carried" in text and "1 started, 1 not started" in text
+    journal = copy / "cells" / "quadruped__flat" / "journal.jsonl"
+    n = sum('"kind":"evaluation"' in ln for ln in journal.read_text().splitlines())
+    assert n >= 1 and f"| quadruped | flat | started | {n} of {st.budget} |" in text
+    assert "| quadruped | stairs_up_small | pending | 0 |" in text
+    cell = json.loads((copy / "cells" / "caterpillar-6__flat" / "cell.json").read_text())
+    assert f"| caterpillar-6 | flat | optimised | {cell['evaluations']} | " \
+        f"{cell['success']:.0%} | {cell['val_mean']:.1f} |" in text
+    assert "outputs: table.csv, envelope.csv" in text  # policy.yaml gone
+    assert main(["study", "--status", "--out", str(tmp_path / "none")]) == 2
+    assert "no study here" in capsys.readouterr().err
+
+
 def test_study_bad_input(tmp_path, capsys):
     assert main(["study", "--formations", "worm-3", "--terrains", "flat", "--budget", "1",
                  "--out", str(tmp_path / "s"), "--quiet"]) == 2

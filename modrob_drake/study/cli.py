@@ -68,6 +68,10 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True)
     p.add_argument("--resume", action="store_true")
+    p.add_argument("--status", action="store_true",
+                   help="print how far the study in --out has got (cells optimised, carried, "
+                   "started with their evaluations so far, not started; the outputs) and "
+                   "exit; reads only, so it can run beside the study")
     p.add_argument("--no-recording", action="store_true")
     p.add_argument("--no-early-stop", action="store_true",
                    help="run every optimisation rollout to the end (default: stop stuck, "
@@ -99,6 +103,14 @@ def _cmd_study(args: argparse.Namespace) -> int:
     from ..cli_common import CliError
     from .run import study
 
+    if args.status:
+        from .status import status_md, study_status
+
+        try:
+            print(status_md(study_status(args.out)), end="")
+        except ValueError as e:
+            raise CliError(str(e)) from None
+        return 0
     st = settings_from_args(args)
     try:
         summary = study(st, args.out, workers=args.workers, executor=args.executor,

@@ -261,3 +261,33 @@ def test_a_changed_parameter_or_oscillator_state_misses_the_cache():
     _cached_run(built, 0.1, vec)
     assert built.playback._sequence is not seq_a     # evicted: generated afresh
     pb.clear_setpoint_cache()
+
+
+def test_one_cached_sequence_extended_from_several_threads_is_the_serial_one():
+    """A study's parallel cells replay one cached gait from several threads at once:
+    each thread's samples are those of one thread generating them alone."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from modrob_drake.systems import playback as pb
+
+    pb.clear_setpoint_cache()
+    s = _scenario("caterpillar_flat.yaml")
+    built = build(s)
+    gait = built.playback.gait
+    ctx = gait.CreateDefaultContext()
+    x0 = np.array(ctx.get_discrete_state(gait.oscillator_state_group).get_value())
+    steps = 3000
+    expected, _ = IjspeertCore().output_sequence(x0, gait.get_parameters(ctx),
+                                                 gait.update_period, steps)
+    for _ in range(3):
+        pb.clear_setpoint_cache()
+        seq = pb._sequence_for(gait, ctx, expected.shape[1])
+        assert pb._sequence_for(gait, ctx, expected.shape[1]) is seq  # one cached sequence
+
+        def extend(_):  # small steps, so that the threads interleave
+            return [np.array(seq.upto(k)) for k in range(9, steps, 10)]
+
+        with ThreadPoolExecutor(4) as pool:
+            for got in pool.map(extend, range(4)):  # re-raises a thread's error
+                for g in got:
+                    np.testing.assert_array_equal(g, expected[:len(g)])

@@ -58,6 +58,7 @@ so a cached run is the fresh run bit for bit (``tests/test_playback.py``).
 from __future__ import annotations
 
 import math
+import threading
 from collections import OrderedDict
 
 import numpy as np
@@ -71,11 +72,14 @@ __all__ = ["SetpointPlayback", "clear_setpoint_cache", "SEQUENCE_CACHE_SIZE"]
 SEQUENCE_CACHE_SIZE = 4
 
 _SEQUENCES: OrderedDict = OrderedDict()
+#: Guards :data:`_SEQUENCES` (a study's parallel cells build diagrams in several threads).
+_SEQUENCES_LOCK = threading.Lock()
 
 
 def clear_setpoint_cache() -> None:
     """Forget every cached set-point sequence (the next runs generate theirs afresh)."""
-    _SEQUENCES.clear()
+    with _SEQUENCES_LOCK:
+        _SEQUENCES.clear()
 
 
 class _Sequence:
@@ -85,6 +89,10 @@ class _Sequence:
         self._generator = generator
         self._data = np.empty((0, size))
         self._len = 0
+        # The generator is stateful: two threads replaying the same cached gait
+        # must not step it at once. A returned view stays valid: samples below
+        # ``_len`` are never written again (a grown buffer is a new array).
+        self._lock = threading.Lock()
 
     def __len__(self) -> int:
         return self._len
@@ -92,27 +100,28 @@ class _Sequence:
     def upto(self, k_end: int) -> np.ndarray:
         """Samples ``0 … k_end`` (generating the missing ones; the storage doubles as it grows)."""
         need = k_end + 1
-        if need > self._len:
-            new = self._generator(need - self._len)
-            if need > len(self._data):
-                data = np.empty((max(need, 2 * len(self._data)), self._data.shape[1]))
-                data[:self._len] = self._data[:self._len]
-                self._data = data
-            self._data[self._len:need] = new
-            self._len = need
-        return self._data[:need]
+        with self._lock:
+            if need > self._len:
+                new = self._generator(need - self._len)
+                if need > len(self._data):
+                    data = np.empty((max(need, 2 * len(self._data)), self._data.shape[1]))
+                    data[:self._len] = self._data[:self._len]
+                    self._data = data
+                self._data[self._len:need] = new
+                self._len = need
+            return self._data[:need]
 
 
 def _sequence_for(gait, gait_context, size: int) -> _Sequence:
     """The cached sequence of the gait in ``gait_context``, or a new one (cached if it has a key)."""
     key_fn = getattr(gait, "setpoint_key", None)
     key = None if key_fn is None else key_fn(gait_context)
-    seq = None if key is None else _SEQUENCES.get(key)
-    if seq is None:
-        seq = _Sequence(gait.setpoint_generator(gait_context), size)
-        if key is not None:
-            _SEQUENCES[key] = seq
-    if key is not None:
+    if key is None:
+        return _Sequence(gait.setpoint_generator(gait_context), size)
+    with _SEQUENCES_LOCK:
+        seq = _SEQUENCES.get(key)
+        if seq is None:
+            seq = _SEQUENCES[key] = _Sequence(gait.setpoint_generator(gait_context), size)
         _SEQUENCES.move_to_end(key, last=False)
         while len(_SEQUENCES) > SEQUENCE_CACHE_SIZE:
             _SEQUENCES.popitem()

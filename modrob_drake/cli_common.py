@@ -76,11 +76,35 @@ def _raise_interrupt(signum, frame):  # noqa: ARG001
     raise KeyboardInterrupt()
 
 
+class Cancelled(BaseException):
+    """Raised in a worker thread by :func:`raise_if_signalled` once :func:`request_stop`
+    asked every thread to stop (another thread failed or was interrupted)."""
+
+
+#: The exception each thread raises at its next check after :func:`request_stop`.
+_STOP: list[type[BaseException]] = []
+
+
+def request_stop(kind: type[BaseException] = Cancelled) -> None:
+    """Ask every thread's work loop to stop: their next :func:`raise_if_signalled`
+    raises ``kind`` (a study's parallel cell chains, when one of them fails or the
+    main thread is interrupted)."""
+    _STOP.append(kind)
+
+
+def clear_stop() -> None:
+    """Undo :func:`request_stop` (once the threads it stopped have ended)."""
+    _STOP.clear()
+
+
 def raise_if_signalled() -> None:
     """Raise again for a SIGINT / SIGTERM received earlier whose exception some code
-    swallowed (long loops call it between work items)."""
+    swallowed, or raise in a thread that :func:`request_stop` asked to stop (long
+    loops call it between work items)."""
     if _RECEIVED:
         raise Terminated() if _RECEIVED[-1] == signal.SIGTERM else KeyboardInterrupt()
+    if _STOP:
+        raise _STOP[-1]()
 
 
 @contextlib.contextmanager

@@ -22,7 +22,7 @@ import os
 import signal
 import sys
 import threading
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 #: How often a worker checks that its parent is alive [s].
 PARENT_POLL_S = 0.5
@@ -109,6 +109,22 @@ def spawned_pool(workers: int, initializer: Callable | None = None,
     return ProcessPoolExecutor(
         max_workers=int(workers), mp_context=multiprocessing.get_context("spawn"),
         initializer=_init_worker, initargs=(os.getpid(), initializer, tuple(initargs)))
+
+
+def as_finished(futures: dict, poll_s: float = 1.0) -> Iterator[tuple[Any, Any]]:
+    """Yield ``(futures[f], f.result())`` as each future finishes, checking for a stop
+    (:func:`~modrob_drake.cli_common.raise_if_signalled`) at least every ``poll_s``
+    seconds, so that a thread waiting on a pool ends promptly when asked to."""
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    from .cli_common import raise_if_signalled
+
+    pending = set(futures)
+    while pending:
+        done, pending = wait(pending, timeout=poll_s, return_when=FIRST_COMPLETED)
+        raise_if_signalled()
+        for fut in done:
+            yield futures[fut], fut.result()
 
 
 def stop_pool(pool: Any, *, force: bool | None = None, timeout: float = 5.0) -> None:

@@ -144,6 +144,32 @@ def test_study_sigterm_stops_its_workers_and_resumes_exactly(tmp_path):
     assert (out / "table.csv").read_text() == (tmp_path / "full" / "table.csv").read_text()
 
 
+PAR = ["study", "--formations", "caterpillar-6,quadruped", "--terrains", "flat", "--budget",
+       "6", "--instances", "1", "--cross-instances", "0", "--duration", "0.5",
+       "--no-recording", "--quiet"]
+
+
+def test_parallel_study_sigterm_stops_every_chain_and_resumes_exactly(tmp_path):
+    """Two cells at once (two threads, a pool each): SIGTERM stops both pools, every
+    journal stays consistent, and --resume gives the uninterrupted run's files."""
+    out = tmp_path / "study"
+    p = _start(PAR + ["--executor", "process", "--workers", "1", "--parallel-cells", "2",
+                      "--out", str(out)])
+    cells = [out / "cells" / f"{f}__flat" for f in ("caterpillar-6", "quadruped")]
+    seen = _wait_for(p, lambda: all(_evaluations(c) >= 1 for c in cells)
+                     and len(_descendants(p.pid)) >= 3)
+    err = _stop(p, signal.SIGTERM, seen)
+    assert p.returncode == 143 and len(err.strip().splitlines()) == 1, err
+    assert "terminated" in err and "Traceback" not in err, err
+    assert not any((c / "cell.json").exists() for c in cells)
+    assert main(PAR + ["--executor", "serial", "--resume", "--out", str(out)]) == 0
+    assert main(PAR + ["--executor", "serial", "--out", str(tmp_path / "full")]) == 0
+    for c in cells:
+        full = tmp_path / "full" / "cells" / c.name
+        assert (c / "journal.jsonl").read_text() == (full / "journal.jsonl").read_text()
+    assert (out / "table.csv").read_text() == (tmp_path / "full" / "table.csv").read_text()
+
+
 def test_dataset_sigterm_leaves_no_staging_folder(tmp_path):
     out = tmp_path / "ds"
     p = _start(["perception", "dataset", "--surfaces", "40", "--seed", "3", "--width", "64",

@@ -398,3 +398,84 @@ def test_rescore_in_a_pool_gives_the_serial_rows():
     s = cell_scenario("caterpillar-9", "stairs_up@0.02", duration=1.0)
     seeds = [1000, 1001]
     assert rescore(s, seeds, workers=2) == rescore(s, seeds)
+
+
+def test_cell_chains_split_ladders_and_formations_and_keep_each_ladder_in_order():
+    from modrob_drake.study.run import cell_chains
+
+    st = validate_settings(StudySettings(
+        terrains=("stairs_up@0.02", "flat", "incline@10", "stairs_up@0.05", "incline@5")))
+    first, chains = cell_chains(st)
+    assert first == []
+    assert chains == [[("flat", None)],
+                      [("stairs_up@0.02", None), ("stairs_up@0.05", "stairs_up@0.02")],
+                      [("incline@5", None), ("incline@10", "incline@5")]]
+    warm = validate_settings(StudySettings(terrains=st.terrains, warm_start="stairs_up@0.02"))
+    first, chains = cell_chains(warm)
+    assert first == [("stairs_up@0.02", None)]
+    assert [("stairs_up@0.05", "stairs_up@0.02")] in chains
+    # every pair of cell_order is in exactly one chain, in cell_order's relative order
+    flat = first + [p for c in chains for p in c]
+    assert sorted(flat) == sorted(cell_order(warm))
+    off = validate_settings(StudySettings(terrains=st.terrains, curriculum=False))
+    assert all(len(c) == 1 for c in cell_chains(off)[1])
+
+
+def _cells_without_wall(out):
+    rows = {}
+    for p in sorted(out.glob("cells/*/cell.json")):
+        d = json.loads(p.read_text())
+        d.pop("wall_s")
+        rows[p.parent.name] = d
+    return rows
+
+
+def test_parallel_cells_give_the_numbers_of_one_at_a_time(tmp_path):
+    """Two formations x two ladders (with the ladder stop) run as chains in 3 threads:
+    every cell, the table and the policy are those of the one-at-a-time run."""
+    st = StudySettings(formations=("caterpillar-9", "quadruped"),
+                       terrains=("stairs_up@0.01", "stairs_up@0.02", "stairs_up@0.03",
+                                 "incline@5", "incline@10"),
+                       budget=2, instances=1, duration=1.0, cross_instances=1, ladder_stop=1)
+    study(st, tmp_path / "one", executor="serial", progress=False, record=False)
+    study(st, tmp_path / "par", executor="serial", progress=False, record=False,
+          parallel_cells=3)
+    one, par = _cells_without_wall(tmp_path / "one"), _cells_without_wall(tmp_path / "par")
+    assert len(one) == 10 and one == par
+    assert sum(c["evaluations"] == 0 for c in one.values()) >= 2  # the ladder stop acted
+    for name in ("table.csv", "policy.yaml", "envelope.csv", "cross.csv"):
+        assert (tmp_path / "one" / name).read_text() == (tmp_path / "par" / name).read_text()
+    with pytest.raises(ValueError, match="--parallel-cells"):
+        study(st, tmp_path / "bad", executor="serial", parallel_cells=0)
+
+
+def test_a_failing_chain_stops_the_others_and_raises_its_error():
+    import threading
+    import time as _time
+
+    from modrob_drake.cli_common import Cancelled, raise_if_signalled
+    from modrob_drake.study.run import run_in_threads
+
+    ended = []
+
+    def chain(name, fail_after):
+        try:
+            t0 = _time.monotonic()
+            while _time.monotonic() - t0 < 30:
+                raise_if_signalled()  # what executors and re-scores call between rollouts
+                if fail_after is not None and _time.monotonic() - t0 > fail_after:
+                    raise ValueError(f"{name} failed")
+                _time.sleep(0.01)
+            ended.append((name, "ran to the end"))
+        except Cancelled:
+            ended.append((name, "cancelled"))
+            raise
+
+    with pytest.raises(ValueError, match="b failed"):
+        run_in_threads(chain, [("a", None), ("b", 0.2), ("c", None), ("d", None)], 3)
+    # a and c were running and stopped at their next check; d was dropped, or stopped
+    # at once if b's thread had already taken it; none ran on to the end
+    assert {("a", "cancelled"), ("c", "cancelled")} <= set(ended) \
+        <= {("a", "cancelled"), ("c", "cancelled"), ("d", "cancelled")}
+    assert not any(t.name.startswith("modrob-study") for t in threading.enumerate())
+    raise_if_signalled()  # the stop request is cleared afterwards

@@ -71,7 +71,10 @@ class SerialExecutor:
 
     def run(self, tasks: Iterable[Task]) -> Iterator[tuple[int, dict]]:
         """Yield ``(index, result)`` for each task, in order."""
+        from ..cli_common import raise_if_signalled
+
         for task in tasks:
+            raise_if_signalled()
             index, vector, seeds, config = _task(task)
             yield index, self._worker.evaluate(vector, seeds, config)
 
@@ -109,16 +112,12 @@ class ProcessExecutor:
 
     def run(self, tasks: Iterable[Task]) -> Iterator[tuple[int, dict]]:
         """Submit every task; yield ``(index, result)`` as they finish."""
-        from concurrent.futures import as_completed
+        from ..workers import as_finished
 
         futures = {self._pool.submit(_process_evaluate, v, s, c): i
                    for i, v, s, c in map(_task, tasks)}
-        from ..cli_common import raise_if_signalled
-
         try:
-            for fut in as_completed(futures):
-                raise_if_signalled()
-                yield futures[fut], fut.result()
+            yield from as_finished(futures)
         finally:
             for fut in futures:
                 fut.cancel()
@@ -154,6 +153,37 @@ class _RayWorker:
 RAY_REPLACEMENT_TIMEOUT_S = 300.0
 
 
+def init_ray(address: str | None, num_cpus: int) -> bool:
+    """Start Ray unless it is running: connect to ``address``, or start a local
+    instance of ``num_cpus`` CPUs. True if this call started a local instance
+    (the caller then shuts it down).
+
+    ``ray.init`` installs its own SIGTERM handler (it logs a stack dump and
+    aborts); the command's one-line, exit-143 handling is put back.
+    """
+    import signal
+    import threading
+
+    import ray
+
+    if ray.is_initialized():
+        return False
+    main_thread = threading.current_thread() is threading.main_thread()
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)} \
+        if main_thread else {}
+    try:
+        if address:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        else:
+            ray.init(num_cpus=int(num_cpus), include_dashboard=False, log_to_driver=False,
+                     object_store_memory=100 * 1024 * 1024)
+    finally:
+        for sig, handler in handlers.items():
+            if handler is not None:
+                signal.signal(sig, handler)
+    return not address
+
+
 class RayExecutor:
     """``workers`` Ray actors, each holding a built diagram (module docstring).
 
@@ -176,25 +206,7 @@ class RayExecutor:
                              "'modrob-drake[cluster]')") from None
         self._ray = ray
         self.workers = int(workers)
-        self._owns = False
-        import signal
-        import threading
-
-        # ray.init installs its own SIGTERM handler (it logs a stack dump and
-        # aborts): keep the command's one-line, exit-143 handling.
-        main_thread = threading.current_thread() is threading.main_thread()
-        handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)} \
-            if main_thread else {}
-        if not ray.is_initialized():
-            if address:
-                ray.init(address=address, include_dashboard=False, log_to_driver=False)
-            else:
-                ray.init(num_cpus=self.workers, include_dashboard=False, log_to_driver=False,
-                         object_store_memory=100 * 1024 * 1024)
-                self._owns = True
-        for sig, handler in handlers.items():
-            if handler is not None:
-                signal.signal(sig, handler)
+        self._owns = init_ray(address, self.workers)
         self._actor_class = ray.remote(num_cpus=1)(_RayWorker)
         self._args = (scenario_yaml, config)
         self._actors = [self._new_actor() for _ in range(self.workers)]
@@ -227,6 +239,8 @@ class RayExecutor:
         """
         import sys
 
+        from ..cli_common import raise_if_signalled
+
         ray = self._ray
         queue = collections.deque(tasks)
         starting = self._starting  # ready() ref -> replacement actor
@@ -249,8 +263,10 @@ class RayExecutor:
                         raise RuntimeError(
                             f"every Ray actor was lost and no replacement was placed within "
                             f"{RAY_REPLACEMENT_TIMEOUT_S:.0f} s (no node with a free CPU?)")
-                else:
-                    done, _ = ray.wait(list(pending) + list(starting), num_returns=1)
+                else:  # with a timeout: a stop request is seen within a second
+                    done, _ = ray.wait(list(pending) + list(starting), num_returns=1,
+                                       timeout=1.0)
+                    raise_if_signalled()
                 for ref in done:
                     if ref in starting:
                         a = starting.pop(ref)

@@ -102,23 +102,34 @@ def rescore(scenario: sc.Scenario, seeds: Sequence[int], *, duration: float | No
     (:func:`.reasons.measure_stop`: where it stopped, torque limit, slip,
     feature height against lift) and ``reason`` (its text).
     ``workers`` > 1 runs the instances in a pool of spawned processes (the
-    same rows: each instance is its own deterministic run).
+    same rows: each instance is its own deterministic run); so does
+    ``workers`` = 1 outside the main thread (a study's parallel cells), where
+    simulations of different threads would take turns holding the GIL.
     """
+    import threading
+
     from ..builder import build
     from ..simulate import SimulationDiverged, simulate
 
-    if workers is not None and workers > 1 and len(seeds) > 1:
-        from ..workers import spawned_pool, stop_pool
+    in_thread = threading.current_thread() is not threading.main_thread()
+    if workers is not None and seeds and (workers > 1 and len(seeds) > 1
+                                          or workers >= 1 and in_thread):
+        from ..workers import as_finished, spawned_pool, stop_pool
 
         pool = spawned_pool(min(int(workers), len(seeds)), init_study_worker)
         try:
             text = sc.dump_scenario(scenario, name="scenario")
-            jobs = [(text, int(seed), duration) for seed in seeds]
-            return [row for rows in pool.map(_rescore_job, jobs) for row in rows]
+            futures = {pool.submit(_rescore_job, (text, int(seed), duration)): k
+                       for k, seed in enumerate(seeds)}
+            got = dict(as_finished(futures))  # a stop request is seen within a second
+            return [row for k in range(len(seeds)) for row in got[k]]
         finally:
             stop_pool(pool)
+    from ..cli_common import raise_if_signalled
+
     rows = []
     for seed in seeds:
+        raise_if_signalled()
         s = copy.deepcopy(scenario)
         s.random_seed = int(seed)
         built = build(s)

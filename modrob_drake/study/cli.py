@@ -62,7 +62,13 @@ def register(subparsers) -> argparse.ArgumentParser:
                    "the best 1/3 promoted to the full run (default); full: every candidate "
                    "on the full run")
     p.add_argument("--duration", type=float, default=60.0, help="simulated seconds per rollout")
-    p.add_argument("--workers", type=int, help="processes / Ray actors")
+    p.add_argument("--workers", type=int, help="processes / Ray actors per cell")
+    p.add_argument("--parallel-cells", type=int, default=1, metavar="K",
+                   help="run up to K cells at once, each with --workers workers: different "
+                   "formations and ladders in parallel, a ladder's levels in order; every "
+                   "cell's numbers are those of one at a time (default 1). Within a cell a "
+                   "batch of about 10 candidates bounds the busy workers, so on many CPUs "
+                   "K > 1 uses them better")
     p.add_argument("--executor", choices=("serial", "process", "ray"), default="process")
     p.add_argument("--address", help="Ray cluster address (with --executor ray)")
     p.add_argument("--seed", type=int, default=0)
@@ -115,7 +121,8 @@ def _cmd_study(args: argparse.Namespace) -> int:
     try:
         summary = study(st, args.out, workers=args.workers, executor=args.executor,
                         address=args.address, resume=args.resume, progress=not args.quiet,
-                        record=not args.no_recording, force=args.force)
+                        record=not args.no_recording, force=args.force,
+                        parallel_cells=args.parallel_cells)
     except ValueError as e:
         raise CliError(str(e)) from None
     print(json.dumps(summary, indent=2))

@@ -147,10 +147,77 @@ def cell_order(settings: StudySettings) -> list[tuple[str, str | None]]:
     return order
 
 
+def cell_chains(settings: StudySettings
+                ) -> tuple[list[tuple[str, str | None]], list[list[tuple[str, str | None]]]]:
+    """The study's cells as independent chains, for running several at once.
+
+    Returns ``(first, chains)``: ``first`` holds the ``warm_start`` terrain (its
+    cells start every other chain), each chain a list of :func:`cell_order`'s
+    ``(terrain, start terrain)`` pairs that must run in order for one formation:
+    with the curriculum a whole ladder (each level starts from the one before,
+    and the ladder stop counts along it), otherwise one terrain. Chains of
+    different formations or ladders share nothing, so running them in
+    parallel gives every cell the numbers it gets when the cells run one at a
+    time (each is a deterministic function of its settings and its start gait).
+    """
+    warm = settings.warm_start
+    first: list[tuple[str, str | None]] = []
+    chains: dict[str, list[tuple[str, str | None]]] = {}
+    for t, start in cell_order(settings):
+        if t == warm:
+            first.append((t, start))
+            continue
+        lad = ladder_of(t)
+        chains.setdefault(lad[0] if lad and settings.curriculum else t, []).append((t, start))
+    return first, list(chains.values())
+
+
+def run_in_threads(fn, items: list[tuple], threads: int) -> None:
+    """``fn(*item)`` for every item, at most ``threads`` at once; the first error wins.
+
+    When one call fails, or the calling (main) thread is interrupted (Ctrl-C,
+    SIGTERM), the other calls are asked to stop
+    (:func:`~modrob_drake.cli_common.request_stop`: their executors and
+    re-scores raise at the next rollout, within about a second, and their
+    journals close consistent); calls not started are dropped; the error is
+    raised once every thread has ended.
+    """
+    from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
+
+    from ..cli_common import Cancelled, Terminated, clear_stop, request_stop
+
+    pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="modrob-study")
+    futures = [pool.submit(fn, *item) for item in items]
+    try:
+        pending = set(futures)
+        while pending:  # a timeout, so that signals reach the main thread
+            done, pending = wait(pending, timeout=0.5, return_when=FIRST_EXCEPTION)
+            for fut in done:
+                if fut.exception() is not None:
+                    raise fut.exception()
+    except BaseException as e:
+        request_stop(type(e) if isinstance(e, (KeyboardInterrupt, Terminated)) else Cancelled)
+        try:
+            pool.shutdown(wait=True, cancel_futures=True)
+        finally:
+            clear_stop()
+        raise
+    pool.shutdown(wait=True)
+
+
 def study(settings: StudySettings, out: str | Path, *, workers: int | None = None,
           executor: str = "process", address: str | None = None, resume: bool = False,
-          progress: bool = True, record: bool = True, force: bool = False) -> dict:
+          progress: bool = True, record: bool = True, force: bool = False,
+          parallel_cells: int = 1) -> dict:
     """Run the whole study (SPEC §6) and write its outputs; returns a summary dict.
+
+    ``workers``: processes (or Ray actors) per cell. ``parallel_cells``: how
+    many cells run at once, each with its own ``workers`` (:func:`cell_chains`:
+    different formations and ladders in parallel, a ladder's levels in order);
+    the cells' numbers are those of one at a time. Within one cell a batch of
+    candidates (about 10, then the third promoted) bounds how many workers are
+    busy, so on many CPUs several cells at once use them better
+    (``bench/study_workers.py``).
 
     Every input is validated before anything is written: the settings, and an
     existing ``out`` (a ``study.json`` of other settings is refused, resume or
@@ -163,6 +230,9 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):
         raise ValueError(f"--workers must be an integer >= 1; got {workers!r}")
+    if isinstance(parallel_cells, bool) or not isinstance(parallel_cells, int) \
+            or parallel_cells < 1:
+        raise ValueError(f"--parallel-cells must be an integer >= 1; got {parallel_cells!r}")
     out = Path(out)
     check_dir(out, own=STUDY_OUTPUTS, force=force)
     meta = {"settings": settings.key(), "formations": list(settings.formations),
@@ -186,30 +256,69 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
     atomic_write_json(prev, meta)
     by_key: dict[tuple[str, str], Cell] = {}
     failed: dict[tuple[str, str], list[str]] = {}  # (formation, ladder): levels not crossed
-    for t, start_terrain in cell_order(settings):
+    if parallel_cells > 1 and executor == "process" and workers is None:
+        from ..optimize.executors import default_workers
+
+        workers = default_workers()  # optimize's default, named: re-scores use it too
+    cell_workers = workers if executor == "process" else None
+
+    def do_cell(f: str, t: str, start_terrain: str | None, bars: bool) -> None:
         lad = ladder_of(t)
-        for f in settings.formations:
-            start = None if start_terrain is None else by_key[(f, start_terrain)]
-            run_of = failed.setdefault((f, lad[0] if lad else t), [])
-            cell_dir = out / "cells" / f"{f}__{t}"
-            if lad and settings.curriculum and settings.ladder_stop \
-                    and len(run_of) >= settings.ladder_stop and start is not None:
-                # The ladder stop: the harder levels measured with the last optimised gait.
-                source = start if start.evaluations else by_key[(f, start.warm_start)]
-                if progress:
-                    print(f"{f} on {t}: not optimised (did not cross {', '.join(run_of)}); "
-                          f"re-scoring the gait of {source.terrain}", flush=True)
-                by_key[(f, t)] = carry_cell(
-                    f, t, settings, cell_dir, source, run_of,
-                    workers=workers if executor == "process" else None)
-                continue
-            cell = run_cell(f, t, settings, cell_dir, workers=workers, executor=executor,
-                            address=address, resume=resume, progress=progress, start=start)
-            by_key[(f, t)] = cell
-            if cell.can_cross:
-                run_of.clear()
-            else:
-                run_of.append(t)
+        start = None if start_terrain is None else by_key[(f, start_terrain)]
+        run_of = failed.setdefault((f, lad[0] if lad else t), [])
+        cell_dir = out / "cells" / f"{f}__{t}"
+        if lad and settings.curriculum and settings.ladder_stop \
+                and len(run_of) >= settings.ladder_stop and start is not None:
+            # The ladder stop: the harder levels measured with the last optimised gait.
+            source = start if start.evaluations else by_key[(f, start.warm_start)]
+            if progress:
+                print(f"{f} on {t}: not optimised (did not cross {', '.join(run_of)}); "
+                      f"re-scoring the gait of {source.terrain}", flush=True)
+            by_key[(f, t)] = carry_cell(f, t, settings, cell_dir, source, run_of,
+                                        workers=cell_workers)
+            return
+        cell = run_cell(f, t, settings, cell_dir, workers=workers, executor=executor,
+                        address=address, resume=resume, progress=bars, start=start)
+        by_key[(f, t)] = cell
+        if progress and not bars:
+            print(f"{f} on {t}: {cell.success:.0%} of held-out instances crossed, Val "
+                  f"{cell.val_mean:.1f} ({cell.evaluations} evaluations, "
+                  f"{cell.wall_s / 60:.1f} min)", flush=True)
+        if cell.can_cross:
+            run_of.clear()
+        else:
+            run_of.append(t)
+
+    if parallel_cells == 1:
+        for t, start_terrain in cell_order(settings):
+            for f in settings.formations:
+                do_cell(f, t, start_terrain, progress)
+    else:
+        first, chains = cell_chains(settings)
+
+        def run_chain(f: str, chain: list[tuple[str, str | None]]) -> None:
+            from ..cli_common import raise_if_signalled
+
+            for t, start_terrain in chain:
+                raise_if_signalled()
+                do_cell(f, t, start_terrain, False)
+
+        owns_ray = False
+        if executor == "ray":
+            from ..optimize.executors import default_workers, init_ray
+
+            owns_ray = init_ray(address, parallel_cells * (workers or default_workers()))
+        try:
+            if first:
+                run_in_threads(run_chain, [(f, first) for f in settings.formations],
+                               parallel_cells)
+            run_in_threads(run_chain, [(f, c) for c in chains for f in settings.formations],
+                           parallel_cells)
+        finally:
+            if owns_ray:
+                import ray
+
+                ray.shutdown()
     cells = [by_key[(f, t)] for t in settings.terrains for f in settings.formations]
     atomic_write_text(out / "table.csv", table_csv(cells))
     atomic_write_text(out / "table.md", table_md(cells, settings.formations, settings.terrains))

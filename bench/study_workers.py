@@ -1,0 +1,136 @@
+"""A study cell's search on more workers (issue 14 §7: "its speed-up on Ray with more workers").
+
+    python bench/study_workers.py [--formation caterpillar-9] [--terrain stairs_up@0.03]
+        [--duration 20] [--budget 30] [--workers 1,2] [--executors ray,process]
+        [--project 4,8,16,32] [--seed 0]
+
+Runs one study cell's optimisation exactly as ``modrob study`` does (the
+cell's scenario, objective Val, BIPOP-CMA-ES, successive halving, the
+formation's gait space, early stop), with each executor at each worker count,
+and prints one JSON object:
+
+* ``runs``: per executor and worker count, ``wall_s`` (the whole search),
+  ``startup_s`` (starting the pool or Ray and building the diagrams),
+  ``eval_wall_s`` (waiting for rollouts), evaluations per wall hour;
+* ``speedup``: per executor, ``eval_wall_s`` at 1 worker over that at N
+  workers (and the same for ``wall_s``);
+* ``identical``: whether every run produced the same journal objectives
+  (a rollout is a deterministic function of the gait and the seed);
+* ``batch_structure``: the search's waves of rollouts (each batch's low rung,
+  then its promoted candidates at full fidelity) and, for each ``--project``
+  worker count W, the speed-up the waves allow at most:
+  ``sum(m · c) / sum(ceil(m / W) · c)`` over waves of m rollouts of rung
+  length c (equal rollout times assumed; early stop makes them unequal). This
+  is a bound computed from the journal, not a measurement: within one cell
+  the workers beyond a batch's size idle.
+
+On 2 cores only 1 and 2 workers can be measured; the figures are only as clean
+as the machine (``load_average`` is printed before and after).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from modrob_drake.early_stop import EarlyStop  # noqa: E402
+from modrob_drake.optimize import OptimizeSettings, optimize  # noqa: E402
+from modrob_drake.study.cells import cell_scenario  # noqa: E402
+from modrob_drake.study.settings import space_for  # noqa: E402
+
+
+def _ints(text: str) -> list[int]:
+    vals = [int(v) for v in text.split(",") if v]
+    if not vals or min(vals) < 1:
+        raise argparse.ArgumentTypeError(f"need positive integers; got {text!r}")
+    return vals
+
+
+def waves(history: list[dict], low_fraction: float) -> list[tuple[int, float]]:
+    """The search's rollout waves: (rollouts, rung length as a share of the full run)."""
+    batches: dict[int, list[dict]] = {}
+    for e in history:
+        batches.setdefault(int(e.get("batch", e["index"])), []).append(e)
+    out = []
+    for _, entries in sorted(batches.items()):
+        if any("fidelity" in e for e in entries):
+            out.append((len(entries), low_fraction))
+            out.append((sum(e.get("fidelity") == "full" for e in entries), 1.0))
+        else:
+            out.append((len(entries), 1.0))
+    return [(m, c) for m, c in out if m]
+
+
+def bound(wv: list[tuple[int, float]], w: int) -> float:
+    """The most speed-up ``w`` workers give over one on these waves (equal rollout times)."""
+    return sum(m * c for m, c in wv) / sum(math.ceil(m / w) * c for m, c in wv)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--formation", default="caterpillar-9")
+    ap.add_argument("--terrain", default="stairs_up@0.03")
+    ap.add_argument("--duration", type=float, default=20.0)
+    ap.add_argument("--budget", type=int, default=30)
+    ap.add_argument("--workers", type=_ints, default=[1, 2])
+    ap.add_argument("--executors", default="ray,process")
+    ap.add_argument("--project", type=_ints, default=[4, 8, 16, 32])
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    executors = [e for e in args.executors.split(",") if e]
+    for e in executors:
+        if e not in ("serial", "process", "ray"):
+            ap.error(f"--executors: unknown executor {e!r}")
+    scenario = cell_scenario(args.formation, args.terrain, duration=args.duration,
+                             seed=args.seed)
+    base = OptimizeSettings(
+        optimizer="bipop", objective="val", budget=args.budget, seed=args.seed, out=None,
+        instances=1, holdout_instances=0, record=False, progress=False,
+        early_stop=EarlyStop(), gait_space=space_for(args.formation), fidelity="halving")
+    report = {"settings": {**vars(args), "executors": executors},
+              "cpu_count": os.cpu_count(), "load_average_before": os.getloadavg(), "runs": {}}
+    objectives, history = {}, None
+    for ex in executors:
+        for n in args.workers:
+            t = time.perf_counter()
+            r = optimize(scenario, base, executor=ex, workers=n)
+            wall = time.perf_counter() - t
+            key = f"{ex}-{n}"
+            report["runs"][key] = {"executor": ex, "workers": n, "wall_s": wall,
+                                   "startup_s": r.startup_s, "eval_wall_s": r.eval_wall_s,
+                                   "evaluations": r.evaluations,
+                                   "evaluations_per_wall_hour": r.evaluations / wall * 3600,
+                                   "best_objective": r.best_objective}
+            objectives[key] = [e["objective"] for e in r.history]
+            history = r.history
+            print(f"{key}: {wall:.1f} s", file=sys.stderr, flush=True)
+    report["speedup"] = {}
+    for ex in executors:
+        one = report["runs"].get(f"{ex}-1")
+        if one is None:
+            continue
+        report["speedup"][ex] = {
+            str(n): {"eval_wall": one["eval_wall_s"] / report["runs"][f"{ex}-{n}"]["eval_wall_s"],
+                     "wall": one["wall_s"] / report["runs"][f"{ex}-{n}"]["wall_s"]}
+            for n in args.workers}
+    report["identical"] = len({json.dumps(v) for v in objectives.values()}) == 1
+    wv = waves(history, base.low_fraction)
+    report["batch_structure"] = {
+        "waves": len(wv), "mean_rollouts_per_wave": sum(m for m, _ in wv) / len(wv),
+        "largest_wave": max(m for m, _ in wv),
+        "bound_speedup": {str(w): bound(wv, w) for w in sorted(set(args.workers + args.project))}}
+    report["load_average_after"] = os.getloadavg()
+    print(json.dumps(report, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

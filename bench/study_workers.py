@@ -24,6 +24,12 @@ and prints one JSON object:
   is a bound computed from the journal, not a measurement: within one cell
   the workers beyond a batch's size idle.
 
+With ``--chains 1x2,2x1`` it also runs a small study (``--chain-formations`` x
+``--chain-terrains``, ``--budget``, ``--duration``, one held-out instance) once
+per ``KxW`` (K cells at once, ``--parallel-cells``, W workers each) and prints
+``chains``: each one's wall seconds, its speed-up over the first, and whether
+every cell's numbers were the same (``cell.json`` without ``wall_s``).
+
 On 2 cores only 1 and 2 workers can be measured; the figures are only as clean
 as the machine (``load_average`` is printed before and after).
 """
@@ -74,6 +80,34 @@ def bound(wv: list[tuple[int, float]], w: int) -> float:
     return sum(m * c for m, c in wv) / sum(math.ceil(m / w) * c for m, c in wv)
 
 
+def chains(args) -> dict:
+    """The small study once per KxW of ``--chains``: wall time and identical cells."""
+    import tempfile
+
+    from modrob_drake.study import StudySettings, study
+
+    st = StudySettings(formations=tuple(args.chain_formations.split(",")),
+                       terrains=tuple(args.chain_terrains.split(",")), budget=args.budget,
+                       instances=1, duration=args.duration, seed=args.seed, cross_instances=0)
+    out, cells = {}, {}
+    with tempfile.TemporaryDirectory(prefix="study_workers_") as tmp:
+        for spec in args.chains.split(","):
+            k, w = (int(v) for v in spec.split("x"))
+            t = time.perf_counter()
+            study(st, Path(tmp) / spec, workers=w, parallel_cells=k, progress=False,
+                  record=False)
+            out[spec] = {"parallel_cells": k, "workers": w, "wall_s": time.perf_counter() - t}
+            cells[spec] = {p.parent.name: {key: v for key, v in json.loads(p.read_text()).items()
+                                           if key != "wall_s"}
+                           for p in (Path(tmp) / spec).glob("cells/*/cell.json")}
+            print(f"study {spec}: {out[spec]['wall_s']:.1f} s", file=sys.stderr, flush=True)
+    first = next(iter(out.values()))["wall_s"]
+    for v in out.values():
+        v["speedup_vs_first"] = first / v["wall_s"]
+    return {"runs": out, "cells": len(next(iter(cells.values()))),
+            "identical_cells": len({json.dumps(c, sort_keys=True) for c in cells.values()}) == 1}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--formation", default="caterpillar-9")
@@ -84,7 +118,16 @@ def main(argv=None) -> int:
     ap.add_argument("--executors", default="ray,process")
     ap.add_argument("--project", type=_ints, default=[4, 8, 16, 32])
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--chains", default="", help="KxW,... : also time a small study per "
+                    "K cells at once with W workers each (e.g. 1x2,2x1)")
+    ap.add_argument("--chain-formations", default="caterpillar-9,quadruped")
+    ap.add_argument("--chain-terrains", default="stairs_up@0.01,stairs_up@0.02")
+    ap.add_argument("--no-cell", action="store_true", help="skip the one-cell runs")
     args = ap.parse_args(argv)
+    for spec in filter(None, args.chains.split(",")):
+        k, sep, w = spec.partition("x")
+        if not (sep and k.isdigit() and w.isdigit() and int(k) >= 1 and int(w) >= 1):
+            ap.error(f"--chains: {spec!r} is not KxW (e.g. 2x1)")
     executors = [e for e in args.executors.split(",") if e]
     for e in executors:
         if e not in ("serial", "process", "ray"):
@@ -98,6 +141,8 @@ def main(argv=None) -> int:
     report = {"settings": {**vars(args), "executors": executors},
               "cpu_count": os.cpu_count(), "load_average_before": os.getloadavg(), "runs": {}}
     objectives, history = {}, None
+    if args.no_cell:
+        executors = []
     for ex in executors:
         for n in args.workers:
             t = time.perf_counter()
@@ -121,12 +166,16 @@ def main(argv=None) -> int:
             str(n): {"eval_wall": one["eval_wall_s"] / report["runs"][f"{ex}-{n}"]["eval_wall_s"],
                      "wall": one["wall_s"] / report["runs"][f"{ex}-{n}"]["wall_s"]}
             for n in args.workers}
-    report["identical"] = len({json.dumps(v) for v in objectives.values()}) == 1
-    wv = waves(history, base.low_fraction)
-    report["batch_structure"] = {
-        "waves": len(wv), "mean_rollouts_per_wave": sum(m for m, _ in wv) / len(wv),
-        "largest_wave": max(m for m, _ in wv),
-        "bound_speedup": {str(w): bound(wv, w) for w in sorted(set(args.workers + args.project))}}
+    if history is not None:
+        report["identical"] = len({json.dumps(v) for v in objectives.values()}) == 1
+        wv = waves(history, base.low_fraction)
+        report["batch_structure"] = {
+            "waves": len(wv), "mean_rollouts_per_wave": sum(m for m, _ in wv) / len(wv),
+            "largest_wave": max(m for m, _ in wv),
+            "bound_speedup": {str(w): bound(wv, w)
+                              for w in sorted(set(args.workers + args.project))}}
+    if args.chains:
+        report["chains"] = chains(args)
     report["load_average_after"] = os.getloadavg()
     print(json.dumps(report, indent=2))
     return 0

@@ -277,13 +277,15 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
             by_key[(f, t)] = carry_cell(f, t, settings, cell_dir, source, run_of,
                                         workers=cell_workers)
             return
+        earlier = (cell_dir / "cell.json").is_file()
         cell = run_cell(f, t, settings, cell_dir, workers=workers, executor=executor,
                         address=address, resume=resume, progress=bars, start=start)
         by_key[(f, t)] = cell
         if progress and not bars:
             print(f"{f} on {t}: {cell.success:.0%} of held-out instances crossed, Val "
                   f"{cell.val_mean:.1f} ({cell.evaluations} evaluations, "
-                  f"{cell.wall_s / 60:.1f} min)", flush=True)
+                  + ("finished earlier)" if earlier else f"{cell.wall_s / 60:.1f} min)"),
+                  flush=True)
         if cell.can_cross:
             run_of.clear()
         else:

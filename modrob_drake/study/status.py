@@ -44,7 +44,8 @@ def study_status(out: str | Path) -> dict:
     ``started`` or ``pending``), ``evaluations`` and, when done, ``wall_s``,
     ``val_mean``, ``success`` and ``can_cross``. ``wall_s`` sums the finished
     cells' own wall times (pauses of the process included; a resumed cell's is
-    that of the part that finished it). ``ValueError`` if
+    that of the part that finished it; cells run at once overlap, so the sum
+    is not the study's elapsed time). ``ValueError`` if
     ``out`` holds no study.
     """
     out = Path(out)
@@ -89,9 +90,10 @@ def status_md(status: dict) -> str:
     lines = [f"study in {status['out']}: {c['optimised'] + c['carried']} of {len(rows)} cells "
              f"done ({c['optimised']} optimised, {c['carried']} carried by the ladder stop), "
              f"{c['started']} started, {c['pending']} not started",
-             f"wall time of the finished cells: {status['wall_s'] / 3600:.2f} h"
+             f"sum of the finished cells' wall times: {status['wall_s'] / 3600:.2f} h"
              + (f" (optimised cells: mean {sum(opt) / len(opt) / 60:.1f} min)" if opt else "")
-             + "; a resumed cell counts only the part that finished it",
+             + "; a resumed cell counts only the part that finished it, and cells run "
+               "at once (--parallel-cells) overlap",
              "outputs: " + (", ".join(k for k, v in status["outputs"].items() if v)
                             if any(status["outputs"].values()) else
                             "not yet (written after every cell and the cross-evaluation)"),

@@ -324,8 +324,9 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
     cells = [by_key[(f, t)] for t in settings.terrains for f in settings.formations]
     atomic_write_text(out / "table.csv", table_csv(cells))
     atomic_write_text(out / "table.md", table_md(cells, settings.formations, settings.terrains))
-    cross = cross_evaluate(cells, settings, out, workers=workers if executor == "process"
-                           else None, progress=progress)
+    # The cross-evaluation's pairs are independent: one pool of every cell's workers.
+    cross = cross_evaluate(cells, settings, out, workers=(workers or 1) * parallel_cells
+                           if executor == "process" else None, progress=progress)
     chosen = choose_gaits(cells, cross) if cross else None
     if cross:
         atomic_write_text(out / "cross.csv", cross_csv(cross, chosen))

@@ -60,6 +60,13 @@ them in order.
 
 Resumable: a cell whose ``cell.json`` exists (for the same settings) is
 skipped; an interrupted cell resumes its optimisation journal.
+
+Parallel cells (``parallel_cells``, ``--parallel-cells K``): the cells form
+chains that share nothing (:func:`cell_chains`: one formation's ladder, or
+one preset terrain); K chains run at once in threads of this process, each
+cell's rollouts and re-scores in worker processes (or Ray actors), so each
+cell gets the numbers it gets when the cells run one at a time. A failing
+chain or an interrupt stops the others (:func:`run_in_threads`).
 """
 
 from __future__ import annotations

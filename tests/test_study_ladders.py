@@ -479,3 +479,20 @@ def test_a_failing_chain_stops_the_others_and_raises_its_error():
         <= {("a", "cancelled"), ("c", "cancelled"), ("d", "cancelled")}
     assert not any(t.name.startswith("modrob-study") for t in threading.enumerate())
     raise_if_signalled()  # the stop request is cleared afterwards
+
+
+def test_parallel_cells_on_ray_share_one_ray_instance_and_give_the_serial_cells(tmp_path):
+    """Two chains on local Ray (started once by the study for K x W actors, shut down
+    at the end): the cells of the serial one-at-a-time run."""
+    import ray
+
+    st = StudySettings(formations=("caterpillar-6", "quadruped"), terrains=("flat",),
+                       budget=2, instances=1, duration=0.5, cross_instances=0)
+    study(st, tmp_path / "one", executor="serial", progress=False, record=False)
+    study(st, tmp_path / "ray", executor="ray", workers=1, parallel_cells=2, progress=False,
+          record=False)
+    assert not ray.is_initialized()
+    assert _cells_without_wall(tmp_path / "one") == _cells_without_wall(tmp_path / "ray")
+    for f in st.formations:
+        j = f"cells/{f}__flat/journal.jsonl"
+        assert (tmp_path / "one" / j).read_text() == (tmp_path / "ray" / j).read_text()

@@ -280,7 +280,8 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
             source = start if start.evaluations else by_key[(f, start.warm_start)]
             if progress:
                 print(f"{f} on {t}: not optimised (did not cross {', '.join(run_of)}); "
-                      f"re-scoring the gait of {source.terrain}", flush=True)
+                      + ("measured earlier" if (cell_dir / "cell.json").is_file() else
+                         f"re-scoring the gait of {source.terrain}"), flush=True)
             by_key[(f, t)] = carry_cell(f, t, settings, cell_dir, source, run_of,
                                         workers=cell_workers)
             return

@@ -164,8 +164,11 @@ def init_ray(address: str | None, num_cpus: int) -> bool:
     import signal
     import threading
 
-    import ray
-
+    try:
+        import ray
+    except ImportError:  # pragma: no cover - ray is in the venv
+        raise ValueError("--executor ray needs the 'ray' package (pip install "
+                         "'modrob-drake[cluster]')") from None
     if ray.is_initialized():
         return False
     main_thread = threading.current_thread() is threading.main_thread()

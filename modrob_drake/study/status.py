@@ -14,6 +14,7 @@ import json
 import math
 from pathlib import Path
 
+from .._io import read_json_file
 from .cells import Cell
 
 __all__ = ["study_status", "status_md"]
@@ -50,12 +51,9 @@ def study_status(out: str | Path) -> dict:
     """
     out = Path(out)
     meta_path = out / "study.json"
-    try:
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ValueError(f"{out}: no study here (no study.json)") from None
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise ValueError(f"{meta_path}: not a study file ({e})") from None
+    if not meta_path.is_file():
+        raise ValueError(f"{out}: no study here (no study.json)")
+    meta = read_json_file(meta_path, "study file")
     if not isinstance(meta, dict) or not isinstance(meta.get("formations"), list) \
             or not isinstance(meta.get("terrains"), list):
         raise ValueError(f"{meta_path}: not a study file (no formations and terrains)")
@@ -66,7 +64,7 @@ def study_status(out: str | Path) -> dict:
             row = {"formation": f, "terrain": t, "state": "pending", "evaluations": 0}
             done = d / "cell.json"
             if done.is_file():
-                cell = Cell.from_dict(json.loads(done.read_text(encoding="utf-8")), str(done))
+                cell = Cell.from_dict(read_json_file(done, "study cell"), str(done))
                 row.update(state="optimised" if cell.evaluations else "carried",
                            evaluations=cell.evaluations, wall_s=cell.wall_s,
                            val_mean=cell.val_mean, success=cell.success,

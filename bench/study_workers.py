@@ -47,10 +47,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from modrob_drake.early_stop import EarlyStop  # noqa: E402
-from modrob_drake.optimize import OptimizeSettings, optimize  # noqa: E402
-from modrob_drake.study.cells import cell_scenario  # noqa: E402
-from modrob_drake.study.settings import space_for  # noqa: E402
+from modrob_drake.optimize import optimize  # noqa: E402
+from modrob_drake.study.cells import cell_scenario, cell_search_settings  # noqa: E402
+from modrob_drake.study.settings import StudySettings  # noqa: E402
 
 
 def _ints(text: str) -> list[int]:
@@ -84,7 +83,7 @@ def chains(args) -> dict:
     """The small study once per KxW of ``--chains``: wall time and identical cells."""
     import tempfile
 
-    from modrob_drake.study import StudySettings, study
+    from modrob_drake.study import study
 
     st = StudySettings(formations=tuple(args.chain_formations.split(",")),
                        terrains=tuple(args.chain_terrains.split(",")), budget=args.budget,
@@ -134,10 +133,9 @@ def main(argv=None) -> int:
             ap.error(f"--executors: unknown executor {e!r}")
     scenario = cell_scenario(args.formation, args.terrain, duration=args.duration,
                              seed=args.seed)
-    base = OptimizeSettings(
-        optimizer="bipop", objective="val", budget=args.budget, seed=args.seed, out=None,
-        instances=1, holdout_instances=0, record=False, progress=False,
-        early_stop=EarlyStop(), gait_space=space_for(args.formation), fidelity="halving")
+    # The default study's cell search (one training instance), on this budget.
+    base = cell_search_settings(args.formation, StudySettings(budget=args.budget,
+                                                              seed=args.seed), out=None)
     report = {"settings": {**vars(args), "executors": executors},
               "cpu_count": os.cpu_count(), "load_average_before": os.getloadavg(), "runs": {}}
     objectives, history = {}, None

@@ -33,10 +33,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from modrob_drake import scenario as sc  # noqa: E402
-from modrob_drake.early_stop import EarlyStop  # noqa: E402
-from modrob_drake.optimize import OptimizeSettings, optimize  # noqa: E402
-from modrob_drake.study.cells import cell_scenario, rescore  # noqa: E402
-from modrob_drake.study.settings import HOLDOUT_SEED_BASE, space_for  # noqa: E402
+from modrob_drake.optimize import optimize  # noqa: E402
+from modrob_drake.study.cells import cell_scenario, cell_search_settings, rescore  # noqa: E402
+from modrob_drake.study.settings import HOLDOUT_SEED_BASE, StudySettings  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -73,13 +72,11 @@ def main(argv=None) -> int:
         else:
             d = out / f"train{k}"
             t = time.perf_counter()
-            r = optimize(scenario, OptimizeSettings(
-                optimizer="bipop", objective="val", budget=args.budget, workers=args.workers,
-                executor="process", seed=args.seed, out=d,
-                resume=(d / "journal.jsonl").exists(), instances=k, holdout_instances=0,
-                record=False, progress=False, label=f"{args.formation}__{args.terrain}",
-                early_stop=EarlyStop(), gait_space=space_for(args.formation),
-                fidelity="halving"))
+            st = StudySettings(budget=args.budget, train_instances=k, seed=args.seed)
+            r = optimize(scenario, cell_search_settings(
+                args.formation, st, out=d, workers=args.workers,
+                resume=(d / "journal.jsonl").exists(),
+                label=f"{args.formation}__{args.terrain}"))
             best, wall, train_val = r.best_scenario, time.perf_counter() - t, r.best_objective
         rows = rescore(best, seeds, workers=args.workers)
         report["runs"][str(k)] = {

@@ -146,6 +146,26 @@ def test_study_command_args_give_the_settings_back(st):
     assert dataclasses.asdict(validate_settings(back)) == dataclasses.asdict(validate_settings(st))
 
 
+@pytest.mark.parametrize("st", [
+    StudySettings(),
+    StudySettings(budget=7, optimizer="cmaes", train_instances=2, seed=3, early_stop=False,
+                  space="default", fidelity="full"),
+])
+def test_cell_search_settings_follow_the_study_settings(st, tmp_path):
+    """One place says how a study cell searches; the benches use it too."""
+    from modrob_drake.study.cells import cell_search_settings
+    from modrob_drake.study.settings import space_for
+
+    for formation in ("quadruped", "snake-9"):
+        o = cell_search_settings(formation, st, out=tmp_path, workers=2, label="x")
+        assert (o.optimizer, o.budget, o.seed, o.instances, o.fidelity) == (
+            st.optimizer, st.budget, st.seed, st.train_instances, st.fidelity)
+        assert o.gait_space == space_for(formation, st.space)
+        assert (o.early_stop is not None) == st.early_stop
+        assert (o.objective, o.holdout_instances, o.record, o.out, o.workers) == (
+            "val", 0, False, tmp_path, 2)
+
+
 def test_policy_header_names_the_command_and_reads_back(tiny_study):
     st, out, _ = tiny_study
     text = (out / "policy.yaml").read_text()

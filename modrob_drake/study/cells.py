@@ -27,7 +27,7 @@ from .settings import (HOLDOUT_SEED_BASE, MIN_SUCCESS, START_XY, TARGET_SPEED, S
                        space_for)
 
 __all__ = ["CELL_KEYS", "Cell", "cell_scenario", "terrain_group", "rescore", "stats", "run_cell",
-           "carry_cell", "gait_scenario"]
+           "carry_cell", "gait_scenario", "cell_search_settings"]
 
 
 def formation_kind(formation: str) -> str:
@@ -271,6 +271,27 @@ def _existing_cell(cell_dir: Path, st: StudySettings, warm: str | None, *,
     raise ValueError(f"{done} exists for other settings; use another --out")
 
 
+def cell_search_settings(formation: str, st: StudySettings, *, out: Path | None,
+                         workers: int | None = None, executor: str = "process",
+                         address: str | None = None, resume: bool = False,
+                         progress: bool = False, label: str = ""):
+    """The :class:`~modrob_drake.optimize.OptimizeSettings` of one study cell's search
+    (issue 14 §4): ``st``'s optimizer, budget, seed and training instances, objective
+    Val (SPEC eq. (1)-(4)), no held-out instances or recording (the study re-scores
+    itself), early termination when ``st.early_stop``, ``st.fidelity`` and the
+    formation's gait space (:func:`space_for`). The study, ``bench/study_workers.py``
+    and ``bench/train_instances.py`` search with exactly these settings."""
+    from ..early_stop import EarlyStop
+    from ..optimize import OptimizeSettings
+
+    return OptimizeSettings(
+        optimizer=st.optimizer, objective="val", budget=st.budget, workers=workers,
+        executor=executor, address=address, seed=st.seed, out=out, resume=resume,
+        instances=st.train_instances, holdout_instances=0, record=False, progress=progress,
+        label=label, early_stop=EarlyStop() if st.early_stop else None,
+        gait_space=space_for(formation, st.space), fidelity=st.fidelity)
+
+
 def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
              workers: int | None, executor: str, address: str | None, resume: bool,
              progress: bool, start: Cell | None = None) -> Cell:
@@ -280,8 +301,7 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
     ``cell_dir``) whose best gait the optimisation starts from (the study's
     warm start); None = the preset gait.
     """
-    from ..early_stop import EarlyStop
-    from ..optimize import OptimizeSettings, optimize
+    from ..optimize import optimize
 
     warm = None if start is None else start.terrain
     existing = _existing_cell(cell_dir, st, warm, may_redo=resume)
@@ -295,13 +315,10 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
         scenario = gait_scenario(start, terrain, cell_dir.parent / f"{formation}__{warm}",
                                  st.duration, st.seed)
     started = time.perf_counter()
-    result = optimize(scenario, OptimizeSettings(
-        optimizer=st.optimizer, objective="val", budget=st.budget, workers=workers,
-        executor=executor, address=address, seed=st.seed, out=cell_dir,
-        resume=resume or (cell_dir / "journal.jsonl").exists(), instances=st.train_instances,
-        holdout_instances=0, record=False, progress=progress, label=f"{formation}__{terrain}",
-        early_stop=EarlyStop() if st.early_stop else None,
-        gait_space=space_for(formation, st.space), fidelity=st.fidelity))
+    result = optimize(scenario, cell_search_settings(
+        formation, st, out=cell_dir, workers=workers, executor=executor, address=address,
+        resume=resume or (cell_dir / "journal.jsonl").exists(), progress=progress,
+        label=f"{formation}__{terrain}"))
     return _finish_cell(
         formation, terrain, st, cell_dir, result.best_scenario, warm=warm, started=started,
         workers=workers if executor == "process" else None,

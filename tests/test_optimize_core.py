@@ -69,6 +69,40 @@ def test_cmaes_does_not_disturb_numpy_global_random():
     assert np.array_equal(np.random.rand(3), expected)
 
 
+@pytest.mark.parametrize("name", OPTIMIZERS)
+def test_optimizers_in_threads_each_follow_their_seed(name):
+    """Runs in threads of one process (the study's parallel cells) ask exactly what each
+    asks alone: pycma's draws on numpy's global generator must not interleave. Before
+    the lock, every CMA-ES run here drew from the others' states."""
+    import sys
+    import threading
+    import time
+
+    c = np.array([0.3, 0.8, 0.1, 0.5])
+
+    def run(seed):
+        def f(U):
+            time.sleep(0.001)  # a rollout: the thread waits, the others go on
+            return ((np.asarray(U) - c) ** 2).sum(axis=1)
+        return minimize(name, f, [0.5] * 4, 60, seed=seed)
+
+    alone = {s: run(s) for s in (1, 2, 3)}
+    together: dict = {}
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-5)  # switch threads as often as possible
+    try:
+        threads = [threading.Thread(target=lambda s=s: together.__setitem__(s, run(s)))
+                   for s in alone]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(old)
+    for s, tr in alone.items():
+        assert np.array_equal(together[s].x, tr.x) and np.array_equal(together[s].f, tr.f)
+
+
 def test_minimize_rejects_bad_arguments():
     f = _quadratic(np.zeros(2))[0]
     with pytest.raises(ValueError, match="optimizer"):

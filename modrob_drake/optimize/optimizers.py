@@ -31,7 +31,9 @@ are driven the same way: :func:`minimize` hands them a *batch objective*
   (unit coordinates) and ``tolfun = 1e-6``, Powell's tolerances here, not
   pycma's 1e-11. pycma seeds each restart with ``seed + 1``; its global-generator
   draws (BIPOP's λ and σ factor, the samples) run on a generator state of
-  their own as for ``cmaes``, and the objective runs on the caller's.
+  their own as for ``cmaes``, and the objective runs on the caller's. Those
+  stretches hold one process-wide lock, so that runs in threads of one process
+  (the study's parallel cells) each follow their own seed.
 * ``ga``: the evolutionary option is ``scipy.optimize.differential_evolution``
   (an evolutionary algorithm: mutation, crossover, selection over a
   population), with ``updating="deferred"`` and a ``workers=`` map callback
@@ -57,6 +59,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import threading
 from dataclasses import dataclass
 from typing import Callable, Iterator
 
@@ -173,17 +176,28 @@ class _Ledger:
         return float(self(np.asarray(x)[None, :])[0])
 
 
+#: Held while pycma draws from numpy's global generator with a run's own state. Optimisers
+#: run in threads of one process (the study's ``--parallel-cells``) would otherwise switch
+#: the one global generator under each other and draw each other's numbers, so that a run
+#: no longer follows its seed (and a journal no longer resumes). pycma's arithmetic is
+#: cheap against a rollout, so holding it costs nothing measurable; it is released while
+#: the objective runs.
+_GLOBAL_RANDOM_LOCK = threading.Lock()
+
+
 @contextlib.contextmanager
 def _swapped_global_random(holder: dict) -> Iterator[None]:
-    """Run a block with numpy's global generator state ``holder['state']``."""
-    outer = np.random.get_state()
-    if holder.get("state") is not None:
-        np.random.set_state(holder["state"])
-    try:
-        yield
-    finally:
-        holder["state"] = np.random.get_state()
-        np.random.set_state(outer)
+    """Run a block with numpy's global generator state ``holder['state']`` (under
+    :data:`_GLOBAL_RANDOM_LOCK`, so that no other run's block interleaves)."""
+    with _GLOBAL_RANDOM_LOCK:
+        outer = np.random.get_state()
+        if holder.get("state") is not None:
+            np.random.set_state(holder["state"])
+        try:
+            yield
+        finally:
+            holder["state"] = np.random.get_state()
+            np.random.set_state(outer)
 
 
 class _OwnGlobalRandom:
@@ -195,29 +209,38 @@ class _OwnGlobalRandom:
     """
 
     def __init__(self, seed: int) -> None:
-        outer = np.random.get_state()
-        np.random.seed(seed)
-        self.state = np.random.get_state()
-        np.random.set_state(outer)
+        with _GLOBAL_RANDOM_LOCK:
+            outer = np.random.get_state()
+            np.random.seed(seed)
+            self.state = np.random.get_state()
+            np.random.set_state(outer)
         self._outer = None
 
     @contextlib.contextmanager
     def inside(self) -> Iterator[None]:
-        self._outer = np.random.get_state()
-        np.random.set_state(self.state)
+        """pycma's state, holding :data:`_GLOBAL_RANDOM_LOCK` (but in ``outside()``)."""
+        _GLOBAL_RANDOM_LOCK.acquire()
         try:
-            yield
+            self._outer = np.random.get_state()
+            np.random.set_state(self.state)
+            try:
+                yield
+            finally:
+                self.state = np.random.get_state()
+                np.random.set_state(self._outer)
         finally:
-            self.state = np.random.get_state()
-            np.random.set_state(self._outer)
+            _GLOBAL_RANDOM_LOCK.release()
 
     @contextlib.contextmanager
     def outside(self) -> Iterator[None]:
+        """The caller's state, with the lock released (other runs' pycma may go on)."""
         mine = np.random.get_state()
         np.random.set_state(self._outer)
+        _GLOBAL_RANDOM_LOCK.release()
         try:
             yield
         finally:
+            _GLOBAL_RANDOM_LOCK.acquire()
             self._outer = np.random.get_state()
             np.random.set_state(mine)
 

@@ -174,6 +174,8 @@ def test_policy_header_names_the_command_and_reads_back(tiny_study):
     cmd = next(ln for ln in head if ln.startswith("#   modrob study "))
     assert "--budget 2" in cmd and "--terrains flat,stairs_up_small" in cmd \
         and "--cross-scope all" in cmd and "--duration 0.6" in cmd
+    assert "# Gait spaces searched (issue 14 §3): caterpillar-6 shape, quadruped per_joint." \
+        in head
     assert GaitPolicy.load(out / "policy.yaml").to_yaml() == \
         "\n".join(ln for ln in text.splitlines() if not ln.startswith("#")) + "\n"
 

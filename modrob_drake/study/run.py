@@ -80,7 +80,8 @@ from .cells import Cell, carry_cell, cell_scenario, rescore, run_cell, terrain_g
 from .cross import choose_gaits, choose_group_gaits, cross_evaluate, make_policy
 from .envelope import envelope, envelope_csv, envelope_md, ladder_of, plot_envelope
 from .report import best_formation, cross_csv, cross_md, plot_heatmap, table_csv, table_md
-from .settings import DEFAULT_FORMATIONS, DEFAULT_TERRAINS, StudySettings, validate_settings
+from .settings import (DEFAULT_FORMATIONS, DEFAULT_TERRAINS, StudySettings, space_for,
+                       validate_settings)
 
 __all__ = ["DEFAULT_FORMATIONS", "DEFAULT_TERRAINS", "STUDY_OUTPUTS", "Cell", "StudySettings",
            "cell_scenario", "choose_gaits", "cross_evaluate", "make_policy", "record_best",
@@ -121,9 +122,11 @@ def policy_header(settings: StudySettings, chosen: dict | None) -> str:
     how = ("each (group, formation) entry chosen by the cross-evaluation on held-out "
            "instances (cross.md; success >= 80 % first, then the lowest Val)" if chosen else
            "one entry per cell: each terrain's own gait, scored on that terrain")
+    spaces = ", ".join(f"{f} {space_for(f, settings.space)}" for f in settings.formations)
     return (f"Gait policy of a modrob study (SPEC §6), modrob_drake {__version__}, made by:\n"
             f"  {cmd} --out DIR\n"
-            f"{len(settings.formations)} formations x {len(settings.terrains)} terrains; {how}.")
+            f"{len(settings.formations)} formations x {len(settings.terrains)} terrains; {how}.\n"
+            f"Gait spaces searched (issue 14 §3): {spaces}.")
 
 
 def cell_order(settings: StudySettings) -> list[tuple[str, str | None]]:

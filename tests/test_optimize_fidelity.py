@@ -230,8 +230,28 @@ def test_halving_resume_detects_a_changed_record(tmp_path):
     rec["measured"] = rec["measured"] + 1.0  # a record that re-simulation contradicts
     lines[1 + last] = record_line(rec) + "\n"
     path.write_text("".join(lines[:-1]))  # the last batch is now partial: re-simulated
-    with pytest.raises(JournalError, match="diverges"):
+    with pytest.raises(JournalError, match="diverges") as e:
         _halving_search(path, 19, resume=True)
+    assert str(path) in str(e.value) and "aside" in str(e.value)
+
+
+def test_resume_names_the_journal_whose_points_diverge(tmp_path):
+    """A journal whose points the optimiser no longer asks for is named, with what to do
+    (a study with parallel cells runs many journals at once)."""
+    from modrob_drake.optimize import JournalError
+    from modrob_drake.optimize.journal import record_line
+
+    path = tmp_path / "j.jsonl"
+    _halving_search(path, 19)
+    lines = path.read_text().splitlines(keepends=True)
+    rec = json.loads(lines[3])
+    rec["u"] = [min(1.0, v + 0.01) for v in rec["u"]]  # a point this run does not ask for
+    lines[3] = record_line(rec) + "\n"
+    path.write_text("".join(lines))
+    with pytest.raises(JournalError, match=f"diverges from this run at evaluation "
+                                           f"{rec['index']}") as e:
+        _halving_search(path, 19, resume=True)
+    assert str(path) in str(e.value) and f"move {tmp_path} aside" in str(e.value)
 
 
 # ---------------------------------------------------------------- halving: real rollouts

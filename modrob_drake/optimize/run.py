@@ -232,9 +232,18 @@ class _Engine:
         e = self.replay[i]
         if e["u"] != [float(x) for x in u]:
             raise JournalError(
-                f"the journal diverges from this run at evaluation {i}: it holds "
-                f"u = {e['u']}, the optimiser asks for {[float(x) for x in u]}")
+                f"{self._journal_name()} diverges from this run at evaluation {i}: it holds "
+                f"u = {e['u']}, the optimiser asks for {[float(x) for x in u]}"
+                f"{self._diverged_hint()}")
         return e
+
+    def _journal_name(self) -> str:
+        return "the journal" if self.journal.path is None else str(self.journal.path)
+
+    def _diverged_hint(self) -> str:
+        return ("" if self.journal.path is None else
+                f" (this run cannot continue it: move {self.journal.path.parent} aside to "
+                "start it afresh, or use another --out)")
 
     def _run_all(self, tasks: list) -> dict[int, dict]:
         start = time.perf_counter()
@@ -278,8 +287,9 @@ class _Engine:
                                 "status": low[i]["status"], "figures": low[i]["figures"]}
             if i < n_replay:
                 if _canonical(entry) != self.replay[i]:
-                    raise JournalError(f"the journal diverges from this run at evaluation {i}: "
-                                       "its batch simulated again gave another record")
+                    raise JournalError(f"{self._journal_name()} diverges from this run at "
+                                       f"evaluation {i}: its batch simulated again gave "
+                                       f"another record{self._diverged_hint()}")
                 self.simulated += 1
                 continue
             self._append(entry)

@@ -110,6 +110,42 @@ def _cell(formation, terrain, success, val=10.0, instances=(), gait=None, evalua
                 instances=list(instances), evaluations=evaluations)
 
 
+def _measured(**kw):
+    m = {"front_x": 2.15, "stuck_since": None, "progress": 1.37, "route_length": 2.47,
+         "feature": "step down 3 of 3", "feature_x": 1.47, "feature_kind": "riser",
+         "to_feature": -0.68, "feature_height": 0.06, "module_size": 0.1, "max_lift": 0.147,
+         "torque_limit_share": 0.0, "low_module_speed": 0.047, "com_speed": 0.039,
+         "slip_ratio": 1.2, "valid": True, "invalid_reason": ""}
+    m.update(kw)
+    return m
+
+
+def test_a_run_still_moving_when_it_ends_is_not_called_stuck():
+    """"Stuck" needs < 5 cm over >= 5 s before the end; a slow run that ran out of time
+    says so, also for figures measured before end_time was recorded (total_time)."""
+    from modrob_drake.study.reasons import STUCK_MIN_S, instance_reason, is_stuck, reason_text
+
+    slow_old = _measured(stuck_since=58.74)  # the old 1 s rule, no end_time
+    assert not is_stuck(slow_old, 60.0) and is_stuck(slow_old)  # unknown end: as measured
+    text = instance_reason({"seed": 1, "valid": True, "total_time": 60.0,
+                            "measured": slow_old})
+    assert text.startswith("front at 0.68 m past step down 3 of 3 (x = 1.47 m) when the run "
+                           "ended, still moving (1.37 of 2.47 m)")
+    assert "over the run's last 1.3 s" in text and "stuck" not in text
+    stuck = _measured(stuck_since=8.4, end_time=60.0)
+    assert is_stuck(stuck) and is_stuck(_measured(stuck_since=60.0 - STUCK_MIN_S,
+                                                  end_time=60.0))
+    t2 = reason_text(stuck)
+    assert "front stopped 0.68 m past" in t2 and "stuck from 8.4 s" in t2
+    assert t2.count("while stuck") == 2
+    moving = reason_text(_measured(end_time=60.0))
+    assert "still moving" in moving and moving.count("over the run") == 2
+    bad = instance_reason({"seed": 2, "valid": False, "invalid_reason": "flipped",
+                           "measured": stuck})
+    assert bad.startswith("invalid gait (flipped); front stopped")
+    assert instance_reason({"seed": 3, "reason": "diverged: x"}) == "diverged: x"
+
+
 def test_envelope_takes_the_hardest_level_crossed_by_80_percent():
     failed = [{"seed": 1000, "success": False, "valid": False,
                "reason": "front stopped 0.05 m before riser 1"}]

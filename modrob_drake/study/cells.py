@@ -150,13 +150,13 @@ def rescore(scenario: sc.Scenario, seeds: Sequence[int], *, duration: float | No
         row["success"] = bool(r.route_completed and np.all(np.isfinite(r.com_p))
                               and row["valid"])
         if not row["success"]:
-            from .reasons import measure_stop, reason_text
+            from .reasons import instance_reason, measure_stop
 
-            reasons = [] if row["valid"] else [f"invalid gait ({row['invalid_reason']})"]
-            if not r.route_completed:
+            if r.route_completed:  # it arrived but broke the validity rule
+                row["reason"] = f"invalid gait ({row['invalid_reason']})"
+            else:
                 row["measured"] = measure_stop(built, r)
-                reasons.append(reason_text(row["measured"]))
-            row["reason"] = "; ".join(reasons)
+                row["reason"] = instance_reason(row)
         rows.append(row)
     return rows
 

@@ -23,6 +23,7 @@ from typing import Sequence
 
 from .._io import atomic_path
 from .cells import Cell
+from .reasons import instance_reason
 from .settings import MIN_SUCCESS
 
 __all__ = ["ladder_of", "envelope", "uncrossed_levels", "envelope_csv", "envelope_md",
@@ -201,7 +202,7 @@ def envelope_md(env: list[dict], cells: Sequence[Cell], group_choice: dict | Non
             lines.append(f"- **{f}** ({c.success:.0%} crossed):")
             for inst in c.instances:
                 if not inst.get("success"):
-                    lines.append(f"  - seed {inst['seed']}: {inst.get('reason', 'no reason')}")
+                    lines.append(f"  - seed {inst['seed']}: {instance_reason(inst)}")
         lines.append("")
     if group_choice:
         lines += ["## Gait per surface group (over all its levels)", "",

@@ -7,7 +7,9 @@ measured — never "budget". :func:`measure_stop` reads one finished run
 * ``front_x`` [m]: where the robot's front stopped — the foremost module
   centre plus half a module (the study's courses run along +x);
   ``stuck_since`` [s]: the time after which the centre of mass advanced less
-  than :data:`STUCK_PROGRESS` along the route (None if it kept moving);
+  than :data:`STUCK_PROGRESS` along the route, if that stretch lasted at least
+  :data:`STUCK_MIN_S` to the run's end ``end_time`` [s] (None: it kept moving,
+  perhaps slowly, until the run ended);
   ``progress``/``route_length`` [m] along the route;
 * ``feature``: the feature the front is on (a ramp, hump or rough patch,
   :func:`features`) or else the next one ahead — for stairs the next riser
@@ -29,7 +31,9 @@ measured — never "budget". :func:`measure_stop` reads one finished run
   how high the formation lifts a module off the ground it stands on.
 
 :func:`reason_text` writes it in one line ("front stopped 0.05 m before
-riser 1 of 4 (0.08 m) at x = 1.15 m since 6.2 s; ...").
+riser 1 of 4 (x = 1.31 m), stuck from 8.4 s (0.54 of 2.44 m); joints at the torque
+limit 0% of the time; ..."; a run still moving when it ended reads "front at ... when
+the run ended, still moving").
 """
 
 from __future__ import annotations
@@ -39,10 +43,14 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["STUCK_PROGRESS", "RISER_SLACK", "features", "measure_stop", "reason_text"]
+__all__ = ["STUCK_PROGRESS", "STUCK_MIN_S", "RISER_SLACK", "features", "measure_stop",
+           "reason_text", "is_stuck", "instance_reason"]
 
-#: Progress along the route [m] below which the rest of a run counts as stuck.
+#: Progress along the route [m] below which the rest of a run counts as stuck...
 STUCK_PROGRESS = 0.05
+#: ... when that rest lasts at least this long [s] (a slower run that is still moving
+#: when the run ends is not stuck: 5 cm in 5 s, half the early stop's 10 cm in 10 s).
+STUCK_MIN_S = 5.0
 #: Every this many logged state samples enter the module kinematics.
 _STRIDE = 5
 
@@ -125,7 +133,7 @@ def measure_stop(built, result) -> dict[str, Any]:
     if len(s) > 1:
         moved = np.abs(s - s[-1]) >= STUCK_PROGRESS
         last = int(np.nonzero(moved)[0][-1]) + 1 if moved.any() else 0
-        if com_t[-1] - com_t[last] > 1.0:  # stuck for at least a second
+        if com_t[-1] - com_t[last] >= STUCK_MIN_S:
             stuck_since = float(com_t[last])
     t0 = ts[0] if stuck_since is None else stuck_since
     w = ts >= t0
@@ -156,6 +164,7 @@ def measure_stop(built, result) -> dict[str, Any]:
     validity = result.validity or {}
     return {
         "front_x": front_x, "stuck_since": stuck_since,
+        "end_time": float(com_t[-1]) if len(com_t) else math.nan,
         "progress": float(s[-1] - s[0]) if len(s) else math.nan,
         "route_length": float(route_length(built.route_W)),
         "feature": None if feat is None else feat["what"],
@@ -172,28 +181,61 @@ def measure_stop(built, result) -> dict[str, Any]:
     }
 
 
-def reason_text(m: dict[str, Any]) -> str:
-    """One line of :func:`measure_stop`'s figures: where, torque limit, slip, step vs reach."""
+def is_stuck(m: dict[str, Any], end_time: float | None = None) -> bool:
+    """Whether :func:`measure_stop`'s figures say the run was stuck: less than
+    :data:`STUCK_PROGRESS` of progress over at least :data:`STUCK_MIN_S` before its end.
+    ``end_time`` is for figures measured before ``end_time`` was recorded (a study
+    cell's instance ``total_time``), when ``stuck_since`` counted a second as enough."""
+    since = m.get("stuck_since")
+    end = m.get("end_time", end_time)
+    return since is not None and (end is None or not math.isfinite(end)
+                                  or end - since >= STUCK_MIN_S - 1e-9)
+
+
+def reason_text(m: dict[str, Any], end_time: float | None = None) -> str:
+    """One line of :func:`measure_stop`'s figures: where, torque limit, slip, step vs reach.
+
+    A run that was not stuck (:func:`is_stuck`; ``end_time`` as there) ran out of
+    time: "front at ... when the run ended, still moving"."""
     parts = []
-    where = f"front stopped at x = {m['front_x']:.2f} m"
+    stuck = is_stuck(m, end_time)
+    verb = "stopped" if stuck else "at"
+    where = f"front {verb} x = {m['front_x']:.2f} m"
     if m.get("feature") is not None:
         d = m["to_feature"]
         rel = (f"{d:.2f} m before {m['feature']}" if d >= 0
                else f"{-d:.2f} m into {m['feature']}" if m.get("feature_kind") == "patch"
                else f"{-d:.2f} m past {m['feature']}")
-        where = f"front stopped {rel} (x = {m['feature_x']:.2f} m)"
-    where += (f", stuck from {m['stuck_since']:.1f} s" if m.get("stuck_since") is not None
-              else ", still moving")
+        where = f"front {verb} {rel} (x = {m['feature_x']:.2f} m)"
+    where += (f", stuck from {m['stuck_since']:.1f} s" if stuck
+              else " when the run ended, still moving")
     parts.append(where + f" ({m['progress']:.2f} of {m['route_length']:.2f} m)")
     if m.get("torque_limit_share") is not None:
         parts.append(f"joints at the torque limit {m['torque_limit_share']:.0%} of the time")
+    # The stretch the slip and lift figures cover (measure_stop: from stuck_since on).
+    end = m.get("end_time", end_time)
+    stretch = (" while stuck" if stuck else " over the run" if m.get("stuck_since") is None
+               or end is None else f" over the run's last {end - m['stuck_since']:.1f} s")
     if m.get("low_module_speed") is not None and math.isfinite(m["low_module_speed"]):
         parts.append(f"lowest module's centre moving {m['low_module_speed']:.3f} m/s "
-                     f"horizontally against CoM progress {m['com_speed']:.3f} m/s")
+                     f"horizontally against CoM progress {m['com_speed']:.3f} m/s{stretch}")
     parts.append(f"feature height {m['feature_height']:.3f} m = "
                  f"{m['feature_height'] / m['module_size']:.1f} module sizes, largest module "
-                 f"lift {m['max_lift']:.3f} m" + (" while stuck" if m.get("stuck_since")
-                                                  is not None else " over the run"))
+                 f"lift {m['max_lift']:.3f} m{stretch}")
     if not m.get("valid", True):
         parts.append(f"invalid: {m['invalid_reason']}")
+    return "; ".join(parts)
+
+
+def instance_reason(inst: dict[str, Any]) -> str:
+    """Why one held-out instance of a study cell did not cross: its validity verdict and
+    :func:`reason_text` of its ``measured`` figures, written with today's rule (a cell
+    written before ``end_time`` was recorded reads its ``total_time``); its stored
+    ``reason`` when it has no figures (it reached the end but broke the validity rule,
+    or diverged)."""
+    m = inst.get("measured")
+    if not isinstance(m, dict):
+        return str(inst.get("reason") or "no reason")
+    parts = [] if inst.get("valid", True) else [f"invalid gait ({inst.get('invalid_reason', '')})"]
+    parts.append(reason_text(m, inst.get("total_time")))
     return "; ".join(parts)

@@ -144,6 +144,15 @@ def test_a_run_still_moving_when_it_ends_is_not_called_stuck():
                            "measured": stuck})
     assert bad.startswith("invalid gait (flipped); front stopped")
     assert instance_reason({"seed": 3, "reason": "diverged: x"}) == "diverged: x"
+    # table.csv's note of a cell written with the old wording reads as a new one's
+    from modrob_drake.study.cells import cell_note
+
+    inst = [{"seed": 1, "success": False, "valid": True, "total_time": 60.0,
+             "measured": slow_old, "reason": "front stopped ..., stuck from 58.7 s"}]
+    old = _cell("caterpillar-9", "stairs_down@0.06", 0.0, 70, inst)
+    old.note = "not optimised (x); cannot cross: 0% of unseen instances succeeded (front stopped"
+    assert cell_note(old) == f"not optimised (x); cannot cross: 0% of unseen instances " \
+                             f"succeeded ({text})"
 
 
 def test_envelope_takes_the_hardest_level_crossed_by_80_percent():

@@ -27,7 +27,7 @@ from .settings import (HOLDOUT_SEED_BASE, MIN_SUCCESS, START_XY, TARGET_SPEED, S
                        space_for)
 
 __all__ = ["CELL_KEYS", "Cell", "cell_scenario", "terrain_group", "rescore", "stats", "run_cell",
-           "carry_cell", "gait_scenario", "cell_search_settings"]
+           "carry_cell", "gait_scenario", "cell_search_settings", "cell_note"]
 
 
 def formation_kind(formation: str) -> str:
@@ -376,7 +376,6 @@ def _finish_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path
     for key in ("val", "tr", "v_tr", "a_tr", "speed"):
         means[f"{key}_mean"], means[f"{key}_std"] = stats(rows, key)
     success = float(np.mean([r["success"] for r in rows]))
-    reasons = sorted({r["reason"] for r in rows if not r["success"] and "reason" in r})
     can_cross = success >= MIN_SUCCESS
     cell = Cell(
         formation=formation, terrain=terrain, group=terrain_group(terrain),
@@ -385,15 +384,32 @@ def _finish_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path
         train_val=train_val, start_train_val=start_train_val,
         evaluations=evaluations, wall_s=time.perf_counter() - started,
         success=success, can_cross=can_cross,
-        note=note_prefix + ("" if can_cross else
-                            f"cannot cross: {success:.0%} of unseen instances succeeded "
-                            f"({'; '.join(reasons)})"),
+        note=note_prefix + ("" if can_cross else cannot_cross_text(success, rows)),
         space=space_for(formation, st.space), **means)
     atomic_write_json(cell_dir / "cell.json", cell.to_dict())
     from ..outdir import record_outputs
 
     record_outputs(cell_dir, ["cell.json"], command="study")  # ours: a rerun may replace it
     return cell
+
+
+_CANNOT = "cannot cross: "
+
+
+def cannot_cross_text(success: float, instances: Sequence[dict]) -> str:
+    """A cell's note when it does not cross: its success and every failed held-out
+    instance's measured reason (:func:`.reasons.instance_reason`)."""
+    from .reasons import instance_reason
+
+    reasons = sorted({instance_reason(r) for r in instances if not r.get("success")})
+    return f"{_CANNOT}{success:.0%} of unseen instances succeeded ({'; '.join(reasons)})"
+
+
+def cell_note(cell: Cell) -> str:
+    """``cell.note`` with its reasons written by today's rule (:func:`cannot_cross_text`;
+    a cell written before a change of the wording reads the same as a new one)."""
+    prefix = cell.note.split(_CANNOT, 1)[0]
+    return prefix + ("" if cell.can_cross else cannot_cross_text(cell.success, cell.instances))
 
 
 def gait_scenario(cell: Cell, terrain: str, cell_dir: Path, duration: float, seed: int

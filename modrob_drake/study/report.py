@@ -17,7 +17,7 @@ from typing import Sequence
 import numpy as np
 
 from .._io import atomic_path
-from .cells import Cell, terrain_group
+from .cells import Cell, cell_note, terrain_group
 from .settings import MIN_SUCCESS
 
 __all__ = ["table_csv", "table_md", "best_formation", "cross_csv", "cross_md", "plot_heatmap"]
@@ -32,7 +32,7 @@ def table_csv(cells: list[Cell]) -> str:
     w.writerow(cols)
     for c in cells:
         w.writerow([c.terrain, "(%d;%d)" % tuple(c.group), c.formation]
-                   + [f"{getattr(c, k):.6g}" for k in cols[3:10]] + [c.can_cross, c.note])
+                   + [f"{getattr(c, k):.6g}" for k in cols[3:10]] + [c.can_cross, cell_note(c)])
     return buf.getvalue()
 
 

@@ -313,6 +313,30 @@ def test_tiny_ladder_study_writes_the_envelope_and_reasons(ladder_study):
         assert f"### {t}" in md and c["instances"][0]["reason"] in md
 
 
+def test_cross_evaluation_on_a_pool_stores_the_serial_pairs(ladder_study, tmp_path):
+    """The cross-evaluation's pool (workers > 1; pairs stored in the order they finish)
+    gives the serial run's pair files."""
+    import shutil
+
+    from modrob_drake.study import cross as cross_mod
+    from modrob_drake.study.cells import Cell
+    from modrob_drake.study.settings import validate_settings
+
+    st, out, _ = ladder_study
+    copy = tmp_path / "study"
+    shutil.copytree(out, copy)
+    shutil.rmtree(copy / "cross")
+    cells = [Cell.from_dict(json.loads((copy / "cells" / f"caterpillar-9__{t}" / "cell.json")
+                                       .read_text())) for t in st.terrains]
+    recs = cross_mod.cross_evaluate(cells, validate_settings(st), copy, workers=2)
+    names = sorted(p.name for p in (out / "cross").glob("*.json"))
+    assert len(recs) == len(names) >= 2  # more than one pair: the pool runs
+    assert sorted(p.name for p in (copy / "cross").glob("*.json")) == names
+    for n in names:
+        assert json.loads((copy / "cross" / n).read_text()) == \
+            json.loads((out / "cross" / n).read_text())
+
+
 def test_tiny_ladder_study_warm_starts_the_harder_level_from_the_easier(ladder_study):
     _, out, _ = ladder_study
     easy = json.loads((out / "cells" / "caterpillar-9__stairs_up@0.01" / "cell.json").read_text())

@@ -81,23 +81,29 @@ def cross_evaluate(cells: list[Cell], st: StudySettings, out: str | Path, *,
         atomic_write_json(path, rec)  # one file per pair: an interrupted run resumes here
         results[key] = rec
 
+    def say(i: int, item) -> None:
+        if progress:
+            print(f"cross-evaluation {i + 1}/{len(todo)}: gait of "
+                  f"{item[0][0]}__{item[0][1]} on {item[0][2]}", flush=True)
+
     if workers and workers > 1 and len(todo) > 1:
-        from ..workers import spawned_pool, stop_pool
+        from ..workers import as_finished, spawned_pool, stop_pool
 
         # The optimiser's pool: spawned workers (no forked Drake state), one OpenMP
         # thread each (two workers on two cores otherwise oversubscribe them),
-        # stopped at once on Ctrl-C / SIGTERM.
+        # stopped at once on Ctrl-C / SIGTERM. Each pair is stored as soon as it is
+        # done (in any order), so an interrupted cross-evaluation loses no finished pair.
         pool = spawned_pool(min(workers, len(todo)), init_study_worker)
         try:
-            for item, rows in zip(todo, pool.map(_cross_job, [j[3] for j in todo])):
+            futures = {pool.submit(_cross_job, item[3]): item for item in todo}
+            for i, (item, rows) in enumerate(as_finished(futures)):
                 store(item, rows)
+                say(i, item)
         finally:
             stop_pool(pool)
     else:
         for i, item in enumerate(todo):
-            if progress:
-                print(f"cross-evaluation {i + 1}/{len(todo)}: gait of "
-                      f"{item[0][0]}__{item[0][1]} on {item[0][2]}", flush=True)
+            say(i, item)
             store(item, _cross_job(item[3]))
     return [results[(c.formation, c.terrain, t)] for c in cells for t in terrains
             if (c.formation, c.terrain, t) in results]

@@ -277,7 +277,7 @@ def cell_search_settings(formation: str, st: StudySettings, *, out: Path | None,
                          progress: bool = False, label: str = ""):
     """The :class:`~modrob_drake.optimize.OptimizeSettings` of one study cell's search
     (issue 14 §4): ``st``'s optimizer, budget, seed and training instances, objective
-    Val (SPEC eq. (1)-(4)), no held-out instances or recording (the study re-scores
+    Val (report eq. 21), no held-out instances or recording (the study re-scores
     itself), early termination when ``st.early_stop``, ``st.fidelity`` and the
     formation's gait space (:func:`space_for`). The study, ``bench/study_workers.py``
     and ``bench/train_instances.py`` search with exactly these settings."""

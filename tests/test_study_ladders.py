@@ -141,8 +141,8 @@ def test_a_run_still_moving_when_it_ends_is_not_called_stuck():
     moving = reason_text(_measured(end_time=60.0))
     assert "still moving" in moving and moving.count("over the run") == 2
     bad = instance_reason({"seed": 2, "valid": False, "invalid_reason": "flipped",
-                           "measured": stuck})
-    assert bad.startswith("invalid gait (flipped); front stopped")
+                           "measured": {**stuck, "valid": False, "invalid_reason": "flipped"}})
+    assert bad.startswith("invalid gait (flipped); front stopped") and bad.count("flipped") == 1
     assert instance_reason({"seed": 3, "reason": "diverged: x"}) == "diverged: x"
     # table.csv's note of a cell written with the old wording reads as a new one's
     from modrob_drake.study.cells import cell_note

@@ -192,8 +192,10 @@ def is_stuck(m: dict[str, Any], end_time: float | None = None) -> bool:
                                   or end - since >= STUCK_MIN_S - 1e-9)
 
 
-def reason_text(m: dict[str, Any], end_time: float | None = None) -> str:
-    """One line of :func:`measure_stop`'s figures: where, torque limit, slip, step vs reach.
+def reason_text(m: dict[str, Any], end_time: float | None = None, *,
+                validity: bool = True) -> str:
+    """One line of :func:`measure_stop`'s figures: where, torque limit, slip, step vs reach,
+    and (``validity``) the validity verdict of an invalid run at the end.
 
     A run that was not stuck (:func:`is_stuck`; ``end_time`` as there) ran out of
     time: "front at ... when the run ended, still moving"."""
@@ -222,14 +224,14 @@ def reason_text(m: dict[str, Any], end_time: float | None = None) -> str:
     parts.append(f"feature height {m['feature_height']:.3f} m = "
                  f"{m['feature_height'] / m['module_size']:.1f} module sizes, largest module "
                  f"lift {m['max_lift']:.3f} m{stretch}")
-    if not m.get("valid", True):
+    if validity and not m.get("valid", True):
         parts.append(f"invalid: {m['invalid_reason']}")
     return "; ".join(parts)
 
 
 def instance_reason(inst: dict[str, Any]) -> str:
-    """Why one held-out instance of a study cell did not cross: its validity verdict and
-    :func:`reason_text` of its ``measured`` figures, written with today's rule (a cell
+    """Why one held-out instance of a study cell did not cross: its validity verdict (once)
+    and :func:`reason_text` of its ``measured`` figures, written with today's rule (a cell
     written before ``end_time`` was recorded reads its ``total_time``); its stored
     ``reason`` when it has no figures (it reached the end but broke the validity rule,
     or diverged)."""
@@ -237,5 +239,5 @@ def instance_reason(inst: dict[str, Any]) -> str:
     if not isinstance(m, dict):
         return str(inst.get("reason") or "no reason")
     parts = [] if inst.get("valid", True) else [f"invalid gait ({inst.get('invalid_reason', '')})"]
-    parts.append(reason_text(m, inst.get("total_time")))
+    parts.append(reason_text(m, inst.get("total_time"), validity=False))  # said first
     return "; ".join(parts)

@@ -21,6 +21,15 @@ File layout (plain YAML)::
         val: 25.4                     # mean Val on unseen instances
         success: 1.0                  # share of unseen instances crossed
 
+and, written by a study with cross-evaluation, which formation to use per group
+(the study's choice over formations, ``modrob_drake.study.cross.choose_group_gaits``:
+the gait that crosses every level of the group first, then more levels, then the
+harder hardest level, then the lower Val)::
+
+    recommended:
+      - group: [1, 3]
+        formation: caterpillar-9
+
 A study with cross-evaluation (``modrob_drake.study.run.choose_gaits``) writes
 one entry per (group, formation): the gait, among all that formation's
 optimised gaits, with the lowest mean Val over unseen instances of every
@@ -102,6 +111,28 @@ class GaitPolicy:
     """Surface group → formations with their gaits (SPEC §6)."""
 
     entries: tuple[PolicyEntry, ...] = field(default_factory=tuple)
+    #: ``(group, formation)`` pairs: the formation to use per group, as the study chose
+    #: it over formations (module docstring); a group not named falls back to
+    #: :meth:`best` over every formation's entries.
+    recommended: tuple[tuple[tuple[int, int], str], ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        rec, seen = [], set()
+        for item in self.recommended:
+            try:
+                group, formation = item
+                g = tuple(int(v) for v in group)
+            except (TypeError, ValueError):
+                raise ValueError(f"policy recommended {item!r}: need (group, formation)"
+                                 ) from None
+            if g in seen:
+                raise ValueError(f"policy recommended: group {list(g)} named twice")
+            if not any(e.group == g and e.formation == formation for e in self.entries):
+                raise ValueError(f"policy recommended: {formation!r} for group {list(g)} "
+                                 "has no entry for that group")
+            seen.add(g)
+            rec.append((g, str(formation)))
+        object.__setattr__(self, "recommended", tuple(rec))
 
     def groups(self) -> list[tuple[int, int]]:
         """The groups the policy has an entry for."""
@@ -112,16 +143,22 @@ class GaitPolicy:
         """The entry with the lowest Val for ``group`` (optionally for one formation).
 
         Entries that crossed fewer than ``min_success`` of the unseen instances
-        are skipped unless none is left.
+        are skipped unless none is left. Without ``formation``, a group the policy
+        recommends a formation for (``recommended``) looks only at that formation's
+        entries: the study's choice over formations (SPEC §6, issue 14 §2), which
+        weighs the levels crossed before Val.
         """
         g = tuple(int(v) for v in group)
+        if formation is None:
+            formation = dict(self.recommended).get(g)
         cands = [e for e in self.entries if e.group == g
                  and (formation is None or e.formation == formation)]
         good = [e for e in cands if e.success >= min_success] or cands
         return min(good, key=lambda e: e.val) if good else None
 
     def recommend_formation(self, group: Iterable[int]) -> str | None:
-        """The formation the policy recommends for ``group`` (the report's aim)."""
+        """The formation the policy recommends for ``group`` (the report's aim): the
+        study's choice where it names one (``recommended``), else :meth:`best`'s."""
         e = self.best(group)
         return None if e is None else e.formation
 
@@ -134,8 +171,11 @@ class GaitPolicy:
         import yaml
 
         lines = "".join(f"# {line}".rstrip() + "\n" for line in header.splitlines())
-        return lines + yaml.safe_dump(
-            {"version": 1, "entries": [e.to_dict() for e in self.entries]}, sort_keys=False)
+        data: dict[str, Any] = {"version": 1, "entries": [e.to_dict() for e in self.entries]}
+        if self.recommended:
+            data["recommended"] = [{"group": list(g), "formation": f}
+                                   for g, f in self.recommended]
+        return lines + yaml.safe_dump(data, sort_keys=False)
 
     def write(self, path: str | Path, header: str = "") -> Path:
         """Write the policy file whole (``header``: see :meth:`to_yaml`)."""
@@ -165,7 +205,18 @@ class GaitPolicy:
                 raise ValueError(f"{where}: entries[{i}] lacks {e.args[0]!r}") from None
             except ValueError as e:
                 raise ValueError(f"{where}: entries[{i}]: {e}") from None
-        return cls(tuple(entries))
+        unknown = set(data) - {"version", "entries", "recommended"}
+        if unknown:
+            raise ValueError(f"{where}: unknown keys {sorted(unknown)}")
+        rec = data.get("recommended", [])
+        if not isinstance(rec, list) or not all(
+                isinstance(r, dict) and set(r) == {"group", "formation"} for r in rec):
+            raise ValueError(f"{where}: recommended must be a list of "
+                             "{group: [U, V], formation: NAME}")
+        try:
+            return cls(tuple(entries), tuple((tuple(r["group"]), r["formation"]) for r in rec))
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{where}: {e}") from None
 
     @classmethod
     def load(cls, path: str | Path) -> "GaitPolicy":

@@ -7,8 +7,10 @@ import math
 import zlib
 
 import pytest
+import yaml
 
 from modrob_drake.cli import main
+from modrob_drake.policy import GaitPolicy
 from modrob_drake.study import Cell, StudySettings, study
 from modrob_drake.study.cross import choose_gaits, choose_group_gaits, make_policy
 from modrob_drake.study.envelope import envelope, envelope_csv, envelope_md, uncrossed_levels
@@ -247,6 +249,37 @@ def test_group_gait_must_cross_the_groups_levels_hardest_first():
     policy = make_policy(cells, chosen)
     assert policy.best((1, 3), "caterpillar-9").terrain == "stairs_up@0.12"
     assert policy.best((1, 3), "quadruped").terrain == "stairs_up@0.08"
+    # ... and over formations the study's choice, written in the file and read back.
+    assert policy.recommend_formation((1, 3)) == "quadruped"
+    assert GaitPolicy.from_dict(yaml.safe_load(policy.to_yaml())) == policy
+
+
+def test_the_policy_recommends_the_formation_the_study_chose_not_the_lowest_val():
+    """A formation that crosses 4 of 5 levels (80 % of all instances, Val 40) against one
+    that crosses all 5 (Val 60): Val alone would pick the first; the study, and the
+    policy's lookup over formations, the second."""
+    levels = [f"stairs_up@{h}" for h in ("0.05", "0.06", "0.08", "0.1", "0.12")]
+    cells = [_cell(f, t, 1.0, v) for t in levels for f, v in (("caterpillar-9", 40),
+                                                               ("quadruped", 60))]
+    cross = [_cross("caterpillar-9", "stairs_up@0.05", t, [t != levels[-1]], [40])
+             for t in levels]
+    cross += [_cross("quadruped", "stairs_up@0.05", t, [True], [60]) for t in levels]
+    chosen = choose_gaits(cells, cross)
+    cat = chosen[("caterpillar-9", (1, 3))]
+    assert cat["success"] == pytest.approx(0.8) and len(cat["crossed"]) == 4
+    policy = make_policy(cells, chosen)
+    val_only = min((e for e in policy.entries if e.success >= 0.8), key=lambda e: e.val)
+    assert val_only.formation == "caterpillar-9"  # what the lookup gave before
+    assert choose_group_gaits(chosen)[(1, 3)]["formation"] == "quadruped"
+    assert policy.recommend_formation((1, 3)) == "quadruped"
+    assert policy.best((1, 3)).formation == "quadruped"
+    assert policy.best((1, 3), "caterpillar-9").formation == "caterpillar-9"
+    text = policy.to_yaml()
+    assert "recommended:\n- group:\n  - 1\n  - 3\n  formation: quadruped\n" in text
+    with pytest.raises(ValueError, match="has no entry"):
+        GaitPolicy(policy.entries, (((2, 3), "quadruped"),))
+    with pytest.raises(ValueError, match="recommended must be"):
+        GaitPolicy.from_dict({"version": 1, "entries": [], "recommended": [{"group": [1, 3]}]})
 
 
 def test_features_are_the_stairs_risers_where_the_route_climbs():

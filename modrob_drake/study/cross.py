@@ -230,7 +230,10 @@ def choose_group_gaits(chosen: dict[tuple[str, tuple[int, int]], dict]
 
 
 def make_policy(cells: list[Cell], chosen: dict | None = None) -> GaitPolicy:
-    """The policy (SPEC §6): surface group → formation → gait.
+    """The policy (SPEC §6): surface group → formation → gait, and with ``chosen`` the
+    formation to use per group (``recommended``: :func:`choose_group_gaits`, so that
+    :meth:`~modrob_drake.policy.GaitPolicy.recommend_formation` is the study's choice
+    over formations, levels crossed before Val).
 
     With ``chosen`` (:func:`choose_gaits`): for each (formation, group), the
     chosen gait and every other gait of that formation with a finite
@@ -272,7 +275,13 @@ def make_policy(cells: list[Cell], chosen: dict | None = None) -> GaitPolicy:
                                        controller=cell.controller,
                                        parameters=tuple(cell.parameters), val=val,
                                        terrain=gait_terrain, success=success))
-    policy = GaitPolicy(tuple(entries))
+    per_group = choose_group_gaits(chosen)
+    policy = GaitPolicy(tuple(entries), tuple((g, ch["formation"])
+                                              for g, ch in sorted(per_group.items())))
+    for g, ch in per_group.items():
+        if policy.recommend_formation(g) != ch["formation"]:  # pragma: no cover - by design
+            raise AssertionError(f"policy recommends {policy.recommend_formation(g)!r} for "
+                                 f"{g}, not the study's {ch['formation']!r}")
     for (formation, group), ch in chosen.items():
         best = policy.best(group, formation, min_success=MIN_SUCCESS)
         if best is None or best.terrain != ch["gait_terrain"]:

@@ -18,7 +18,7 @@ Every command that writes a folder (``run``, ``terrain``, ``models``,
   SIGTERM) the staging folder is removed and the target is left as it was.
 * :func:`claim_dir` / :func:`record_outputs` are for commands that write in
   place through a journal (``optimize``, ``study``): the same check, then the
-  marker.
+  marker; :func:`staged_files` publishes such a command's final outputs together.
 
 Nothing that is not listed in the marker or matched by ``own`` is ever deleted
 or replaced, ``force`` or not (``force`` only allows writing beside it).
@@ -195,6 +195,42 @@ def staged_dir(path: str | os.PathLike, *, own: Iterable[str] = (), force: bool 
                 target.rmdir()
         raise
     shutil.rmtree(staging, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def staged_files(directory: str | os.PathLike, *, own: Iterable[str] = (),
+                 command: str = "") -> Iterator[Path]:
+    """Yield a staging folder whose entries are moved into ``directory`` together when the
+    block succeeds (for in-place writers: a study's tables, policy and plots after its
+    cells). Unlike :func:`staged_dir` nothing else in ``directory`` is removed; an entry
+    in the way that modrob did not write (not in the marker, not matching ``own``) is
+    refused. On an exception nothing in ``directory`` changes. ``directory`` must exist
+    (:func:`claim_dir`)."""
+    target = Path(directory)
+    for stale in target.glob(STAGING_PREFIX + "*"):  # left by a killed run
+        _remove(stale)
+    staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=target))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(staging, 0o777 & ~umask)
+    try:
+        yield staging
+        old = set(read_marker(target)) | {n for n in os.listdir(target)
+                                          if _matches(target, n, tuple(own))}
+        new = sorted(os.listdir(staging))
+        for name in new:  # all checked before the first is moved
+            dst = target / name
+            if (dst.exists() or dst.is_symlink()) and name not in old:
+                raise OutputDirError(f"{target}: {name} is in the way (modrob did not "
+                                     "write it); move it away")
+        for name in new:
+            dst = target / name
+            if dst.is_dir() and not dst.is_symlink():
+                shutil.rmtree(dst)
+            os.replace(staging / name, dst)
+        record_outputs(target, new, command=command)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
 
 
 def claim_dir(path: str | os.PathLike, *, own: Iterable[str] = (), force: bool = False,

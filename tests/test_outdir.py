@@ -78,3 +78,38 @@ def test_terrain_out_dot_and_rerun(tmp_path, monkeypatch, capsys):
     (tmp_path / "notes.txt").write_text("mine")
     assert main(["terrain", "flat", "--out", "."]) == 2
     assert "notes.txt" in capsys.readouterr().err and (tmp_path / "notes.txt").is_file()
+
+
+def test_staged_files_appear_together_and_touch_nothing_else(tmp_path):
+    """A journaled command's final outputs (a study's tables, policy, plots) appear
+    together; its other entries (cells, journals) and others' files are never touched."""
+    from modrob_drake.outdir import claim_dir, read_marker, staged_files
+
+    own = ("cells/", "table.csv", "policy.yaml")
+    out = claim_dir(tmp_path / "study", own=own, command="study")
+    (out / "cells").mkdir()
+    (out / "cells" / "c.json").write_text("cell")
+    (out / "table.csv").write_text("old")  # an own name (an earlier version's output)
+    with staged_files(out, own=own, command="study") as stage:
+        (stage / "table.csv").write_text("a")
+    assert (out / "table.csv").read_text() == "a"
+    with pytest.raises(RuntimeError):
+        with staged_files(out, own=own, command="study") as stage:
+            (stage / "table.csv").write_text("b")
+            (stage / "policy.yaml").write_text("b")
+            raise RuntimeError("the plot failed")
+    assert (out / "table.csv").read_text() == "a" and not (out / "policy.yaml").exists()
+    with staged_files(out, own=own, command="study") as stage:
+        (stage / "table.csv").write_text("c")
+        (stage / "policy.yaml").write_text("c")
+    assert (out / "table.csv").read_text() == (out / "policy.yaml").read_text() == "c"
+    assert (out / "cells" / "c.json").read_text() == "cell"
+    assert {"table.csv", "policy.yaml"} <= set(read_marker(out))
+    (out / "mine.txt").write_text("a user's file")
+    with pytest.raises(OutputDirError, match="mine.txt is in the way"):
+        with staged_files(out, own=own, command="study") as stage:
+            (stage / "table.csv").write_text("d")
+            (stage / "mine.txt").write_text("d")
+    assert (out / "mine.txt").read_text() == "a user's file"
+    assert (out / "table.csv").read_text() == "c"  # checked before the first move
+    assert not [p for p in out.iterdir() if p.name.startswith(".modrob-staging-")]

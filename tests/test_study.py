@@ -180,6 +180,31 @@ def test_policy_header_names_the_command_and_reads_back(tiny_study):
         "\n".join(ln for ln in text.splitlines() if not ln.startswith("#")) + "\n"
 
 
+def test_study_outputs_appear_together(tmp_path, monkeypatch):
+    """A study that fails while writing its outputs leaves none of them (its cells stay
+    and a resume writes them all)."""
+    from modrob_drake.study import run as run_mod
+    from modrob_drake.study.run import STUDY_OUTPUTS
+
+    st = StudySettings(formations=("caterpillar-6",), terrains=("flat",), budget=1,
+                       instances=1, duration=0.4, cross_instances=0)
+    out = tmp_path / "s"
+
+    def broken(*a, **k):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(run_mod, "plot_envelope", broken)
+    with pytest.raises(RuntimeError, match="disk full"):
+        study(st, out, executor="serial", progress=False, record=False)
+    finals = [n for n in STUDY_OUTPUTS if "/" not in n and n != "study.json"]
+    assert not [n for n in finals if (out / n).exists()]
+    assert (out / "cells" / "caterpillar-6__flat" / "cell.json").is_file()
+    assert not [p for p in out.iterdir() if p.name.startswith(".modrob-staging-")]
+    monkeypatch.undo()
+    study(st, out, executor="serial", progress=False, record=False, resume=True)
+    assert all((out / n).is_file() for n in finals if not n.startswith("cross."))
+
+
 def test_study_status_reads_a_study_folder(tiny_study, tmp_path, capsys):
     """--status counts done, started and missing cells from the folder, and writes nothing."""
     import shutil

@@ -234,7 +234,7 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
     not; a folder holding files modrob did not write is refused unless
     ``force``, see :mod:`modrob_drake.outdir`).
     """
-    from ..outdir import check_dir, claim_dir
+    from ..outdir import check_dir, claim_dir, staged_files
 
     settings = validate_settings(settings)
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
@@ -333,22 +333,26 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
 
                 ray.shutdown()
     cells = [by_key[(f, t)] for t in settings.terrains for f in settings.formations]
-    atomic_write_text(out / "table.csv", table_csv(cells))
-    atomic_write_text(out / "table.md", table_md(cells, settings.formations, settings.terrains))
     # The cross-evaluation's pairs are independent: one pool of every cell's workers.
     cross = cross_evaluate(cells, settings, out, workers=(workers or 1) * parallel_cells
                            if executor == "process" else None, progress=progress)
     chosen = choose_gaits(cells, cross) if cross else None
-    if cross:
-        atomic_write_text(out / "cross.csv", cross_csv(cross, chosen))
-        atomic_write_text(out / "cross.md", cross_md(cross, chosen))
-    make_policy(cells, chosen).write(out / "policy.yaml", policy_header(settings, chosen))
-    plot_heatmap(cells, settings.formations, settings.terrains, out / "heatmap.png")
     env = envelope(cells, cross or None)
     per_group = choose_group_gaits(chosen) if chosen else None
-    atomic_write_text(out / "envelope.csv", envelope_csv(env))
-    atomic_write_text(out / "envelope.md", envelope_md(env, cells, per_group))
-    plot_envelope(env, out / "envelope.png")
+    # The tables, policy and plots appear together, once every cell and pair is done.
+    with staged_files(out, own=STUDY_OUTPUTS, command="study") as stage:
+        atomic_write_text(stage / "table.csv", table_csv(cells))
+        atomic_write_text(stage / "table.md",
+                          table_md(cells, settings.formations, settings.terrains))
+        if cross:
+            atomic_write_text(stage / "cross.csv", cross_csv(cross, chosen))
+            atomic_write_text(stage / "cross.md", cross_md(cross, chosen))
+        make_policy(cells, chosen).write(stage / "policy.yaml",
+                                         policy_header(settings, chosen))
+        plot_heatmap(cells, settings.formations, settings.terrains, stage / "heatmap.png")
+        atomic_write_text(stage / "envelope.csv", envelope_csv(env))
+        atomic_write_text(stage / "envelope.md", envelope_md(env, cells, per_group))
+        plot_envelope(env, stage / "envelope.png")
     recordings = []
     if record:
         for t in settings.terrains:

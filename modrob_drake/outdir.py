@@ -150,6 +150,18 @@ def _remove(path: Path) -> None:
             path.unlink()
 
 
+def _fresh_staging(target: Path) -> Path:
+    """A new staging folder in ``target`` (stale ones of a killed run removed first),
+    with the permissions of a folder made under the current umask."""
+    for stale in target.glob(STAGING_PREFIX + "*"):
+        _remove(stale)
+    staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=target))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(staging, 0o777 & ~umask)
+    return staging
+
+
 @contextlib.contextmanager
 def staged_dir(path: str | os.PathLike, *, own: Iterable[str] = (), force: bool = False,
                option: str = "--out", command: str = "") -> Iterator[Path]:
@@ -165,12 +177,7 @@ def staged_dir(path: str | os.PathLike, *, own: Iterable[str] = (), force: bool 
     target = check_dir(path, own=own, force=force, option=option)
     created = not target.exists()
     target.mkdir(parents=True, exist_ok=True)
-    for stale in target.glob(STAGING_PREFIX + "*"):  # left by a killed run
-        _remove(stale)
-    staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=target))
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(staging, 0o777 & ~umask)
+    staging = _fresh_staging(target)
     try:
         yield staging
         old = set(read_marker(target)) | {n for n in os.listdir(target)
@@ -207,12 +214,7 @@ def staged_files(directory: str | os.PathLike, *, own: Iterable[str] = (),
     refused. On an exception nothing in ``directory`` changes. ``directory`` must exist
     (:func:`claim_dir`)."""
     target = Path(directory)
-    for stale in target.glob(STAGING_PREFIX + "*"):  # left by a killed run
-        _remove(stale)
-    staging = Path(tempfile.mkdtemp(prefix=STAGING_PREFIX, dir=target))
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(staging, 0o777 & ~umask)
+    staging = _fresh_staging(target)
     try:
         yield staging
         old = set(read_marker(target)) | {n for n in os.listdir(target)

@@ -94,7 +94,8 @@ def status_md(status: dict) -> str:
                "at once (--parallel-cells) overlap",
              "outputs: " + (", ".join(k for k, v in status["outputs"].items() if v)
                             if any(status["outputs"].values()) else
-                            "not yet (written after every cell and the cross-evaluation)"),
+                            "not yet (written together after every cell and the "
+                            "cross-evaluation)"),
              "", "| formation | terrain | state | evaluations | success | Val | wall |",
              "|---|---|---|---|---|---|---|"]
     for r in rows:

@@ -1,15 +1,18 @@
 """Could a robot use the shipped gaits? Tilt, flight and torque saturation of each (issue 14 §5).
 
     python bench/validity.py [--duration 60] [--seed 2000] [--json OUT]
+                             [--policy FILE ...] [--no-scenarios]
 
 Runs every shipped gait once and prints one row each (and ``--json``: the
 rows as a list): the scenarios of ``systems/`` that travel (a floating
-formation on its own ground or course, its own controller), and each gait of
-``systems/policies/*.yaml`` that the policy picks for a group
-(``GaitPolicy.best``), on the preset terrain it was optimised on
+formation on its own ground or course, its own controller; ``--no-scenarios``
+skips them), and each gait of ``systems/policies/*.yaml`` (or the ``--policy``
+files) that the policy picks for a group, for each formation it has entries
+for (``GaitPolicy.best(group, formation)``; a gait picked for several groups
+runs once), on the terrain it was optimised on
 (``study.run.cell_scenario``, instance ``--seed``, a held-out seed of the
 study by default). Columns: ``max_tilt_deg`` (base or camera module),
-``flipped_time`` (tilt > 90°), ``airborne_time`` (no ground support),
+``flipped_time`` (tilt > 120°, ``validity.FLIP_TILT_DEG``), ``airborne_time`` (no ground support),
 ``torque_limit_share`` (joints at the effort limit), ``valid`` and the
 reason (:mod:`modrob_drake.validity`), and the route progress.
 """
@@ -53,22 +56,36 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--seed", type=int, default=2000)
     ap.add_argument("--json")
+    ap.add_argument("--policy", action="append", default=[],
+                    help="policy file (repeatable); default systems/policies/*.yaml")
+    ap.add_argument("--no-scenarios", action="store_true",
+                    help="only the policies' gaits, not the systems/ scenarios")
     args = ap.parse_args(argv)
     rows = []
-    for stem in SCENARIOS:
+    for stem in () if args.no_scenarios else SCENARIOS:
         path = ROOT / "systems" / f"{stem}.yaml"
         for name in sc.scenario_names(path):
             rows.append(_row(f"systems/{stem}.yaml:{name}", simulate(
                 build(sc.load_scenario(path, name=name)), args.duration, progress=False)))
             print(json.dumps(rows[-1]), flush=True)
-    for path in sorted((ROOT / "systems" / "policies").glob("*.yaml")):
+    paths = ([Path(p).resolve() for p in args.policy] if args.policy
+             else sorted((ROOT / "systems" / "policies").glob("*.yaml")))
+    for path in paths:
         policy = GaitPolicy.load(path)
+        picked: dict[tuple, list[str]] = {}  # gait -> the groups it is picked for
+        first = {}
         for group in policy.groups():
-            e = policy.best(group)
+            for formation in sorted({e.formation for e in policy.entries if e.group == group}):
+                e = policy.best(group, formation)
+                key = (e.formation, e.terrain, e.parameters)
+                picked.setdefault(key, []).append(f"({group[0]};{group[1]})")
+                first.setdefault(key, e)
+        name = path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+        for key, groups in picked.items():
+            e = first[key]
             built = build(cell_scenario(e.formation, e.terrain, duration=args.duration,
                                         seed=args.seed))
-            label = f"{path.relative_to(ROOT)}:({group[0]};{group[1]}) {e.formation} " \
-                    f"gait of {e.terrain} on {e.terrain}"
+            label = f"{name}:{', '.join(groups)} {e.formation} gait of {e.terrain} on {e.terrain}"
             rows.append(_row(label, simulate_gait(built, e.parameters, duration=args.duration)))
             print(json.dumps(rows[-1]), flush=True)
     if args.json:

@@ -103,6 +103,25 @@ def test_optimizers_in_threads_each_follow_their_seed(name):
         assert np.array_equal(together[s].x, tr.x) and np.array_equal(together[s].f, tr.f)
 
 
+@pytest.mark.parametrize("name", ["cmaes", "ipop", "bipop"])
+def test_sigma0_sets_how_far_cma_es_searches_from_the_start(name):
+    """A smaller sigma0 keeps the first generation near x0; the default is 0.25."""
+    from modrob_drake.optimize.optimizers import DEFAULT_SIGMA0
+
+    f = _quadratic(np.array([0.3, 0.8, 0.1, 0.5]))[0]
+    x0 = [0.5] * 4
+    spread = {}
+    for s0 in (0.05, DEFAULT_SIGMA0):
+        tr = minimize(name, f, x0, 9, seed=4, sigma0=s0)
+        spread[s0] = float(np.abs(tr.x[1:] - 0.5).max())
+    assert spread[0.05] < 0.25 < spread[DEFAULT_SIGMA0]
+    assert np.array_equal(minimize(name, f, x0, 9, seed=4).x,
+                          minimize(name, f, x0, 9, seed=4, sigma0=DEFAULT_SIGMA0).x)
+    for bad in (0.0, -0.1, 1.5, True, "0.1"):
+        with pytest.raises(ValueError, match="sigma0"):
+            minimize(name, f, x0, 5, sigma0=bad)
+
+
 def test_minimize_rejects_bad_arguments():
     f = _quadratic(np.zeros(2))[0]
     with pytest.raises(ValueError, match="optimizer"):

@@ -231,3 +231,20 @@ def test_settings_dataclass_and_keyword_overrides_give_the_same_journal(tmp_path
         == _lines(tmp_path / "c" / "journal.jsonl")
     with pytest.raises(TypeError, match="budgett"):
         optimize(_scenario(), st, budgett=4)
+
+
+def test_sigma0_is_recorded_in_the_journal_and_checked_on_resume(tmp_path):
+    """--sigma0 changes the points asked, so the journal header records it (only when set:
+    journals made before it resume unchanged) and a resume with another one is refused."""
+    from modrob_drake.optimize import JournalError
+
+    a = _run(budget=3, out=tmp_path / "a", sigma0=0.05)
+    header = json.loads(_lines(tmp_path / "a" / "journal.jsonl")[0])
+    assert header["config"]["sigma0"] == 0.05
+    b = _run(budget=3, out=tmp_path / "b")
+    assert "sigma0" not in json.loads(_lines(tmp_path / "b" / "journal.jsonl")[0])["config"]
+    assert [e["u"] for e in a.history][1:] != [e["u"] for e in b.history][1:]
+    with pytest.raises(JournalError):
+        _run(budget=4, out=tmp_path / "a", resume=True)
+    with pytest.raises(ValueError, match="sigma0"):
+        _run(budget=3, sigma0=2.0)

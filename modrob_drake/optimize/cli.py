@@ -73,6 +73,9 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--bound", action="append", default=[], metavar="NAME=LO:HI",
                    help="bounds of one parameter (repeatable)")
     p.add_argument("--popsize", type=int, help="CMA-ES population / GA population multiplier")
+    p.add_argument("--sigma0", type=float,
+                   help="CMA-ES initial step size in unit coordinates (default 0.25; smaller "
+                        "searches closer to the start gait)")
     p.add_argument("--out", help="output folder")
     p.add_argument("--resume", action="store_true", help="continue the journal in --out")
     p.add_argument("--no-recording", action="store_true", help="skip best_recording.html")
@@ -147,7 +150,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         workers=args.workers, executor=args.executor, seed=args.seed, out=args.out,
         resume=args.resume, duration=args.duration, instances=args.instances,
         progress=not args.quiet, params=params, bounds=bounds, address=args.address,
-        popsize=args.popsize, gait_space=args.space, holdout_instances=args.holdout,
+        popsize=args.popsize, sigma0=args.sigma0, gait_space=args.space, holdout_instances=args.holdout,
         record=not args.no_recording, label=f"{label}_optimized", force=args.force,
         fidelity=args.fidelity, low_fraction=args.low_fraction, promote=args.promote,
         early_stop=None if args.no_early_stop else EarlyStop())

@@ -12,7 +12,7 @@ are driven the same way: :func:`minimize` hands them a *batch objective*
   batches of one. When it converges before the budget is spent it restarts
   from a uniformly random point (drawn from the run's seeded generator).
 * ``cmaes``: ``cma.CMAEvolutionStrategy`` ask/tell with ``bounds=[0, 1]``,
-  σ0 = 0.25, population λ (``popsize``, default pycma's 4 + ⌊3 ln d⌋), one
+  σ0 = 0.25 (``sigma0``), population λ (``popsize``, default pycma's 4 + ⌊3 ln d⌋), one
   batch per generation; restarts (same λ) from a random point when pycma
   reports a termination. pycma draws from numpy's *global* generator; it is
   seeded from the run's seed and swapped in and out around every pycma call,
@@ -73,6 +73,8 @@ OPTIMIZERS = ("powell", "cmaes", "ipop", "bipop", "ga")
 
 #: The optimisers that evaluate populations (batches of more than one point).
 POPULATION_OPTIMIZERS = ("cmaes", "ipop", "bipop", "ga")
+#: The CMA-ES step size σ0 in unit coordinates (``minimize``'s ``sigma0``).
+DEFAULT_SIGMA0 = 0.25
 #: The CMA-ES variants (their popsize is λ, at least 2).
 CMA_OPTIMIZERS = ("cmaes", "ipop", "bipop")
 
@@ -245,7 +247,8 @@ class _OwnGlobalRandom:
             np.random.set_state(mine)
 
 
-def _powell(ledger: _Ledger, x0: np.ndarray, rng: np.random.Generator, popsize) -> None:
+def _powell(ledger: _Ledger, x0: np.ndarray, rng: np.random.Generator, popsize,
+            sigma0: float = DEFAULT_SIGMA0) -> None:
     from scipy.optimize import minimize as sp_minimize
 
     d = ledger.dim
@@ -257,7 +260,8 @@ def _powell(ledger: _Ledger, x0: np.ndarray, rng: np.random.Generator, popsize) 
         ledger.restarts += 1
 
 
-def _cmaes(ledger: _Ledger, x0: np.ndarray, rng: np.random.Generator, popsize) -> None:
+def _cmaes(ledger: _Ledger, x0: np.ndarray, rng: np.random.Generator, popsize,
+           sigma0: float = DEFAULT_SIGMA0) -> None:
     import cma
 
     d = ledger.dim
@@ -271,7 +275,7 @@ def _cmaes(ledger: _Ledger, x0: np.ndarray, rng: np.random.Generator, popsize) -
             opts["popsize"] = int(popsize)
         with _swapped_global_random(holder):
             np.random.seed(opts["seed"])  # what pycma does with the option; explicit here
-            es = cma.CMAEvolutionStrategy(list(x), 0.25, opts)
+            es = cma.CMAEvolutionStrategy(list(x), sigma0, opts)
         while True:
             with _swapped_global_random(holder):
                 X = es.ask()
@@ -286,7 +290,7 @@ def _cmaes(ledger: _Ledger, x0: np.ndarray, rng: np.random.Generator, popsize) -
 
 
 def _cma_restarts(ledger: _Ledger, x0: np.ndarray, rng: np.random.Generator, popsize, *,
-                  bipop: bool) -> None:
+                  bipop: bool, sigma0: float = DEFAULT_SIGMA0) -> None:
     import cma
 
     d = ledger.dim
@@ -318,19 +322,20 @@ def _cma_restarts(ledger: _Ledger, x0: np.ndarray, rng: np.random.Generator, pop
                 return [float(v) for v in ledger(np.array(X, dtype=float))]
 
         with own.inside():
-            cma.fmin2(None, start, 0.25, opts, restarts=_CMA_RESTARTS, incpopsize=2,
+            cma.fmin2(None, start, sigma0, opts, restarts=_CMA_RESTARTS, incpopsize=2,
                       bipop=bipop, parallel_objective=objective, init_callback=count_start)
 
 
-def _ipop(ledger, x0, rng, popsize) -> None:
-    _cma_restarts(ledger, x0, rng, popsize, bipop=False)
+def _ipop(ledger, x0, rng, popsize, sigma0: float = DEFAULT_SIGMA0) -> None:
+    _cma_restarts(ledger, x0, rng, popsize, bipop=False, sigma0=sigma0)
 
 
-def _bipop(ledger, x0, rng, popsize) -> None:
-    _cma_restarts(ledger, x0, rng, popsize, bipop=True)
+def _bipop(ledger, x0, rng, popsize, sigma0: float = DEFAULT_SIGMA0) -> None:
+    _cma_restarts(ledger, x0, rng, popsize, bipop=True, sigma0=sigma0)
 
 
-def _ga(ledger: _Ledger, x0: np.ndarray, rng: np.random.Generator, popsize) -> None:
+def _ga(ledger: _Ledger, x0: np.ndarray, rng: np.random.Generator, popsize,
+        sigma0: float = DEFAULT_SIGMA0) -> None:
     from scipy.optimize import differential_evolution
 
     d = ledger.dim
@@ -352,7 +357,8 @@ _RUNNERS = {"powell": _powell, "cmaes": _cmaes, "ipop": _ipop, "bipop": _bipop, 
 
 
 def minimize(optimizer: str, fun: BatchObjective, x0, budget: int, *, seed: int = 0,
-             popsize: int | None = None, evaluate_start: bool = True) -> OptimizerTrace:
+             popsize: int | None = None, evaluate_start: bool = True,
+             sigma0: float = DEFAULT_SIGMA0) -> OptimizerTrace:
     """Minimise ``fun`` over ``[0, 1]^d`` with ``budget`` evaluations (SPEC §1 optimisers).
 
     Args:
@@ -367,12 +373,17 @@ def minimize(optimizer: str, fun: BatchObjective, x0, budget: int, *, seed: int 
             population multiplier; ignored by Powell.
         evaluate_start: evaluate ``x0`` first (evaluation 0), so the result is
             never worse than the start point.
+        sigma0: CMA-ES's initial step size in unit coordinates (every run of
+            IPOP/BIPOP's schedule starts from it); 0 < sigma0 <= 1; ignored by
+            Powell and the GA. A smaller one searches closer to ``x0`` (a warm start
+            from a good gait).
 
     Returns:
         :class:`OptimizerTrace` of the evaluations.
 
     Raises:
-        ValueError: unknown optimiser, budget < 1, bad ``x0``/``seed``/``popsize``.
+        ValueError: unknown optimiser, budget < 1, bad ``x0``/``seed``/``popsize``/
+            ``sigma0``.
         Whatever ``fun`` raises (e.g. an interruption) propagates.
     """
     if optimizer not in _RUNNERS:
@@ -385,6 +396,9 @@ def minimize(optimizer: str, fun: BatchObjective, x0, budget: int, *, seed: int 
             popsize, (int, np.integer)) or popsize < (2 if optimizer in CMA_OPTIMIZERS else 1)):
         raise ValueError(f"popsize must be an integer >= 2 (CMA-ES) or >= 1 (GA); "
                          f"got {popsize!r}")
+    if isinstance(sigma0, bool) or not isinstance(sigma0, (int, float, np.floating)) \
+            or not 0.0 < float(sigma0) <= 1.0:
+        raise ValueError(f"sigma0 must be a number in (0, 1]; got {sigma0!r}")
     x0 = np.asarray(x0, dtype=float)
     if x0.ndim != 1 or x0.size < 1 or not np.all(np.isfinite(x0)):
         raise ValueError(f"x0 must be a finite 1-D point of [0, 1]^d; got {x0!r}")
@@ -395,7 +409,7 @@ def minimize(optimizer: str, fun: BatchObjective, x0, budget: int, *, seed: int 
     try:
         if evaluate_start:
             ledger.one(x0)
-        _RUNNERS[optimizer](ledger, x0, rng, popsize)
+        _RUNNERS[optimizer](ledger, x0, rng, popsize, sigma0=float(sigma0))
     except BudgetExhausted as e:
         stopped = str(e) or "budget"
     if not ledger.xs:  # pragma: no cover - budget >= 1 always evaluates something

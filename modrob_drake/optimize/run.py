@@ -349,6 +349,8 @@ class OptimizeSettings:
         bounds: ``{name: (lo, hi)}`` overriding default bounds.
         address: Ray cluster address (``executor="ray"``); None = local Ray.
         popsize: CMA-ES λ or the GA's population multiplier.
+        sigma0: CMA-ES's initial step size in unit coordinates (None: 0.25,
+            :func:`~.optimizers.minimize`); recorded in the journal header when set.
         holdout_instances: H held-out seeds ``random_seed + K .. K+H−1`` on
             which the best and the preset gait are re-scored (default K; 0 = none).
         record: write ``best_recording.html`` (Meshcat) when ``out`` is given.
@@ -384,6 +386,7 @@ class OptimizeSettings:
     bounds: Mapping[str, tuple[float, float]] | None = None
     address: str | None = None
     popsize: int | None = None
+    sigma0: float | None = None
     holdout_instances: int | None = None
     record: bool = True
     label: str = "optimized"
@@ -453,6 +456,9 @@ def optimize(scenario: sc.Scenario, settings: OptimizeSettings | None = None, *,
                         + ", ".join(space.clipped))
     if popsize is not None:
         _check_int("popsize", popsize, 2 if optimizer in CMA_OPTIMIZERS else 1)
+    if st.sigma0 is not None and (isinstance(st.sigma0, bool) or not isinstance(
+            st.sigma0, (int, float)) or not 0.0 < float(st.sigma0) <= 1.0):
+        raise ValueError(f"sigma0 must be a number in (0, 1]; got {st.sigma0!r}")
     check_fidelity(st.fidelity, st.low_fraction, st.promote, optimizer)
     train_seeds = tuple(base.random_seed + k for k in range(instances))
     holdout_seeds = tuple(base.random_seed + instances + j for j in range(holdout))
@@ -464,6 +470,8 @@ def optimize(scenario: sc.Scenario, settings: OptimizeSettings | None = None, *,
     header = {"kind": "header", "format": FORMAT, "scenario_hash": s_hash, "config": {
         "optimizer": optimizer, "seed": seed, "popsize": popsize,
         "space": space.describe(), "evaluation": config.to_dict()}}
+    if st.sigma0 is not None:  # only when set: journals made before it resume unchanged
+        header["config"]["sigma0"] = float(st.sigma0)
     halving = None
     if st.fidelity == "halving":  # full runs keep the header they always had
         halving = (low_config(config, st.low_fraction), float(st.promote))
@@ -493,7 +501,8 @@ def optimize(scenario: sc.Scenario, settings: OptimizeSettings | None = None, *,
         engine = _Engine(space, ex, journal, s_hash, budget, objective, st.progress,
                          f"{optimizer} {objective}", on_evaluation, halving=halving)
         trace = minimize(optimizer, engine, space.start_unit(), budget, seed=seed,
-                         popsize=popsize)
+                         popsize=popsize, **({} if st.sigma0 is None
+                                             else {"sigma0": float(st.sigma0)}))
         engine.close()
         entries = journal.entries[:len(trace.f)]
         best = entries[trace.best_index]

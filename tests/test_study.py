@@ -130,6 +130,7 @@ def test_existing_cell_is_reused_only_for_its_own_settings(tiny_study, tmp_path)
                   ladder_stop=0, curriculum=False, early_stop=False, train_instances=2,
                   warm_start="flat"),
     StudySettings(terrains=("incline@20", "stairs_down@all"), duration=12.5, cross_instances=4),
+    StudySettings(train_instances=2, warm_sigma0=0.08),
 ])
 def test_study_command_args_give_the_settings_back(st):
     """The command a policy header names makes the same study (settings and cell key)."""
@@ -149,7 +150,7 @@ def test_study_command_args_give_the_settings_back(st):
 @pytest.mark.parametrize("st", [
     StudySettings(),
     StudySettings(budget=7, optimizer="cmaes", train_instances=2, seed=3, early_stop=False,
-                  space="default", fidelity="full"),
+                  space="default", fidelity="full", warm_sigma0=0.1),
 ])
 def test_cell_search_settings_follow_the_study_settings(st, tmp_path):
     """One place says how a study cell searches; the benches use it too."""
@@ -164,6 +165,19 @@ def test_cell_search_settings_follow_the_study_settings(st, tmp_path):
         assert (o.early_stop is not None) == st.early_stop
         assert (o.objective, o.holdout_instances, o.record, o.out, o.workers) == (
             "val", 0, False, tmp_path, 2)
+        assert o.sigma0 is None  # from the preset: the optimiser's own step
+        warm = cell_search_settings(formation, st, out=None, warm=True)
+        assert warm.sigma0 == st.warm_sigma0
+
+
+def test_warm_sigma0_is_part_of_the_cell_key_only_when_set():
+    from modrob_drake.study.settings import validate_settings
+
+    assert "warm_sigma0" not in StudySettings().key()  # the running studies' cells stay valid
+    assert StudySettings(warm_sigma0=0.08).key()["warm_sigma0"] == 0.08
+    for bad in (0.0, 1.5, -1.0):
+        with pytest.raises(ValueError, match="--warm-sigma0"):
+            validate_settings(StudySettings(warm_sigma0=bad))
 
 
 def test_policy_header_names_the_command_and_reads_back(tiny_study):

@@ -274,13 +274,14 @@ def _existing_cell(cell_dir: Path, st: StudySettings, warm: str | None, *,
 def cell_search_settings(formation: str, st: StudySettings, *, out: Path | None,
                          workers: int | None = None, executor: str = "process",
                          address: str | None = None, resume: bool = False,
-                         progress: bool = False, label: str = ""):
+                         progress: bool = False, label: str = "", warm: bool = False):
     """The :class:`~modrob_drake.optimize.OptimizeSettings` of one study cell's search
     (issue 14 §4): ``st``'s optimizer, budget, seed and training instances, objective
     Val (report eq. 21), no held-out instances or recording (the study re-scores
     itself), early termination when ``st.early_stop``, ``st.fidelity`` and the
-    formation's gait space (:func:`space_for`). The study, ``bench/study_workers.py``
-    and ``bench/train_instances.py`` search with exactly these settings."""
+    formation's gait space (:func:`space_for`), and for a ``warm`` start (another
+    cell's gait) ``st.warm_sigma0``. The study, ``bench/study_workers.py`` and
+    ``bench/train_instances.py`` search with exactly these settings."""
     from ..early_stop import EarlyStop
     from ..optimize import OptimizeSettings
 
@@ -289,7 +290,8 @@ def cell_search_settings(formation: str, st: StudySettings, *, out: Path | None,
         executor=executor, address=address, seed=st.seed, out=out, resume=resume,
         instances=st.train_instances, holdout_instances=0, record=False, progress=progress,
         label=label, early_stop=EarlyStop() if st.early_stop else None,
-        gait_space=space_for(formation, st.space), fidelity=st.fidelity)
+        gait_space=space_for(formation, st.space), fidelity=st.fidelity,
+        sigma0=st.warm_sigma0 if warm else None)
 
 
 def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
@@ -318,7 +320,7 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
     result = optimize(scenario, cell_search_settings(
         formation, st, out=cell_dir, workers=workers, executor=executor, address=address,
         resume=resume or (cell_dir / "journal.jsonl").exists(), progress=progress,
-        label=f"{formation}__{terrain}"))
+        label=f"{formation}__{terrain}", warm=start is not None))
     return _finish_cell(
         formation, terrain, st, cell_dir, result.best_scenario, warm=warm, started=started,
         workers=workers if executor == "process" else None,

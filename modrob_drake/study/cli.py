@@ -51,6 +51,9 @@ def register(subparsers) -> argparse.ArgumentParser:
                    "optimising them (default 2; 0: optimise every level)")
     p.add_argument("--train-instances", type=int, default=1,
                    help="terrain instances averaged per evaluation during optimisation")
+    p.add_argument("--warm-sigma0", type=float, metavar="S",
+                   help="CMA-ES initial step (unit coordinates) for a cell that starts from "
+                   "another cell's gait (default: 0.25, as from the preset)")
     p.add_argument("--optimizer", choices=OPTIMIZERS, default="bipop",
                    help="bipop / ipop: pycma's CMA-ES with BIPOP / IPOP restarts (default "
                    "bipop); cmaes: one CMA-ES run restarted at random points; powell; ga")
@@ -102,7 +105,8 @@ def settings_from_args(args: argparse.Namespace):
                        cross_instances=args.cross_instances, warm_start=args.warm_start,
                        curriculum=not args.no_curriculum, cross_scope=args.cross_scope,
                        early_stop=not args.no_early_stop, space=args.space,
-                       fidelity=args.fidelity, ladder_stop=args.ladder_stop)
+                       fidelity=args.fidelity, ladder_stop=args.ladder_stop,
+                       warm_sigma0=args.warm_sigma0)
 
 
 def _cmd_study(args: argparse.Namespace) -> int:

@@ -100,6 +100,12 @@ class StudySettings:
     #: the gait of the last level optimised (:func:`~.cells.carry_cell`). 0: off
     #: (every level optimised). Part of :meth:`key` (when on).
     ladder_stop: int = 2
+    #: CMA-ES's initial step (unit coordinates) for a cell that starts from another
+    #: cell's gait (the curriculum's easier level or ``warm_start``); None: the
+    #: optimiser's 0.25, as for a cell that starts from the preset gait. A start that
+    #: already crosses the easier level is refined near it instead of sampled a quarter
+    #: of each range away. Part of :meth:`key` (when set).
+    warm_sigma0: float | None = None
 
     def key(self) -> dict:
         """The settings that decide a cell's numbers (a cell is reused only for the same key)."""
@@ -113,7 +119,8 @@ class StudySettings:
                 **({"early_stop": True} if self.early_stop else {}),
                 **({"space": self.space} if self.space != "default" else {}),
                 **({"fidelity": self.fidelity} if self.fidelity != "full" else {}),
-                **({"ladder_stop": self.ladder_stop} if self.ladder_stop else {})}
+                **({"ladder_stop": self.ladder_stop} if self.ladder_stop else {}),
+                **({"warm_sigma0": self.warm_sigma0} if self.warm_sigma0 is not None else {})}
 
 
     def command_args(self) -> list[str]:
@@ -137,7 +144,7 @@ class StudySettings:
                            ("train_instances", "--train-instances"),
                            ("optimizer", "--optimizer"), ("space", "--space"),
                            ("fidelity", "--fidelity"), ("duration", "--duration"),
-                           ("seed", "--seed")):
+                           ("seed", "--seed"), ("warm_sigma0", "--warm-sigma0")):
             v = getattr(self, name)
             if v != getattr(d, name) and v is not None:
                 args += [flag, repr(v) if isinstance(v, float) else str(v)]
@@ -217,6 +224,9 @@ def validate_settings(st: StudySettings) -> StudySettings:
         raise ValueError(f"--instances must be >= 1; got {st.instances}")
     if st.train_instances < 1:
         raise ValueError(f"--train-instances must be >= 1; got {st.train_instances}")
+    if st.warm_sigma0 is not None and (isinstance(st.warm_sigma0, bool) or not isinstance(
+            st.warm_sigma0, (int, float)) or not 0.0 < float(st.warm_sigma0) <= 1.0):
+        raise ValueError(f"--warm-sigma0 must be a number in (0, 1]; got {st.warm_sigma0!r}")
     warm = st.warm_start
     if warm is not None:
         try:

@@ -1,0 +1,115 @@
+"""How far does a study cell's search get from a warm start? (issue 14 §4: curriculum)
+
+    python bench/warm_search.py --formation caterpillar-9 --terrain stairs_up@0.06
+        --start DIR [--compare DIR] [--variant sigma0=0.08,train=2 ...]
+        [--budget 200] [--duration 60] [--holdout 6] [--workers 2] [--out DIR]
+
+A ladder level's cell in ``modrob study`` starts from the next easier level's
+best gait (the curriculum). This bench runs that cell's search exactly as the
+study does (:func:`modrob_drake.study.cells.cell_search_settings`: Val, BIPOP,
+successive halving, the formation's gait space, early stop, ``--budget``) from
+the gait in ``--start`` (a folder with a ``best.yaml``: a study cell's, or an
+earlier variant's ``best.yaml`` written here), once per ``--variant``:
+``sigma0=S`` (CMA-ES's initial step in unit coordinates; the study's is 0.25,
+``--warm-sigma0``) and ``train=K`` (training courses per evaluation,
+``--train-instances``). It then re-scores each best gait, and the gait of the
+study cell ``--compare`` (that level's own cell), on the same ``--holdout``
+held-out courses (seeds 1000, 1001, ...; the study's table uses the first 3).
+
+Prints one JSON object: per variant the training Val of the start and of the
+best gait, the optimisation's wall seconds, and per held-out course success and
+Val; the same for ``--compare``. Each variant's journal and ``best.yaml`` are
+kept under ``--out`` (a rerun resumes them). One cell is an anecdote: run several.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from modrob_drake import scenario as sc  # noqa: E402
+from modrob_drake.optimize import optimize  # noqa: E402
+from modrob_drake.study.cells import cell_scenario, cell_search_settings, rescore  # noqa: E402
+from modrob_drake.study.settings import HOLDOUT_SEED_BASE, StudySettings  # noqa: E402
+
+
+def _variant(text: str) -> dict:
+    out = {"sigma0": None, "train": 1}
+    for item in filter(None, text.split(",")):
+        key, sep, value = item.partition("=")
+        if not sep or key not in out:
+            raise ValueError(f"--variant {text!r}: items are sigma0=S and train=K")
+        out[key] = float(value) if key == "sigma0" else int(value)
+    return out
+
+
+def _rows(rows: list[dict]) -> dict:
+    return {"success": [bool(x["success"]) for x in rows],
+            "crossed": sum(bool(x["success"]) for x in rows),
+            "val": [x.get("val") for x in rows]}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--formation", required=True)
+    ap.add_argument("--terrain", required=True)
+    ap.add_argument("--start", required=True, help="folder with the start gait's best.yaml")
+    ap.add_argument("--compare", help="the study cell of --terrain (its best.yaml)")
+    ap.add_argument("--variant", action="append", default=[],
+                    help="sigma0=S,train=K (repeatable; default sigma0=0.08,train=2)")
+    ap.add_argument("--budget", type=int, default=200)
+    ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--holdout", type=int, default=6)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="out/bench_warm_search")
+    args = ap.parse_args(argv)
+    try:
+        variants = [_variant(v) for v in args.variant or ["sigma0=0.08,train=2"]]
+    except ValueError as e:
+        ap.error(str(e))
+    for d in filter(None, (args.start, args.compare)):
+        if not (Path(d) / "best.yaml").is_file():
+            ap.error(f"{d}: no best.yaml there")
+    start_gait = sc.load_scenario(Path(args.start) / "best.yaml").controller
+    seeds = [HOLDOUT_SEED_BASE + j for j in range(args.holdout)]
+    report = {"settings": vars(args), "holdout_seeds": seeds, "variants": []}
+    for v in variants:
+        scenario = cell_scenario(args.formation, args.terrain, duration=args.duration,
+                                 seed=args.seed)
+        scenario.controller = start_gait
+        scenario.validate()
+        name = f"sigma{v['sigma0'] or 'default'}_train{v['train']}"
+        d = Path(args.out) / f"{args.formation}__{args.terrain}" / name
+        st = StudySettings(budget=args.budget, train_instances=v["train"], seed=args.seed,
+                           duration=args.duration)
+        settings = dataclasses.replace(
+            cell_search_settings(args.formation, st, out=d, workers=args.workers,
+                                 resume=(d / "journal.jsonl").exists(),
+                                 label=f"{args.formation}__{args.terrain}", warm=True),
+            sigma0=v["sigma0"])
+        t = time.perf_counter()
+        r = optimize(scenario, settings)
+        wall = time.perf_counter() - t
+        row = {**v, "start_train_val": r.start_value(), "train_val": r.best_objective,
+               "optimisation_wall_s": wall,
+               **_rows(rescore(r.best_scenario, seeds, workers=args.workers))}
+        report["variants"].append(row)
+        print(f"{name}: {row['crossed']} of {len(seeds)} crossed", file=sys.stderr, flush=True)
+    if args.compare:
+        best = sc.load_scenario(Path(args.compare) / "best.yaml")
+        best.duration = args.duration
+        report["compare"] = _rows(rescore(best, seeds, workers=args.workers))
+    print(json.dumps(report, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -162,3 +162,31 @@ def test_supervisor_hold_first_is_read_from_yaml():
     s = sc.load_scenario(data="a:\n  camera: {enabled: true}\n  supervisor: {policy: p.yaml, hold_first: true}\n")
     assert s.supervisor.hold_first is True
     assert sc.load_scenario(data="a:\n  camera: {enabled: true}\n  supervisor: {policy: p.yaml}\n").supervisor.hold_first is False
+
+
+POLICIES = sorted((repo_root() / "systems" / "policies").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("path", POLICIES, ids=[p.stem for p in POLICIES])
+def test_shipped_policy_loads_and_names_the_command_that_made_it(path):
+    from modrob_drake.policy import GaitPolicy
+
+    policy = GaitPolicy.load(path)
+    assert policy.entries and policy.groups()
+    head = [ln for ln in path.read_text().splitlines() if ln.startswith("#")]
+    assert any(ln.startswith("#   modrob study ") for ln in head), "no command in the header"
+
+
+def test_supervised_scenarios_use_a_policy_with_their_formation():
+    """A scenario's supervisor reads a shipped policy with gaits for the scenario's formation."""
+    from modrob_drake.builder import resolve_data_path
+    from modrob_drake.policy import GaitPolicy
+
+    supervised = [(p, n) for p, n in CASES
+                  if sc.load_scenario(p, name=n).supervisor.policy]
+    assert supervised
+    for path, name in supervised:
+        s = sc.load_scenario(path, name=name)
+        policy = GaitPolicy.load(resolve_data_path(s.supervisor.policy))
+        formation = s.formation.preset
+        assert any(e.formation == formation for e in policy.entries), (path, formation)

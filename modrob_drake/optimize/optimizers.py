@@ -66,7 +66,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 __all__ = ["OPTIMIZERS", "POPULATION_OPTIMIZERS", "CMA_OPTIMIZERS", "OptimizerTrace", "minimize",
-           "BudgetExhausted"]
+           "BudgetExhausted", "DEFAULT_SIGMA0", "check_sigma0"]
 
 #: The optimiser names :func:`minimize` accepts.
 OPTIMIZERS = ("powell", "cmaes", "ipop", "bipop", "ga")
@@ -356,6 +356,13 @@ def _ga(ledger: _Ledger, x0: np.ndarray, rng: np.random.Generator, popsize,
 _RUNNERS = {"powell": _powell, "cmaes": _cmaes, "ipop": _ipop, "bipop": _bipop, "ga": _ga}
 
 
+def check_sigma0(sigma0, option: str = "sigma0") -> None:
+    """``ValueError`` naming ``option`` unless ``sigma0`` is a number in (0, 1]."""
+    if isinstance(sigma0, bool) or not isinstance(sigma0, (int, float, np.floating)) \
+            or not 0.0 < float(sigma0) <= 1.0:
+        raise ValueError(f"{option} must be a number in (0, 1]; got {sigma0!r}")
+
+
 def minimize(optimizer: str, fun: BatchObjective, x0, budget: int, *, seed: int = 0,
              popsize: int | None = None, evaluate_start: bool = True,
              sigma0: float = DEFAULT_SIGMA0) -> OptimizerTrace:
@@ -396,9 +403,7 @@ def minimize(optimizer: str, fun: BatchObjective, x0, budget: int, *, seed: int 
             popsize, (int, np.integer)) or popsize < (2 if optimizer in CMA_OPTIMIZERS else 1)):
         raise ValueError(f"popsize must be an integer >= 2 (CMA-ES) or >= 1 (GA); "
                          f"got {popsize!r}")
-    if isinstance(sigma0, bool) or not isinstance(sigma0, (int, float, np.floating)) \
-            or not 0.0 < float(sigma0) <= 1.0:
-        raise ValueError(f"sigma0 must be a number in (0, 1]; got {sigma0!r}")
+    check_sigma0(sigma0)
     x0 = np.asarray(x0, dtype=float)
     if x0.ndim != 1 or x0.size < 1 or not np.all(np.isfinite(x0)):
         raise ValueError(f"x0 must be a finite 1-D point of [0, 1]^d; got {x0!r}")

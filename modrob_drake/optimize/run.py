@@ -43,7 +43,7 @@ from .evaluation import OBJECTIVES, EvalConfig, check_objective
 from .executors import EXECUTORS, default_workers, make_executor
 from .fidelity import check_fidelity, low_config, simulated_seconds
 from .journal import FORMAT, Journal, JournalError, scenario_hash
-from .optimizers import CMA_OPTIMIZERS, OPTIMIZERS, minimize
+from .optimizers import CMA_OPTIMIZERS, DEFAULT_SIGMA0, OPTIMIZERS, check_sigma0, minimize
 from .report import best_so_far, history_csv, natural, plot_convergence
 from .space import ParameterSpace, short_names
 
@@ -456,9 +456,8 @@ def optimize(scenario: sc.Scenario, settings: OptimizeSettings | None = None, *,
                         + ", ".join(space.clipped))
     if popsize is not None:
         _check_int("popsize", popsize, 2 if optimizer in CMA_OPTIMIZERS else 1)
-    if st.sigma0 is not None and (isinstance(st.sigma0, bool) or not isinstance(
-            st.sigma0, (int, float)) or not 0.0 < float(st.sigma0) <= 1.0):
-        raise ValueError(f"sigma0 must be a number in (0, 1]; got {st.sigma0!r}")
+    if st.sigma0 is not None:
+        check_sigma0(st.sigma0)
     check_fidelity(st.fidelity, st.low_fraction, st.promote, optimizer)
     train_seeds = tuple(base.random_seed + k for k in range(instances))
     holdout_seeds = tuple(base.random_seed + instances + j for j in range(holdout))
@@ -501,8 +500,8 @@ def optimize(scenario: sc.Scenario, settings: OptimizeSettings | None = None, *,
         engine = _Engine(space, ex, journal, s_hash, budget, objective, st.progress,
                          f"{optimizer} {objective}", on_evaluation, halving=halving)
         trace = minimize(optimizer, engine, space.start_unit(), budget, seed=seed,
-                         popsize=popsize, **({} if st.sigma0 is None
-                                             else {"sigma0": float(st.sigma0)}))
+                         popsize=popsize,
+                         sigma0=DEFAULT_SIGMA0 if st.sigma0 is None else float(st.sigma0))
         engine.close()
         entries = journal.entries[:len(trace.f)]
         best = entries[trace.best_index]

@@ -224,9 +224,10 @@ def validate_settings(st: StudySettings) -> StudySettings:
         raise ValueError(f"--instances must be >= 1; got {st.instances}")
     if st.train_instances < 1:
         raise ValueError(f"--train-instances must be >= 1; got {st.train_instances}")
-    if st.warm_sigma0 is not None and (isinstance(st.warm_sigma0, bool) or not isinstance(
-            st.warm_sigma0, (int, float)) or not 0.0 < float(st.warm_sigma0) <= 1.0):
-        raise ValueError(f"--warm-sigma0 must be a number in (0, 1]; got {st.warm_sigma0!r}")
+    if st.warm_sigma0 is not None:
+        from ..optimize.optimizers import check_sigma0
+
+        check_sigma0(st.warm_sigma0, "--warm-sigma0")
     warm = st.warm_start
     if warm is not None:
         try:

@@ -10,6 +10,7 @@ then writes exactly the journal (and table) of an uninterrupted run.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -181,6 +182,12 @@ def test_dataset_sigterm_leaves_no_staging_folder(tmp_path):
     assert os.listdir(tmp_path) == []
 
 
+#: Ray's own info-level log lines (its Python logger's, and its C++ core's, such as
+#: the line saying it made an authentication token on a machine's first local Ray).
+_RAY_INFO = re.compile(r"^(\d{4}-\d\d-\d\d [\d:,]+\tINFO \S+\.py:\d+ -- "
+                       r"|\[\d{4}-\d\d-\d\d [\d:,]+ I \d+ \d+\] \S+\.cc:\d+: )")
+
+
 def test_optimize_ray_sigterm_stops_the_actors(tmp_path):
     pytest.importorskip("ray")
     out = tmp_path / "ray"
@@ -188,5 +195,5 @@ def test_optimize_ray_sigterm_stops_the_actors(tmp_path):
     seen = _wait_for(p, lambda: _evaluations(out) >= 2)
     err = _stop(p, signal.SIGTERM, seen)
     assert p.returncode == 143, err
-    ours = [ln for ln in err.strip().splitlines() if "Started a local Ray instance" not in ln]
+    ours = [ln for ln in err.strip().splitlines() if not _RAY_INFO.match(ln)]
     assert ours == ["modrob: terminated (SIGTERM); workers stopped"], err

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -70,13 +71,41 @@ def _cluster_processes(temp_dir: str) -> list:
     return list(found.values())
 
 
-def _raylet_pid(temp_dir: str, node_manager_port: int) -> int:
+def _raylet(temp_dir: str, node_manager_port: int):
     for p in _cluster_processes(temp_dir):
         cmd = p.cmdline()
         if cmd and cmd[0].endswith("raylet") and \
                 f"--node_manager_port={node_manager_port}" in cmd:
-            return p.pid
+            return p
     raise AssertionError(f"no raylet with node manager port {node_manager_port}")
+
+
+def _evaluating(raylet) -> bool:
+    """Whether an actor of this node is running an evaluation now (Ray titles the
+    process ``ray::_RayWorker.evaluate`` while it runs that method)."""
+    import psutil
+
+    for c in raylet.children(recursive=True):
+        try:
+            if any("_RayWorker.evaluate" in a for a in c.cmdline()):
+                return True
+        except (psutil.NoSuchProcess, psutil.AccessDenied):
+            continue
+    return False
+
+
+def _kill_node(raylet) -> None:
+    """The node dies: SIGKILL to its raylet and every process under it at once (its
+    actor cannot finish the evaluation it is running and send the result)."""
+    import psutil
+
+    procs = [raylet, *raylet.children(recursive=True)]
+    for p in procs:
+        try:
+            p.kill()
+        except psutil.NoSuchProcess:
+            pass
+    psutil.wait_procs(procs, timeout=10)
 
 
 def _stop_cluster(temp_dir: str) -> None:
@@ -97,11 +126,21 @@ def _stop_cluster(temp_dir: str) -> None:
     psutil.wait_procs(alive, timeout=10)
 
 
+def _auth_env(temp_dir: str) -> dict:
+    """Ray's token authentication (on by default in recent Ray): the cluster's own token,
+    in its folder (never ``~/.ray``), for its nodes and for the driver that connects."""
+    token = Path(temp_dir) / "auth_token"
+    if not token.is_file():
+        token.write_text(secrets.token_hex(32))
+        token.chmod(0o600)
+    return {"RAY_AUTH_TOKEN_PATH": str(token)}
+
+
 @pytest.fixture
 def ray_cluster():
     """``(address, temp_dir, worker node-manager port)`` of a head + one worker node, 1 CPU each."""
     temp_dir = tempfile.mkdtemp(prefix="rt", dir="/tmp")  # short: Ray's socket paths
-    env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg",
+    env = dict(os.environ, **_auth_env(temp_dir), PYTHONPATH=str(REPO), MPLBACKEND="Agg",
                # Notice a dead node within ~2 s, not the default ~30 s.
                RAY_health_check_period_ms="500", RAY_health_check_timeout_ms="1000",
                RAY_health_check_failure_threshold="3")
@@ -122,8 +161,9 @@ def ray_cluster():
         shutil.rmtree(temp_dir, ignore_errors=True)
 
 
-def _optimize(out: Path, *extra: str) -> subprocess.Popen:
-    env = dict(os.environ, PYTHONPATH=str(REPO), MPLBACKEND="Agg")
+def _optimize(out: Path, *extra: str, temp_dir: str | None = None) -> subprocess.Popen:
+    env = dict(os.environ, **(_auth_env(temp_dir) if temp_dir else {}), PYTHONPATH=str(REPO),
+               MPLBACKEND="Agg")
     return subprocess.Popen(
         [sys.executable, "-m", "modrob_drake.cli", "optimize", "caterpillar_flat",
          "--optimizer", "cmaes", "--budget", "8", "--duration", "2", "--seed", "0",
@@ -155,22 +195,23 @@ def test_two_node_cluster_gives_the_serial_journal_also_when_a_node_dies(ray_clu
     serial = (tmp_path / "serial" / "journal.jsonl").read_text()
 
     _finish(_optimize(tmp_path / "ray", "--executor", "ray", "--address", address,
-                      "--workers", "2"))
+                      "--workers", "2", temp_dir=temp_dir))
     assert (tmp_path / "ray" / "journal.jsonl").read_text() == serial
 
-    # Again, and kill the worker node's raylet once the first evaluation is in.
-    raylet = _raylet_pid(temp_dir, worker_nm_port)
+    # Again, and kill the worker node while its actor is running an evaluation (not
+    # merely once one is in the journal: that actor may have had no evaluation left).
+    raylet = _raylet(temp_dir, worker_nm_port)
     journal = tmp_path / "killed" / "journal.jsonl"
     proc = _optimize(tmp_path / "killed", "--executor", "ray", "--address", address,
-                     "--workers", "2")
+                     "--workers", "2", temp_dir=temp_dir)
     deadline = time.monotonic() + 180
-    while time.monotonic() < deadline and proc.poll() is None:
-        if journal.is_file() and '"kind":"evaluation"' in journal.read_text():
-            break
-        time.sleep(0.05)
-    n_before = len(_evaluations(journal))
-    assert proc.poll() is None and n_before < 8  # the kill lands mid-run
-    os.kill(raylet, signal.SIGKILL)
+    busy = False
+    while time.monotonic() < deadline and proc.poll() is None and not busy:
+        busy = _evaluating(raylet)
+        time.sleep(0.01)
+    n_before = len(_evaluations(journal)) if journal.is_file() else 0
+    assert busy and proc.poll() is None and n_before < 8  # the kill lands mid-evaluation
+    _kill_node(raylet)
     err = _finish(proc)
     assert "runs again on another actor" in err  # an evaluation was lost and re-run
     evals = _evaluations(journal)

@@ -94,36 +94,27 @@ def _evaluating(raylet) -> bool:
     return False
 
 
+def _signal_all(procs: list, sig: int, timeout: float) -> list:
+    """Send ``sig`` to every process; wait up to ``timeout`` s; those still alive."""
+    import psutil
+
+    for p in procs:
+        try:
+            p.send_signal(sig)
+        except psutil.NoSuchProcess:
+            pass
+    return psutil.wait_procs(procs, timeout=timeout)[1]
+
+
 def _kill_node(raylet) -> None:
     """The node dies: SIGKILL to its raylet and every process under it at once (its
     actor cannot finish the evaluation it is running and send the result)."""
-    import psutil
-
-    procs = [raylet, *raylet.children(recursive=True)]
-    for p in procs:
-        try:
-            p.kill()
-        except psutil.NoSuchProcess:
-            pass
-    psutil.wait_procs(procs, timeout=10)
+    _signal_all([raylet, *raylet.children(recursive=True)], signal.SIGKILL, 10)
 
 
 def _stop_cluster(temp_dir: str) -> None:
-    import psutil
-
-    procs = _cluster_processes(temp_dir)
-    for p in procs:
-        try:
-            p.send_signal(signal.SIGTERM)
-        except psutil.NoSuchProcess:
-            pass
-    _, alive = psutil.wait_procs(procs, timeout=5)
-    for p in alive:
-        try:
-            p.kill()
-        except psutil.NoSuchProcess:
-            pass
-    psutil.wait_procs(alive, timeout=10)
+    alive = _signal_all(_cluster_processes(temp_dir), signal.SIGTERM, 5)
+    _signal_all(alive, signal.SIGKILL, 10)
 
 
 def _auth_env(temp_dir: str) -> dict:

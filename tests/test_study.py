@@ -117,7 +117,7 @@ def test_existing_cell_is_reused_only_for_its_own_settings(tiny_study, tmp_path)
     with pytest.raises(ValueError, match="exists for other settings"):
         _existing_cell(d, st, None, carried=True)  # an optimised cell is not a carried one
     (d / "cell.json").write_text("{not json")
-    with pytest.raises(ValueError, match="not a study cell"):
+    with pytest.raises(ValueError, match="not a valid study cell .*; use another --out"):
         _existing_cell(d, st, None)
     assert _existing_cell(tmp_path / "none", st, None) is None
 

@@ -10,7 +10,6 @@
 from __future__ import annotations
 
 import copy
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -20,14 +19,15 @@ from typing import Any, Sequence
 import numpy as np
 
 from .. import scenario as sc
-from .._io import atomic_write_json
+from .._io import atomic_write_json, read_json_file
 from ..formation import from_name
 from ..gaits import preset_gait
 from .settings import (HOLDOUT_SEED_BASE, MIN_SUCCESS, START_XY, TARGET_SPEED, StudySettings,
                        space_for)
 
 __all__ = ["CELL_KEYS", "Cell", "cell_scenario", "terrain_group", "rescore", "stats", "run_cell",
-           "carry_cell", "gait_scenario", "cell_search_settings", "cell_note"]
+           "carry_cell", "gait_scenario", "cell_search_settings", "cell_note",
+           "cannot_cross_text"]
 
 
 def formation_kind(formation: str) -> str:
@@ -260,9 +260,9 @@ def _existing_cell(cell_dir: Path, st: StudySettings, warm: str | None, *,
     if not done.is_file():
         return None
     try:
-        old = json.loads(done.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as e:
-        raise ValueError(f"{done}: not a study cell ({e}); use another --out") from None
+        old = read_json_file(done, "study cell")
+    except ValueError as e:
+        raise ValueError(f"{e}; use another --out") from None
     if isinstance(old, dict) and old.get("settings") == st.key() \
             and old.get("warm_start") == warm and (not carried or old.get("evaluations") == 0):
         return Cell.from_dict(old, str(done))

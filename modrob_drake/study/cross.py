@@ -8,14 +8,13 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .._io import atomic_write_json
+from .._io import atomic_write_json, read_json_file
 from ..policy import GaitPolicy, PolicyEntry
 from .cells import Cell, gait_scenario, init_study_worker, rescore, stats, terrain_group
 from .settings import CROSS_SEED_BASE, MIN_SUCCESS, StudySettings
@@ -65,7 +64,7 @@ def cross_evaluate(cells: list[Cell], st: StudySettings, out: str | Path, *,
             ident = {"settings": st.key(), "seeds": seeds, "parameters": list(c.parameters),
                      "controller": c.controller}
             if path.is_file():
-                old = json.loads(path.read_text())
+                old = read_json_file(path, "cross-evaluation file")
                 if {k_: old.get(k_) for k_ in ident} == ident:
                     results[key] = old
                     continue

@@ -71,11 +71,10 @@ chain or an interrupt stops the others (:func:`run_in_threads`).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 from .. import scenario as sc
-from .._io import atomic_write_json, atomic_write_text
+from .._io import atomic_write_json, atomic_write_text, read_json_file
 from .cells import Cell, carry_cell, cell_scenario, rescore, run_cell, terrain_group
 from .cross import choose_gaits, choose_group_gaits, cross_evaluate, make_policy
 from .envelope import envelope, envelope_csv, envelope_md, ladder_of, plot_envelope
@@ -250,10 +249,7 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
             "warm_start": settings.warm_start}
     prev = out / "study.json"
     if prev.is_file():  # validated before anything is written
-        try:
-            old = json.loads(prev.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError, ValueError) as e:
-            raise ValueError(f"{prev}: not a study file ({e})") from None
+        old = read_json_file(prev, "study file")
         old_key = old.get("settings") if isinstance(old, dict) else None
         if old_key != meta["settings"]:
             diff = sorted(k for k in meta["settings"]

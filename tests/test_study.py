@@ -246,6 +246,54 @@ def test_study_status_reads_a_study_folder(tiny_study, tmp_path, capsys):
     assert "no study here" in capsys.readouterr().err
 
 
+def test_export_holds_the_results_and_resumes_to_the_same_study(tiny_study, tmp_path, capsys):
+    """--export copies the results (no journals, no recordings) all together; the export is a
+    study folder: --resume there reuses every exported cell and pair, and a cell missing
+    from it is optimised afresh to the same cell."""
+    import shutil
+
+    from modrob_drake.study.export import export_study
+
+    st, out, _ = tiny_study
+    before = sorted((p, p.stat().st_mtime_ns) for p in out.rglob("*"))
+    dest = tmp_path / "export"
+    assert main(["study", "--export", str(dest), "--out", str(out)]) == 0
+    assert "exported 4 finished cells and" in capsys.readouterr().out
+    assert sorted((p, p.stat().st_mtime_ns) for p in out.rglob("*")) == before  # reads only
+    names = {p.relative_to(dest).as_posix() for p in dest.rglob("*") if p.is_file()}
+    assert not any(n.endswith("journal.jsonl") or n.startswith("recordings/") for n in names)
+    for d in out.glob("cells/*"):
+        for name in ("cell.json", "best.yaml"):
+            assert (dest / "cells" / d.name / name).read_bytes() == (d / name).read_bytes()
+    pairs = sorted(p.name for p in (out / "cross").glob("*.json"))
+    assert pairs and sorted(p.name for p in (dest / "cross").glob("*.json")) == pairs
+    for name in ("study.json", "table.csv", "policy.yaml", "envelope.md"):
+        assert (dest / name).read_bytes() == (out / name).read_bytes()
+
+    # The export resumes: nothing is redone, the tables come out the same.
+    stamps = {p: p.stat().st_mtime_ns for p in dest.glob("cells/*/cell.json")}
+    study(st, dest, executor="serial", progress=False, record=False, resume=True)
+    assert {p: p.stat().st_mtime_ns for p in dest.glob("cells/*/cell.json")} == stamps
+    assert (dest / "table.csv").read_text() == (out / "table.csv").read_text()
+    # A cell not in the export (it was being optimised) runs afresh: the same cell.
+    again = tmp_path / "again"
+    export_study(out, again)
+    shutil.rmtree(again / "cells" / "quadruped__flat")
+    study(st, again, executor="serial", progress=False, record=False, resume=True)
+    redone = json.loads((again / "cells" / "quadruped__flat" / "cell.json").read_text())
+    orig = json.loads((out / "cells" / "quadruped__flat" / "cell.json").read_text())
+    assert {**redone, "wall_s": 0} == {**orig, "wall_s": 0}
+    assert (again / "table.csv").read_text() == (out / "table.csv").read_text()
+
+    # Refused: a folder that is not new, one inside the study, a folder with no study.
+    for bad, msg in ((dest, "not an empty folder"), (out / "x", "outside the study"),
+                     (tmp_path / "y", "no study here")):
+        src = tmp_path if msg == "no study here" else out
+        assert main(["study", "--export", str(bad), "--out", str(src)]) == 2
+        assert msg in capsys.readouterr().err
+    assert not (out / "x").exists() and not (tmp_path / "y").exists()
+
+
 def test_study_bad_input(tmp_path, capsys):
     assert main(["study", "--formations", "worm-3", "--terrains", "flat", "--budget", "1",
                  "--out", str(tmp_path / "s"), "--quiet"]) == 2

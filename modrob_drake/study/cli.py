@@ -81,6 +81,12 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="print how far the study in --out has got (cells optimised, carried, "
                    "started with their evaluations so far, not started; the outputs) and "
                    "exit; reads only, so it can run beside the study")
+    p.add_argument("--export", metavar="DIR",
+                   help="copy the results of the study in --out (study.json, each finished "
+                   "cell's cell.json and best.yaml, the cross-evaluation's pairs, the tables, "
+                   "policy and plots), without its journals and recordings, to the new "
+                   "folder DIR and exit; DIR is a study folder that --resume continues "
+                   "(what is not finished runs there afresh)")
     p.add_argument("--no-recording", action="store_true")
     p.add_argument("--no-early-stop", action="store_true",
                    help="run every optimisation rollout to the end (default: stop stuck, "
@@ -120,6 +126,16 @@ def _cmd_study(args: argparse.Namespace) -> int:
             print(status_md(study_status(args.out)), end="")
         except ValueError as e:
             raise CliError(str(e)) from None
+        return 0
+    if args.export:
+        from .export import export_study
+
+        try:
+            got = export_study(args.out, args.export)
+        except ValueError as e:
+            raise CliError(str(e)) from None
+        print(f"exported {got['cells']} finished cells and {got['cross']} cross-evaluation "
+              f"pairs to {got['dest']} ({got['bytes'] / 1e6:.2f} MB)")
         return 0
     st = settings_from_args(args)
     try:

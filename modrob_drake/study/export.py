@@ -1,0 +1,76 @@
+"""``modrob study --export DIR``: a study's results without its optimisation records.
+
+A study folder (SPEC §6) holds, besides its results, every cell's optimisation
+journal, history and convergence plot, and the recordings: tens of MB for the
+default study. Its results are small: ``study.json``, each finished cell's
+``cell.json`` (the gait, its held-out re-scores and measured reasons) and
+``best.yaml`` (that gait as a runnable scenario), the cross-evaluation's pair
+files, and the tables, policy and plots once the study is done. That is what a
+lab shares, commits beside an analysis, or carries to another machine.
+
+The export is itself a study folder: ``modrob study --resume --out DIR`` (with
+the study's settings) reuses every exported cell and pair and runs only what
+is missing (a cell that was still being optimised starts afresh: its journal
+is not exported). :func:`export_study` writes nothing in the study folder.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from .._io import read_json_file
+from .cells import Cell
+
+__all__ = ["EXPORTED", "export_study"]
+
+#: A study's own top-level results that an export copies (when present).
+EXPORTED = ("study.json", "table.csv", "table.md", "cross.csv", "cross.md", "policy.yaml",
+            "heatmap.png", "envelope.csv", "envelope.md", "envelope.png")
+#: What an export copies of each finished cell.
+CELL_FILES = ("cell.json", "best.yaml")
+
+
+def export_study(out: str | Path, dest: str | Path) -> dict:
+    """Copy the results of the study in ``out`` to the new folder ``dest``; all together.
+
+    Copies :data:`EXPORTED` (those present), each finished cell's
+    :data:`CELL_FILES` (a cell is finished when its ``cell.json`` is a valid
+    study cell; its ``best.yaml`` must be there too) and ``cross/*.json``.
+    ``dest`` must not exist or be empty (an export never replaces files), and
+    must not be inside ``out``. The files appear together or not at all
+    (:func:`~modrob_drake.outdir.staged_dir`). Returns ``{"dest", "cells",
+    "cross", "bytes"}``. ``ValueError`` for a folder that holds no study, a
+    finished cell without its ``best.yaml``, or a ``dest`` that is not new.
+    """
+    from ..outdir import OutputDirError, staged_dir
+    from .run import STUDY_OUTPUTS
+
+    out, dest = Path(out), Path(dest)
+    meta = out / "study.json"
+    if not meta.is_file():
+        raise ValueError(f"{out}: no study here (no study.json)")
+    read_json_file(meta, "study file")
+    if dest.resolve() == out.resolve() or out.resolve() in dest.resolve().parents:
+        raise ValueError(f"--export {dest}: must be a folder outside the study {out}")
+    if dest.exists() and (not dest.is_dir() or any(dest.iterdir())):
+        raise OutputDirError(f"--export {dest}: exists and is not an empty folder; "
+                             "choose a new folder")
+    cells = []
+    for done in sorted((out / "cells").glob("*/cell.json")):
+        Cell.from_dict(read_json_file(done, "study cell"), str(done))  # a valid cell only
+        if not (done.parent / "best.yaml").is_file():
+            raise ValueError(f"{done.parent}: a finished cell without its best.yaml")
+        cells.append(done.parent)
+    pairs = sorted((out / "cross").glob("*.json"))
+    size = 0
+    with staged_dir(dest, own=STUDY_OUTPUTS, option="--export", command="study") as stage:
+        copies = [(out / name, stage / name) for name in EXPORTED if (out / name).is_file()]
+        copies += [(d / name, stage / "cells" / d.name / name) for d in cells
+                   for name in CELL_FILES]
+        copies += [(p, stage / "cross" / p.name) for p in pairs]
+        for src, dst in copies:
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dst)
+            size += dst.stat().st_size
+    return {"dest": str(dest), "cells": len(cells), "cross": len(pairs), "bytes": size}

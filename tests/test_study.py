@@ -258,10 +258,11 @@ def test_export_holds_the_results_and_resumes_to_the_same_study(tiny_study, tmp_
     before = sorted((p, p.stat().st_mtime_ns) for p in out.rglob("*"))
     dest = tmp_path / "export"
     assert main(["study", "--export", str(dest), "--out", str(out)]) == 0
-    assert "exported 4 finished cells and" in capsys.readouterr().out
+    assert "exported 4 finished cells, 0 started" in capsys.readouterr().out
     assert sorted((p, p.stat().st_mtime_ns) for p in out.rglob("*")) == before  # reads only
     names = {p.relative_to(dest).as_posix() for p in dest.rglob("*") if p.is_file()}
     assert not any(n.endswith("journal.jsonl") or n.startswith("recordings/") for n in names)
+    assert (dest / "cells").is_dir() and (dest / "study.json").is_file()
     for d in out.glob("cells/*"):
         for name in ("cell.json", "best.yaml"):
             assert (dest / "cells" / d.name / name).read_bytes() == (d / name).read_bytes()
@@ -275,14 +276,22 @@ def test_export_holds_the_results_and_resumes_to_the_same_study(tiny_study, tmp_
     study(st, dest, executor="serial", progress=False, record=False, resume=True)
     assert {p: p.stat().st_mtime_ns for p in dest.glob("cells/*/cell.json")} == stamps
     assert (dest / "table.csv").read_text() == (out / "table.csv").read_text()
-    # A cell not in the export (it was being optimised) runs afresh: the same cell.
+    # A cell being optimised is exported as its journal, and the resume finishes it to the
+    # same cell; a cell not exported at all runs afresh to the same cell too.
+    stopped = tmp_path / "stopped"
+    shutil.copytree(out, stopped)
+    (stopped / "cells" / "quadruped__flat" / "cell.json").unlink()  # as if stopped mid-cell
     again = tmp_path / "again"
-    export_study(out, again)
-    shutil.rmtree(again / "cells" / "quadruped__flat")
+    got = export_study(stopped, again)
+    assert (got["cells"], got["started"]) == (3, 1)
+    assert (again / "cells" / "quadruped__flat" / "journal.jsonl").read_bytes() == \
+        (out / "cells" / "quadruped__flat" / "journal.jsonl").read_bytes()
+    shutil.rmtree(again / "cells" / "caterpillar-6__stairs_up_small")
     study(st, again, executor="serial", progress=False, record=False, resume=True)
-    redone = json.loads((again / "cells" / "quadruped__flat" / "cell.json").read_text())
-    orig = json.loads((out / "cells" / "quadruped__flat" / "cell.json").read_text())
-    assert {**redone, "wall_s": 0} == {**orig, "wall_s": 0}
+    for name in ("quadruped__flat", "caterpillar-6__stairs_up_small"):
+        redone = json.loads((again / "cells" / name / "cell.json").read_text())
+        orig = json.loads((out / "cells" / name / "cell.json").read_text())
+        assert {**redone, "wall_s": 0} == {**orig, "wall_s": 0}, name
     assert (again / "table.csv").read_text() == (out / "table.csv").read_text()
 
     # Refused: a folder that is not new, one inside the study, a folder with no study.

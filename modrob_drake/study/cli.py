@@ -84,9 +84,9 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--export", metavar="DIR",
                    help="copy the results of the study in --out (study.json, each finished "
                    "cell's cell.json and best.yaml, the cross-evaluation's pairs, the tables, "
-                   "policy and plots), without its journals and recordings, to the new "
-                   "folder DIR and exit; DIR is a study folder that --resume continues "
-                   "(what is not finished runs there afresh)")
+                   "policy and plots; a started cell's journal), without finished cells' "
+                   "journals and the recordings, to the new folder DIR and exit; DIR is a "
+                   "study folder that --resume continues")
     p.add_argument("--no-recording", action="store_true")
     p.add_argument("--no-early-stop", action="store_true",
                    help="run every optimisation rollout to the end (default: stop stuck, "
@@ -134,8 +134,9 @@ def _cmd_study(args: argparse.Namespace) -> int:
             got = export_study(args.out, args.export)
         except ValueError as e:
             raise CliError(str(e)) from None
-        print(f"exported {got['cells']} finished cells and {got['cross']} cross-evaluation "
-              f"pairs to {got['dest']} ({got['bytes'] / 1e6:.2f} MB)")
+        print(f"exported {got['cells']} finished cells, {got['started']} started (their "
+              f"journals) and {got['cross']} cross-evaluation pairs to {got['dest']} "
+              f"({got['bytes'] / 1e6:.2f} MB)")
         return 0
     st = settings_from_args(args)
     try:

@@ -10,8 +10,11 @@ lab shares, commits beside an analysis, or carries to another machine.
 
 The export is itself a study folder: ``modrob study --resume --out DIR`` (with
 the study's settings) reuses every exported cell and pair and runs only what
-is missing (a cell that was still being optimised starts afresh: its journal
-is not exported). :func:`export_study` writes nothing in the study folder.
+is missing. A cell still being optimised is exported as its journal, so the
+resume continues its search where it was (a journal is the one record of a
+search; those of finished cells are left out). :func:`export_study` writes
+nothing in the study folder, so it can run beside the study: a cell that
+finishes meanwhile is exported as it was when the export listed it.
 """
 
 from __future__ import annotations
@@ -36,11 +39,12 @@ def export_study(out: str | Path, dest: str | Path) -> dict:
 
     Copies :data:`EXPORTED` (those present), each finished cell's
     :data:`CELL_FILES` (a cell is finished when its ``cell.json`` is a valid
-    study cell; its ``best.yaml`` must be there too) and ``cross/*.json``.
+    study cell; its ``best.yaml`` must be there too), each started cell's
+    ``journal.jsonl``, and ``cross/*.json``.
     ``dest`` must not exist or be empty (an export never replaces files), and
     must not be inside ``out``. The files appear together or not at all
     (:func:`~modrob_drake.outdir.staged_dir`). Returns ``{"dest", "cells",
-    "cross", "bytes"}``. ``ValueError`` for a folder that holds no study, a
+    "started", "cross", "bytes"}``. ``ValueError`` for a folder that holds no study, a
     finished cell without its ``best.yaml``, or a ``dest`` that is not new.
     """
     from ..outdir import OutputDirError, staged_dir
@@ -56,21 +60,27 @@ def export_study(out: str | Path, dest: str | Path) -> dict:
     if dest.exists() and (not dest.is_dir() or any(dest.iterdir())):
         raise OutputDirError(f"--export {dest}: exists and is not an empty folder; "
                              "choose a new folder")
-    cells = []
-    for done in sorted((out / "cells").glob("*/cell.json")):
-        Cell.from_dict(read_json_file(done, "study cell"), str(done))  # a valid cell only
-        if not (done.parent / "best.yaml").is_file():
-            raise ValueError(f"{done.parent}: a finished cell without its best.yaml")
-        cells.append(done.parent)
+    cells, started = [], []
+    for d in sorted(p for p in (out / "cells").glob("*") if p.is_dir()):
+        if (d / "cell.json").is_file():
+            Cell.from_dict(read_json_file(d / "cell.json", "study cell"), str(d / "cell.json"))
+            if not (d / "best.yaml").is_file():
+                raise ValueError(f"{d}: a finished cell without its best.yaml")
+            cells.append(d)
+        elif (d / "journal.jsonl").is_file():
+            started.append(d)
     pairs = sorted((out / "cross").glob("*.json"))
     size = 0
     with staged_dir(dest, own=STUDY_OUTPUTS, option="--export", command="study") as stage:
         copies = [(out / name, stage / name) for name in EXPORTED if (out / name).is_file()]
         copies += [(d / name, stage / "cells" / d.name / name) for d in cells
                    for name in CELL_FILES]
+        copies += [(d / "journal.jsonl", stage / "cells" / d.name / "journal.jsonl")
+                   for d in started]
         copies += [(p, stage / "cross" / p.name) for p in pairs]
         for src, dst in copies:
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src, dst)
             size += dst.stat().st_size
-    return {"dest": str(dest), "cells": len(cells), "cross": len(pairs), "bytes": size}
+    return {"dest": str(dest), "cells": len(cells), "started": len(started),
+            "cross": len(pairs), "bytes": size}

@@ -242,6 +242,11 @@ def test_study_status_reads_a_study_folder(tiny_study, tmp_path, capsys):
     assert f"| caterpillar-6 | flat | optimised | {cell['evaluations']} | " \
         f"{cell['success']:.0%} | {cell['val_mean']:.1f} |" in text
     assert "outputs: table.csv, envelope.csv" in text  # policy.yaml gone
+    from modrob_drake.study.status import finished_cells
+
+    assert [(c.terrain, c.formation) for c in finished_cells(copy)] == \
+        [("flat", "caterpillar-6"), ("stairs_up_small", "caterpillar-6")]
+    assert finished_cells(copy)[0].to_dict() == cell
     assert main(["study", "--status", "--out", str(tmp_path / "none")]) == 2
     assert "no study here" in capsys.readouterr().err
 

@@ -17,7 +17,7 @@ from pathlib import Path
 from .._io import read_json_file
 from .cells import Cell
 
-__all__ = ["study_status", "status_md"]
+__all__ = ["study_status", "status_md", "finished_cells"]
 
 #: The outputs a finished study writes (after every cell and the cross-evaluation).
 FINAL_OUTPUTS = ("table.csv", "policy.yaml", "envelope.csv", "envelope.md")
@@ -36,6 +36,35 @@ def _evaluations(journal: Path) -> int:
     return n
 
 
+def _study_meta(out: Path) -> dict:
+    """``out``'s ``study.json``, checked to name formations and terrains."""
+    meta_path = out / "study.json"
+    if not meta_path.is_file():
+        raise ValueError(f"{out}: no study here (no study.json)")
+    meta = read_json_file(meta_path, "study file")
+    if not isinstance(meta, dict) or not isinstance(meta.get("formations"), list) \
+            or not isinstance(meta.get("terrains"), list):
+        raise ValueError(f"{meta_path}: not a study file (no formations and terrains)")
+    return meta
+
+
+def _cell_at(out: Path, formation: str, terrain: str) -> Cell | None:
+    done = out / "cells" / f"{formation}__{terrain}" / "cell.json"
+    if not done.is_file():
+        return None
+    return Cell.from_dict(read_json_file(done, "study cell"), str(done))
+
+
+def finished_cells(out: str | Path) -> list[Cell]:
+    """The finished cells of the study in ``out`` (those with a ``cell.json``), in the
+    study's order (terrain, then formation): what the envelope (:mod:`.envelope`) and the
+    tables of a study still running can be computed from. Reads only."""
+    out = Path(out)
+    meta = _study_meta(out)
+    cells = (_cell_at(out, f, t) for t in meta["terrains"] for f in meta["formations"])
+    return [c for c in cells if c is not None]
+
+
 def study_status(out: str | Path) -> dict:
     """Every cell of the study in ``out``: done (optimised or carried), started, or not yet.
 
@@ -50,21 +79,14 @@ def study_status(out: str | Path) -> dict:
     ``out`` holds no study.
     """
     out = Path(out)
-    meta_path = out / "study.json"
-    if not meta_path.is_file():
-        raise ValueError(f"{out}: no study here (no study.json)")
-    meta = read_json_file(meta_path, "study file")
-    if not isinstance(meta, dict) or not isinstance(meta.get("formations"), list) \
-            or not isinstance(meta.get("terrains"), list):
-        raise ValueError(f"{meta_path}: not a study file (no formations and terrains)")
+    meta = _study_meta(out)
     rows = []
     for t in meta["terrains"]:
         for f in meta["formations"]:
             d = out / "cells" / f"{f}__{t}"
             row = {"formation": f, "terrain": t, "state": "pending", "evaluations": 0}
-            done = d / "cell.json"
-            if done.is_file():
-                cell = Cell.from_dict(read_json_file(done, "study cell"), str(done))
+            cell = _cell_at(out, f, t)
+            if cell is not None:
                 row.update(state="optimised" if cell.evaluations else "carried",
                            evaluations=cell.evaluations, wall_s=cell.wall_s,
                            val_mean=cell.val_mean, success=cell.success,

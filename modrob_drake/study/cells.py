@@ -281,7 +281,7 @@ def cell_search_settings(formation: str, st: StudySettings, *, out: Path | None,
     itself), early termination when ``st.early_stop``, ``st.fidelity`` and the
     formation's gait space (:func:`space_for`), and for a ``warm`` start (another
     cell's gait) ``st.warm_sigma0``. The study, ``bench/study_workers.py`` and
-    ``bench/train_instances.py`` search with exactly these settings."""
+    ``bench/cell_search.py`` search with exactly these settings."""
     from ..early_stop import EarlyStop
     from ..optimize import OptimizeSettings
 

@@ -1,25 +1,30 @@
-"""How far does a study cell's search get from a warm start? (issue 14 §4: curriculum)
+"""A study cell's search with other settings, re-scored beside the study's cell (issue 14 §4).
 
-    python bench/warm_search.py --formation caterpillar-9 --terrain stairs_up@0.06
-        --start DIR [--compare DIR] [--variant sigma0=0.08,train=2 ...]
+    python bench/cell_search.py --formation caterpillar-9 --terrain stairs_up@0.06
+        --variant sigma0=0.08,train=2 [--variant train=1 ...] [--start DIR] [--compare DIR]
         [--budget 200] [--duration 60] [--holdout 6] [--workers 2] [--out DIR]
 
-A ladder level's cell in ``modrob study`` starts from the next easier level's
-best gait (the curriculum). This bench runs that cell's search exactly as the
-study does (:func:`modrob_drake.study.cells.cell_search_settings`: Val, BIPOP,
-successive halving, the formation's gait space, early stop, ``--budget``) from
-the gait in ``--start`` (a folder with a ``best.yaml``: a study cell's, or an
-earlier variant's ``best.yaml`` written here), once per ``--variant``:
-``sigma0=S`` (CMA-ES's initial step in unit coordinates; the study's is 0.25,
-``--warm-sigma0``) and ``train=K`` (training courses per evaluation,
-``--train-instances``). It then re-scores each best gait, and the gait of the
-study cell ``--compare`` (that level's own cell), on the same ``--holdout``
-held-out courses (seeds 1000, 1001, ...; the study's table uses the first 3).
+Runs the cell's search exactly as ``modrob study`` does
+(:func:`modrob_drake.study.cells.cell_search_settings`: Val, BIPOP, successive
+halving, the formation's gait space, early stop, ``--budget``), once per
+``--variant``: ``sigma0=S`` (CMA-ES's initial step in unit coordinates; the
+study's is 0.25, ``--warm-sigma0`` for warm starts) and ``train=K`` (training
+courses per evaluation, ``--train-instances``; the low rung runs on the first,
+the promoted candidates on all K). The search starts from the formation's
+preset gait, as a ladder's easiest level does, or with ``--start DIR`` (a
+folder with a ``best.yaml``: a study cell's, or a variant's written here) from
+that gait, as the curriculum starts a harder level from the easier one's. It
+then re-scores each best gait, and the gait of the study cell ``--compare``
+(this level's own cell), on the same ``--holdout`` held-out courses (seeds
+1000, 1001, ...; the study's table uses the first 3;
+:func:`~modrob_drake.study.cells.rescore`: success = reached the route's end
+with a valid gait).
 
 Prints one JSON object: per variant the training Val of the start and of the
 best gait, the optimisation's wall seconds, and per held-out course success and
 Val; the same for ``--compare``. Each variant's journal and ``best.yaml`` are
-kept under ``--out`` (a rerun resumes them). One cell is an anecdote: run several.
+kept under ``--out`` (a rerun resumes them, so re-scoring saved searches costs
+only the re-scores). One cell is an anecdote: run several.
 """
 
 from __future__ import annotations
@@ -60,32 +65,36 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--formation", required=True)
     ap.add_argument("--terrain", required=True)
-    ap.add_argument("--start", required=True, help="folder with the start gait's best.yaml")
+    ap.add_argument("--start", help="folder with the start gait's best.yaml (default: the "
+                    "formation's preset gait)")
     ap.add_argument("--compare", help="the study cell of --terrain (its best.yaml)")
-    ap.add_argument("--variant", action="append", default=[],
-                    help="sigma0=S,train=K (repeatable; default sigma0=0.08,train=2)")
+    ap.add_argument("--variant", action="append", required=True,
+                    help="sigma0=S,train=K (repeatable; an item left out is the study's: "
+                    "sigma0 0.25, train 1)")
     ap.add_argument("--budget", type=int, default=200)
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--holdout", type=int, default=6)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default="out/bench_warm_search")
+    ap.add_argument("--out", default="out/bench_cell_search")
     args = ap.parse_args(argv)
     try:
-        variants = [_variant(v) for v in args.variant or ["sigma0=0.08,train=2"]]
+        variants = [_variant(v) for v in args.variant]
     except ValueError as e:
         ap.error(str(e))
     for d in filter(None, (args.start, args.compare)):
         if not (Path(d) / "best.yaml").is_file():
             ap.error(f"{d}: no best.yaml there")
-    start_gait = sc.load_scenario(Path(args.start) / "best.yaml").controller
+    start_gait = (sc.load_scenario(Path(args.start) / "best.yaml").controller if args.start
+                  else None)
     seeds = [HOLDOUT_SEED_BASE + j for j in range(args.holdout)]
     report = {"settings": vars(args), "holdout_seeds": seeds, "variants": []}
     for v in variants:
         scenario = cell_scenario(args.formation, args.terrain, duration=args.duration,
                                  seed=args.seed)
-        scenario.controller = start_gait
-        scenario.validate()
+        if start_gait is not None:
+            scenario.controller = start_gait
+            scenario.validate()
         name = f"sigma{v['sigma0'] or 'default'}_train{v['train']}"
         d = Path(args.out) / f"{args.formation}__{args.terrain}" / name
         st = StudySettings(budget=args.budget, train_instances=v["train"], seed=args.seed,
@@ -93,7 +102,8 @@ def main(argv=None) -> int:
         settings = dataclasses.replace(
             cell_search_settings(args.formation, st, out=d, workers=args.workers,
                                  resume=(d / "journal.jsonl").exists(),
-                                 label=f"{args.formation}__{args.terrain}", warm=True),
+                                 label=f"{args.formation}__{args.terrain}",
+                                 warm=start_gait is not None),
             sigma0=v["sigma0"])
         t = time.perf_counter()
         r = optimize(scenario, settings)

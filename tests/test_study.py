@@ -145,6 +145,13 @@ def test_study_command_args_give_the_settings_back(st):
     assert validate_settings(back) == validate_settings(st)
     assert back.key() == st.key()
     assert dataclasses.asdict(validate_settings(back)) == dataclasses.asdict(validate_settings(st))
+    # A study folder's study.json gives the settings back too (but the cross-evaluation's).
+    v = validate_settings(st)
+    meta = json.loads(json.dumps(v.meta()))  # as read back from the file
+    got = validate_settings(StudySettings.from_meta(meta))
+    assert got.key() == v.key()
+    assert dataclasses.replace(got, cross_instances=v.cross_instances,
+                               cross_scope=v.cross_scope) == v
 
 
 @pytest.mark.parametrize("st", [
@@ -275,8 +282,18 @@ def test_export_holds_the_results_and_resumes_to_the_same_study(tiny_study, tmp_
     assert pairs and sorted(p.name for p in (dest / "cross").glob("*.json")) == pairs
     for name in ("study.json", "table.csv", "policy.yaml", "envelope.md"):
         assert (dest / name).read_bytes() == (out / name).read_bytes()
+    note = (dest / "export.md").read_text()
+    assert "4 of 4 cells done" in note and "--resume --out THIS_FOLDER" in note
+    cmd = note.split("\n\n    modrob study ", 1)[1].split(" --resume", 1)[0]
+    from modrob_drake.cli import make_parser
+    from modrob_drake.study.cli import settings_from_args
 
-    # The export resumes: nothing is redone, the tables come out the same.
+    back = settings_from_args(make_parser().parse_args(["study", *cmd.split(), "--out", "x"]))
+    assert back.key() == st.key() and back.terrains == st.terrains
+
+    # The export resumes (its note and no marker: as committed to git, which keeps no
+    # .modrob-output.json): nothing is redone, the tables come out the same.
+    (dest / ".modrob-output.json").unlink()
     stamps = {p: p.stat().st_mtime_ns for p in dest.glob("cells/*/cell.json")}
     study(st, dest, executor="serial", progress=False, record=False, resume=True)
     assert {p: p.stat().st_mtime_ns for p in dest.glob("cells/*/cell.json")} == stamps

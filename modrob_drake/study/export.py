@@ -24,8 +24,9 @@ from pathlib import Path
 
 from .._io import read_json_file
 from .cells import Cell
+from .settings import StudySettings
 
-__all__ = ["EXPORTED", "export_study"]
+__all__ = ["EXPORTED", "export_study", "export_note"]
 
 #: A study's own top-level results that an export copies (when present).
 EXPORTED = ("study.json", "table.csv", "table.md", "cross.csv", "cross.md", "policy.yaml",
@@ -34,10 +35,31 @@ EXPORTED = ("study.json", "table.csv", "table.md", "cross.csv", "cross.md", "pol
 CELL_FILES = ("cell.json", "best.yaml")
 
 
+def export_note(out: Path, settings: StudySettings) -> str:
+    """The export's ``export.md``: where and when it was made, the command that resumes
+    it, and how far the study had got (:func:`~.status.status_md`)."""
+    import datetime
+    import shlex
+
+    from .. import __version__
+    from .status import status_md, study_status
+
+    when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    cmd = shlex.join(["modrob", "study", *settings.command_args(), "--resume", "--out"])
+    return (f"# Export of the study in `{out}`\n\n"
+            f"Made by `modrob study --export` (modrob_drake {__version__}) at {when}. "
+            "It holds the study's results without its optimisation journals (a started "
+            "cell's journal is kept). It is a study folder: this continues it (add "
+            "`--workers`, `--parallel-cells` as you like; they do not change a cell's "
+            f"numbers):\n\n    {cmd} THIS_FOLDER\n\n"
+            "How far the study had got when exported (`modrob study --status`):\n\n"
+            + status_md(study_status(out)))
+
+
 def export_study(out: str | Path, dest: str | Path) -> dict:
     """Copy the results of the study in ``out`` to the new folder ``dest``; all together.
 
-    Copies :data:`EXPORTED` (those present), each finished cell's
+    Writes ``export.md`` (:func:`export_note`) and copies :data:`EXPORTED` (those present), each finished cell's
     :data:`CELL_FILES` (a cell is finished when its ``cell.json`` is a valid
     study cell; its ``best.yaml`` must be there too), each started cell's
     ``journal.jsonl``, and ``cross/*.json``.
@@ -48,13 +70,13 @@ def export_study(out: str | Path, dest: str | Path) -> dict:
     finished cell without its ``best.yaml``, or a ``dest`` that is not new.
     """
     from ..outdir import OutputDirError, staged_dir
-    from .run import STUDY_OUTPUTS
+    from .run import STUDY_OWN
 
     out, dest = Path(out), Path(dest)
     meta = out / "study.json"
     if not meta.is_file():
         raise ValueError(f"{out}: no study here (no study.json)")
-    read_json_file(meta, "study file")
+    settings = StudySettings.from_meta(read_json_file(meta, "study file"))
     if dest.resolve() == out.resolve() or out.resolve() in dest.resolve().parents:
         raise ValueError(f"--export {dest}: must be a folder outside the study {out}")
     if dest.exists() and (not dest.is_dir() or any(dest.iterdir())):
@@ -71,7 +93,7 @@ def export_study(out: str | Path, dest: str | Path) -> dict:
             started.append(d)
     pairs = sorted((out / "cross").glob("*.json"))
     size = 0
-    with staged_dir(dest, own=STUDY_OUTPUTS, option="--export", command="study") as stage:
+    with staged_dir(dest, own=STUDY_OWN, option="--export", command="study") as stage:
         copies = [(out / name, stage / name) for name in EXPORTED if (out / name).is_file()]
         copies += [(d / name, stage / "cells" / d.name / name) for d in cells
                    for name in CELL_FILES]
@@ -82,5 +104,6 @@ def export_study(out: str | Path, dest: str | Path) -> dict:
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src, dst)
             size += dst.stat().st_size
+        (stage / "export.md").write_text(export_note(out, settings), encoding="utf-8")
     return {"dest": str(dest), "cells": len(cells), "started": len(started),
             "cross": len(pairs), "bytes": size}

@@ -109,6 +109,9 @@ def record_best(cells: list[Cell], terrain: str, out: Path, duration: float) -> 
 STUDY_OUTPUTS = ("study.json", "table.csv", "table.md", "cross.csv", "cross.md", "policy.yaml",
                  "heatmap.png", "envelope.csv", "envelope.md", "envelope.png", "cells/",
                  "cross/", "recordings/")
+#: Names a study folder may hold that modrob wrote: its outputs and, in a folder made by
+#: ``modrob study --export`` (:mod:`.export`), the export's note.
+STUDY_OWN = STUDY_OUTPUTS + ("export.md",)
 
 
 def policy_header(settings: StudySettings, chosen: dict | None) -> str:
@@ -243,10 +246,8 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
             or parallel_cells < 1:
         raise ValueError(f"--parallel-cells must be an integer >= 1; got {parallel_cells!r}")
     out = Path(out)
-    check_dir(out, own=STUDY_OUTPUTS, force=force)
-    meta = {"settings": settings.key(), "formations": list(settings.formations),
-            "terrains": list(settings.terrains), "curriculum": settings.curriculum,
-            "warm_start": settings.warm_start}
+    check_dir(out, own=STUDY_OWN, force=force)
+    meta = settings.meta()
     prev = out / "study.json"
     if prev.is_file():  # validated before anything is written
         old = read_json_file(prev, "study file")
@@ -258,7 +259,7 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
                              "differ); run it with its own settings or use another --out")
     elif resume and out.is_dir() and any((out / "cells").glob("*")):
         raise ValueError(f"--resume: {out} has cells but no study.json; use another --out")
-    claim_dir(out, own=STUDY_OUTPUTS, force=force, command="study")
+    claim_dir(out, own=STUDY_OWN, force=force, command="study")
     atomic_write_json(prev, meta)
     by_key: dict[tuple[str, str], Cell] = {}
     failed: dict[tuple[str, str], list[str]] = {}  # (formation, ladder): levels not crossed
@@ -336,7 +337,7 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
     env = envelope(cells, cross or None)
     per_group = choose_group_gaits(chosen) if chosen else None
     # The tables, policy and plots appear together, once every cell and pair is done.
-    with staged_files(out, own=STUDY_OUTPUTS, command="study") as stage:
+    with staged_files(out, own=STUDY_OWN, command="study") as stage:
         atomic_write_text(stage / "table.csv", table_csv(cells))
         atomic_write_text(stage / "table.md",
                           table_md(cells, settings.formations, settings.terrains))

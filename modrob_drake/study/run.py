@@ -65,8 +65,10 @@ Parallel cells (``parallel_cells``, ``--parallel-cells K``): the cells form
 chains that share nothing (:func:`cell_chains`: one formation's ladder, or
 one preset terrain); K chains run at once in threads of this process, each
 cell's rollouts and re-scores in worker processes (or Ray actors), so each
-cell gets the numbers it gets when the cells run one at a time. A failing
-chain or an interrupt stops the others (:func:`run_in_threads`).
+cell gets the numbers it gets when the cells run one at a time. The longest
+chains (most ladder levels) start first, so that the chains still running
+at the end, when fewer than K are left, are short ones. A failing chain or
+an interrupt stops the others (:func:`run_in_threads`).
 """
 
 from __future__ import annotations
@@ -322,7 +324,10 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
             if first:
                 run_in_threads(run_chain, [(f, first) for f in settings.formations],
                                parallel_cells)
-            run_in_threads(run_chain, [(f, c) for c in chains for f in settings.formations],
+            # The longest chains first, so that the last to finish are short ones (a
+            # chain's cells run in order; which chain runs when changes no number).
+            items = [(f, c) for c in chains for f in settings.formations]
+            run_in_threads(run_chain, sorted(items, key=lambda it: -len(it[1])),
                            parallel_cells)
         finally:
             if owns_ray:

@@ -25,6 +25,7 @@ from pathlib import Path
 from .._io import read_json_file
 from .cells import Cell
 from .settings import StudySettings
+from .status import load_study_json
 
 __all__ = ["EXPORTED", "export_study", "export_note"]
 
@@ -59,24 +60,25 @@ def export_note(out: Path, settings: StudySettings) -> str:
 def export_study(out: str | Path, dest: str | Path) -> dict:
     """Copy the results of the study in ``out`` to the new folder ``dest``; all together.
 
-    Writes ``export.md`` (:func:`export_note`) and copies :data:`EXPORTED` (those present), each finished cell's
+    Copies :data:`EXPORTED` (those present), each finished cell's
     :data:`CELL_FILES` (a cell is finished when its ``cell.json`` is a valid
     study cell; its ``best.yaml`` must be there too), each started cell's
-    ``journal.jsonl``, and ``cross/*.json``.
-    ``dest`` must not exist or be empty (an export never replaces files), and
-    must not be inside ``out``. The files appear together or not at all
-    (:func:`~modrob_drake.outdir.staged_dir`). Returns ``{"dest", "cells",
-    "started", "cross", "bytes"}``. ``ValueError`` for a folder that holds no study, a
-    finished cell without its ``best.yaml``, or a ``dest`` that is not new.
+    ``journal.jsonl`` and ``cross/*.json``, and writes ``export.md``
+    (:func:`export_note`). ``dest`` must not exist or be empty (an export never
+    replaces files), and must not be inside ``out``. The files appear together
+    or not at all (:func:`~modrob_drake.outdir.staged_dir`). Returns
+    ``{"dest", "cells", "started", "cross", "bytes"}``. ``ValueError`` for a
+    folder that holds no study, a finished cell without its ``best.yaml``, or
+    a ``dest`` that is not new.
     """
     from ..outdir import OutputDirError, staged_dir
     from .run import STUDY_OWN
 
     out, dest = Path(out), Path(dest)
-    meta = out / "study.json"
-    if not meta.is_file():
-        raise ValueError(f"{out}: no study here (no study.json)")
-    settings = StudySettings.from_meta(read_json_file(meta, "study file"))
+    try:
+        settings = StudySettings.from_meta(load_study_json(out))
+    except ValueError as e:
+        raise ValueError(f"{out}: {e}" if str(out) not in str(e) else str(e)) from None
     if dest.resolve() == out.resolve() or out.resolve() in dest.resolve().parents:
         raise ValueError(f"--export {dest}: must be a folder outside the study {out}")
     if dest.exists() and (not dest.is_dir() or any(dest.iterdir())):

@@ -122,7 +122,6 @@ class StudySettings:
                 **({"ladder_stop": self.ladder_stop} if self.ladder_stop else {}),
                 **({"warm_sigma0": self.warm_sigma0} if self.warm_sigma0 is not None else {})}
 
-
     def meta(self) -> dict:
         """The content of a study folder's ``study.json``: :meth:`key` and the cells'
         layout (formations, terrains, curriculum, warm start)."""
@@ -135,16 +134,22 @@ class StudySettings:
         """The settings of a study folder's ``study.json`` (:meth:`meta`):
         ``from_meta(st.meta()).key() == st.key()``.
         The cross-evaluation's ``cross_instances`` and ``cross_scope`` are not recorded
-        there (they decide the policy, not a cell) and come back as the defaults."""
-        k = meta["settings"]
-        return cls(formations=tuple(meta["formations"]), terrains=tuple(meta["terrains"]),
-                   budget=k["budget"], instances=k["instances"],
-                   train_instances=k["train_instances"], optimizer=k["optimizer"],
-                   duration=k["duration"], seed=k["seed"], warm_start=meta.get("warm_start"),
-                   curriculum=bool(meta.get("curriculum", True)),
-                   early_stop=bool(k.get("early_stop", False)),
-                   space=k.get("space", "default"), fidelity=k.get("fidelity", "full"),
-                   ladder_stop=k.get("ladder_stop", 0), warm_sigma0=k.get("warm_sigma0"))
+        there (they decide the policy, not a cell) and come back as the defaults.
+        ``ValueError`` if ``meta`` lacks one of them."""
+        try:
+            k = meta["settings"]
+            return cls(formations=tuple(meta["formations"]), terrains=tuple(meta["terrains"]),
+                       budget=k["budget"], instances=k["instances"],
+                       train_instances=k["train_instances"], optimizer=k["optimizer"],
+                       duration=k["duration"], seed=k["seed"],
+                       warm_start=meta.get("warm_start"),
+                       curriculum=bool(meta.get("curriculum", True)),
+                       early_stop=bool(k.get("early_stop", False)),
+                       space=k.get("space", "default"), fidelity=k.get("fidelity", "full"),
+                       ladder_stop=k.get("ladder_stop", 0), warm_sigma0=k.get("warm_sigma0"))
+        except (KeyError, TypeError, AttributeError) as e:
+            raise ValueError(f"not a study's settings (study.json): missing or bad {e}"
+                             ) from None
 
     def command_args(self) -> list[str]:
         """The ``modrob study`` options that make these settings (defaults left out).

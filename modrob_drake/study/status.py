@@ -17,7 +17,7 @@ from pathlib import Path
 from .._io import read_json_file
 from .cells import Cell
 
-__all__ = ["study_status", "status_md", "finished_cells"]
+__all__ = ["study_status", "status_md", "finished_cells", "load_study_json"]
 
 #: The outputs a finished study writes (after every cell and the cross-evaluation).
 FINAL_OUTPUTS = ("table.csv", "policy.yaml", "envelope.csv", "envelope.md")
@@ -36,8 +36,9 @@ def _evaluations(journal: Path) -> int:
     return n
 
 
-def _study_meta(out: Path) -> dict:
-    """``out``'s ``study.json``, checked to name formations and terrains."""
+def load_study_json(out: Path) -> dict:
+    """``out``'s ``study.json`` (:meth:`~.settings.StudySettings.meta`), checked to name
+    formations and terrains; ``ValueError`` if there is none or it is not one."""
     meta_path = out / "study.json"
     if not meta_path.is_file():
         raise ValueError(f"{out}: no study here (no study.json)")
@@ -60,7 +61,7 @@ def finished_cells(out: str | Path) -> list[Cell]:
     study's order (terrain, then formation): what the envelope (:mod:`.envelope`) and the
     tables of a study still running can be computed from. Reads only."""
     out = Path(out)
-    meta = _study_meta(out)
+    meta = load_study_json(out)
     cells = (_cell_at(out, f, t) for t in meta["terrains"] for f in meta["formations"])
     return [c for c in cells if c is not None]
 
@@ -79,7 +80,7 @@ def study_status(out: str | Path) -> dict:
     ``out`` holds no study.
     """
     out = Path(out)
-    meta = _study_meta(out)
+    meta = load_study_json(out)
     rows = []
     for t in meta["terrains"]:
         for f in meta["formations"]:

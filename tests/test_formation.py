@@ -4,7 +4,6 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
@@ -93,8 +92,6 @@ def test_module_end_frames_follow_the_chain():
 def test_hydroelastic_model_has_compliant_boxes():
     f = snake(2)
     _, plant, instance = _plant_with(f, contact="hydroelastic")
-    from pydrake.geometry import Role
-    sg_inspector = None
     assert "compliant_hydroelastic" in f.to_sdf(contact="hydroelastic")
     assert "<sphere>" not in f.to_sdf(contact="hydroelastic")
     assert "<sphere>" in f.to_sdf(contact="points")

@@ -2,7 +2,6 @@
 executed again here at a tiny size on a copy, so they cannot rot and the committed outputs stay."""
 
 import json
-from pathlib import Path
 
 import pytest
 

@@ -21,7 +21,7 @@ from modrob_drake.builder import build, make_controller, open_loop_possible
 from modrob_drake.control.ijspeert import IjspeertCore, IjspeertParams
 from modrob_drake.optimize.evaluation import simulate_gait
 from modrob_drake.scenario import load_scenario
-from modrob_drake.simulate import SimulationDiverged, simulate
+from modrob_drake.simulate import simulate
 
 SYSTEMS = "systems"
 

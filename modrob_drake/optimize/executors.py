@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import collections
 import os
-from typing import Iterable, Iterator, Sequence
+from typing import Iterable, Iterator
 
 import numpy as np
 

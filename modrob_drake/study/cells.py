@@ -27,7 +27,7 @@ from .settings import (HOLDOUT_SEED_BASE, MIN_SUCCESS, START_XY, TARGET_SPEED, S
 
 __all__ = ["CELL_KEYS", "Cell", "cell_scenario", "terrain_group", "rescore", "stats", "run_cell",
            "carry_cell", "gait_scenario", "cell_search_settings", "cell_note",
-           "cannot_cross_text"]
+           "cannot_cross_text", "load_cell"]
 
 
 def formation_kind(formation: str) -> str:
@@ -245,6 +245,11 @@ class Cell:
             got = sorted(d) if isinstance(d, dict) else type(d).__name__
             raise ValueError(f"{where}: not a study cell (keys {got})")
         return cls(**{**d, "group": tuple(int(v) for v in d["group"])})
+
+
+def load_cell(path: str | Path) -> Cell:
+    """The :class:`Cell` of a ``cell.json`` file; ``ValueError`` naming it if it is not one."""
+    return Cell.from_dict(read_json_file(path, "study cell"), str(path))
 
 
 def _existing_cell(cell_dir: Path, st: StudySettings, warm: str | None, *,

@@ -22,8 +22,7 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
-from .._io import read_json_file
-from .cells import Cell
+from .cells import load_cell
 from .settings import StudySettings
 from .status import load_study_json
 
@@ -87,7 +86,7 @@ def export_study(out: str | Path, dest: str | Path) -> dict:
     cells, started = [], []
     for d in sorted(p for p in (out / "cells").glob("*") if p.is_dir()):
         if (d / "cell.json").is_file():
-            Cell.from_dict(read_json_file(d / "cell.json", "study cell"), str(d / "cell.json"))
+            load_cell(d / "cell.json")  # a valid cell only
             if not (d / "best.yaml").is_file():
                 raise ValueError(f"{d}: a finished cell without its best.yaml")
             cells.append(d)

@@ -15,7 +15,7 @@ import math
 from pathlib import Path
 
 from .._io import read_json_file
-from .cells import Cell
+from .cells import Cell, load_cell
 
 __all__ = ["study_status", "status_md", "finished_cells", "load_study_json"]
 
@@ -53,7 +53,7 @@ def _cell_at(out: Path, formation: str, terrain: str) -> Cell | None:
     done = out / "cells" / f"{formation}__{terrain}" / "cell.json"
     if not done.is_file():
         return None
-    return Cell.from_dict(read_json_file(done, "study cell"), str(done))
+    return load_cell(done)
 
 
 def finished_cells(out: str | Path) -> list[Cell]:

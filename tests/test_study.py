@@ -284,6 +284,7 @@ def test_export_holds_the_results_and_resumes_to_the_same_study(tiny_study, tmp_
         assert (dest / name).read_bytes() == (out / name).read_bytes()
     note = (dest / "export.md").read_text()
     assert "4 of 4 cells done" in note and "--resume --out THIS_FOLDER" in note
+    assert str(out.resolve().parent) not in note and f"`{out.resolve().name}`" in note
     cmd = note.split("\n\n    modrob study ", 1)[1].split(" --resume", 1)[0]
     from modrob_drake.cli import make_parser
     from modrob_drake.study.cli import settings_from_args

@@ -36,8 +36,9 @@ CELL_FILES = ("cell.json", "best.yaml")
 
 
 def export_note(out: Path, settings: StudySettings) -> str:
-    """The export's ``export.md``: where and when it was made, the command that resumes
-    it, and how far the study had got (:func:`~.status.status_md`)."""
+    """The export's ``export.md``: when it was made, the command that resumes it, and how
+    far the study had got (:func:`~.status.status_md`). It names the study by its folder's
+    name only, not by its path: the export travels to other machines."""
     import datetime
     import shlex
 
@@ -46,14 +47,15 @@ def export_note(out: Path, settings: StudySettings) -> str:
 
     when = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     cmd = shlex.join(["modrob", "study", *settings.command_args(), "--resume", "--out"])
-    return (f"# Export of the study in `{out}`\n\n"
+    status = {**study_status(out), "out": out.resolve().name}
+    return (f"# Export of the study `{out.resolve().name}`\n\n"
             f"Made by `modrob study --export` (modrob_drake {__version__}) at {when}. "
             "It holds the study's results without its optimisation journals (a started "
             "cell's journal is kept). It is a study folder: this continues it (add "
             "`--workers`, `--parallel-cells` as you like; they do not change a cell's "
             f"numbers):\n\n    {cmd} THIS_FOLDER\n\n"
             "How far the study had got when exported (`modrob study --status`):\n\n"
-            + status_md(study_status(out)))
+            + status_md(status))
 
 
 def export_study(out: str | Path, dest: str | Path) -> dict:

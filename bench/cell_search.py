@@ -99,12 +99,12 @@ def main(argv=None) -> int:
         d = Path(args.out) / f"{args.formation}__{args.terrain}" / name
         st = StudySettings(budget=args.budget, train_instances=v["train"], seed=args.seed,
                            duration=args.duration)
-        settings = dataclasses.replace(
-            cell_search_settings(args.formation, st, out=d, workers=args.workers,
-                                 resume=(d / "journal.jsonl").exists(),
-                                 label=f"{args.formation}__{args.terrain}",
-                                 warm=start_gait is not None),
-            sigma0=v["sigma0"])
+        settings = cell_search_settings(args.formation, st, out=d, workers=args.workers,
+                                        resume=(d / "journal.jsonl").exists(),
+                                        label=f"{args.formation}__{args.terrain}",
+                                        warm=start_gait is not None)
+        if v["sigma0"] is not None:  # else the study's (its warm_sigma0 for a warm start)
+            settings = dataclasses.replace(settings, sigma0=v["sigma0"])
         t = time.perf_counter()
         r = optimize(scenario, settings)
         wall = time.perf_counter() - t

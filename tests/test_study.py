@@ -324,6 +324,16 @@ def test_export_holds_the_results_and_resumes_to_the_same_study(tiny_study, tmp_
         assert main(["study", "--export", str(bad), "--out", str(src)]) == 2
         assert msg in capsys.readouterr().err
     assert not (out / "x").exists() and not (tmp_path / "y").exists()
+    # Refreshing an export as analyses/data/README.md says: `git rm -r` leaves the marker
+    # (git ignores it), and a folder holding only the marker takes the new export.
+    fresh = tmp_path / "fresh"
+    export_study(out, fresh)
+    for p in sorted(fresh.rglob("*"), reverse=True):
+        if p.name != ".modrob-output.json":
+            p.rmdir() if p.is_dir() else p.unlink()
+    assert [p.name for p in fresh.iterdir()] == [".modrob-output.json"]
+    assert export_study(out, fresh)["cells"] == 4
+    assert (fresh / "table.csv").read_bytes() == (out / "table.csv").read_bytes()
 
 
 def test_study_bad_input(tmp_path, capsys):

@@ -72,7 +72,7 @@ def export_study(out: str | Path, dest: str | Path) -> dict:
     folder that holds no study, a finished cell without its ``best.yaml``, or
     a ``dest`` that is not new.
     """
-    from ..outdir import OutputDirError, staged_dir
+    from ..outdir import MARKER, OutputDirError, staged_dir
     from .run import STUDY_OWN
 
     out, dest = Path(out), Path(dest)
@@ -82,7 +82,10 @@ def export_study(out: str | Path, dest: str | Path) -> dict:
         raise ValueError(f"{out}: {e}" if str(out) not in str(e) else str(e)) from None
     if dest.resolve() == out.resolve() or out.resolve() in dest.resolve().parents:
         raise ValueError(f"--export {dest}: must be a folder outside the study {out}")
-    if dest.exists() and (not dest.is_dir() or any(dest.iterdir())):
+    # A folder holding only modrob's marker is empty: an earlier export whose files were
+    # removed (``git rm`` leaves the marker, which git ignores).
+    if dest.exists() and (not dest.is_dir()
+                          or any(p.name != MARKER for p in dest.iterdir())):
         raise OutputDirError(f"--export {dest}: exists and is not an empty folder; "
                              "choose a new folder")
     cells, started = [], []

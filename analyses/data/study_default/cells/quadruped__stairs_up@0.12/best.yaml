@@ -1,0 +1,89 @@
+# not optimised: the gait of quadruped__stairs_up@0.03 (ladder stop after stairs_up@0.02, stairs_up@0.03)
+quadruped__stairs_up@0.12:
+  formation:
+    preset: quadruped
+    module:
+      size: 0.1
+      mass: 0.3
+      joints: 1
+      joint_limit_deg: 90.0
+      effort_limit: 3.0
+      kp: 4.0
+      kd: 0.04
+      mu: 0.8
+    base_xyz: [0.35, 3.0839528461809902e-18, 0.0]
+    base_yaw_deg: 180.0
+  controller:
+    frequency: 0.4767131850831188
+    amplitude: [0.37915835452652435, 1.2409726814827324, 0.4163732426437237, 1.5522968478289574,
+      0.36701041365008374, 1.0666550791514922, 0.9325317481846312, 0.9983951625096216,
+      0.696330787874417]
+    offset: [0.22114754675452342, -0.7733829159467226, 0.43580129710236837, -0.7237758915835177,
+      0.4969567755848683, 0.6322877497851354, 0.4971783287005529, 0.4337232253430652,
+      0.46892473532076884]
+    phase_lag: 1.0
+    phase_offsets: [0.0, 3.622494654204841, 1.8112473271024205, 3.622494654204841, -1.8112473271024205,
+      0.0, -1.8112473271024205, 0.0, 1.8112473271024205]
+    coupling: 4.0
+    a_r: 20.0
+    a_x: 20.0
+    update_period: 0.02
+  ground:
+    mu: 0.8
+  terrain:
+    preset: stairs_up@0.12
+    spec_file: ''
+    seed: -1
+    route: course
+    cache_dir: ''
+  plant_config:
+    time_step: 0.004
+    use_sampled_output_ports: false
+    penetration_allowance: 0.001
+    stiction_tolerance: 0.0001
+    contact_model: hydroelastic_with_fallback
+    discrete_contact_approximation: sap
+    sap_near_rigid_threshold: 1.0
+    contact_surface_representation: polygon
+    adjacent_bodies_collision_filters: true
+  duration: 60.0
+  route:
+    points:
+    - [0.0, 0.0]
+    - [2.0, 0.0]
+    frame: start
+    target_speed: 0.1
+  score:
+    d_max: 0.05
+    piece_duration: 1.0
+    v_max: 0.03
+    num_windows: 10
+    a_max: 2.0
+    sample_period: 0.02
+  visualization:
+    recording: false
+    fps: 30.0
+  camera:
+    enabled: false
+    module: -1
+    xyz: [0.055, 0.0, 0.0]
+    yaw_deg: 0.0
+    width: 424
+    height: 240
+    fov_x_deg: 87.0
+    fov_y_deg: 58.0
+    noise: true
+    period: 0.2
+    model: pinhole
+    mask: label
+    fusion: 10
+    lookahead: 0.0
+  supervisor:
+    policy: ''
+    hold_time: 1.0
+    hold_first: false
+    period: 0.1
+    switch_on: seen
+    lead: 0.0
+    margin: 0.05
+  random_seed: 0

@@ -2,6 +2,7 @@
 executed again here at a tiny size on a copy, so they cannot rot and the committed outputs stay."""
 
 import json
+import re
 
 import pytest
 
@@ -47,3 +48,8 @@ def test_committed_notebook_holds_its_outputs(path):
     assert not [o for o in outputs if o["output_type"] == "error"]
     assert any("image/png" in o.get("data", {}) for o in outputs)  # a figure
     assert all(c["execution_count"] is not None for c in code)
+    # Paths inside the repository are shown relative to it: an absolute one would name
+    # the machine that executed the notebook (``/work/main/analyses/...``).
+    texts = ["".join(o.get("text", "")) + "".join(o.get("data", {}).get("text/plain", ""))
+             for o in outputs]
+    assert not [m.group(0) for t in texts for m in re.finditer(r"/[\w.+-]+/(?:analyses|out)/\S*", t)]

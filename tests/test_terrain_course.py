@@ -285,3 +285,32 @@ def test_a_changed_generator_does_not_reuse_the_old_cache_folder(tmp_path, monke
     monkeypatch.setattr(cache_mod, "_CODE_HASH", "0123456789abcdef")  # another version
     new = generate_cached("stairs_up@0.05", {"seed": 1001}, tmp_path)
     assert new != old and old.is_file() and new.is_file()
+
+
+def test_write_stops_on_a_signal_that_trimesh_swallows(tmp_path, monkeypatch):
+    """A SIGTERM landing inside trimesh's OBJ writer (it catches ``BaseException`` around
+    the normals) stops the write with ``Terminated``, and no OBJ without normals is kept:
+    before, the command went on and Drake's parser failed on that file."""
+    import os
+    import signal
+
+    import trimesh.util
+
+    from modrob_drake.cli_common import Terminated, sigterm_raises
+
+    real = trimesh.util.array_to_string
+    calls = []
+
+    def signalled(*args, **kwargs):  # the SIGTERM arrives while the normals are converted
+        if kwargs.get("row_delim") == "\nvn " and not calls:
+            calls.append(1)
+            os.kill(os.getpid(), signal.SIGTERM)
+            return real(*args, **kwargs)  # the handler raises here, inside trimesh's try
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(trimesh.util, "array_to_string", signalled)
+    with sigterm_raises(), pytest.raises(Terminated):
+        preset("rough_small").write(tmp_path / "c")
+    assert calls
+    for obj in (tmp_path / "c").rglob("*.obj"):  # whatever was kept is whole
+        assert "\nvn " in obj.read_text()

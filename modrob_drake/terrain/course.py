@@ -47,6 +47,21 @@ from scipy.spatial.transform import Rotation
 from .._io import atomic_path, atomic_write_json, atomic_write_text
 from .patch import TerrainPatch
 
+
+def _export_obj(mesh: Any, path: Path) -> None:
+    """Write ``mesh`` as an OBJ with vertex normals (Drake's parser needs them), whole.
+
+    trimesh's OBJ writer catches ``BaseException`` around the normals, so a
+    SIGTERM / Ctrl-C landing there (the CLI raises ``Terminated`` /
+    ``KeyboardInterrupt``) was swallowed and an OBJ without normals was written;
+    the parser then failed on it instead of the command stopping. The signal is
+    raised again here, before the file is kept."""
+    from ..cli_common import raise_if_signalled
+
+    with atomic_path(path) as tmp:
+        mesh.export(tmp, file_type="obj", include_normals=True, include_texture=False)
+        raise_if_signalled()
+
 #: Version of the files written; part of the cache key.
 FORMAT = "modrob_drake.course/3"
 #: Visual colours (RGBA) per classification group (U;V) of report Table 4: U = 1
@@ -367,9 +382,7 @@ class Course:
             entry["visual_names"], entry["collision_names"] = [], []
             if p.mesh is not None:
                 vis_rel = f"meshes/{link}.obj"
-                with atomic_path(root / vis_rel) as tmp:
-                    p.mesh.export(tmp, file_type="obj", include_normals=True,
-                                  include_texture=False)
+                _export_obj(p.mesh, root / vis_rel)
                 entry["mesh"] = vis_rel
                 body.append(f'<visual name="{link}_visual"><geometry><mesh><uri>{vis_rel}'
                             f"</uri></mesh></geometry><material><diffuse>{c}</diffuse>"
@@ -385,9 +398,7 @@ class Course:
                 if col_mesh is not None:
                     col_rel = vis_rel if col_mesh is p.mesh else f"meshes/{link}_collision.obj"
                     if col_mesh is not p.mesh:
-                        with atomic_path(root / col_rel) as tmp:
-                            col_mesh.export(tmp, file_type="obj", include_normals=True,
-                                            include_texture=False)
+                        _export_obj(col_mesh, root / col_rel)
                     entry["collision_mesh"] = col_rel
                     body.append(f'<collision name="{link}_collision"><geometry><mesh><uri>'
                                 f"{col_rel}</uri></mesh></geometry>{self._proximity()}"

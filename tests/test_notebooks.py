@@ -52,4 +52,5 @@ def test_committed_notebook_holds_its_outputs(path):
     # the machine that executed the notebook (``/work/main/analyses/...``).
     texts = ["".join(o.get("text", "")) + "".join(o.get("data", {}).get("text/plain", ""))
              for o in outputs]
-    assert not [m.group(0) for t in texts for m in re.finditer(r"/[\w.+-]+/(?:analyses|out)/\S*", t)]
+    absolute = r"/[\w.+-]+/(?:analyses|out)/\S*"
+    assert not [m.group(0) for t in texts for m in re.finditer(absolute, t)]

@@ -304,8 +304,7 @@ def test_write_stops_on_a_signal_that_trimesh_swallows(tmp_path, monkeypatch):
     def signalled(*args, **kwargs):  # the SIGTERM arrives while the normals are converted
         if kwargs.get("row_delim") == "\nvn " and not calls:
             calls.append(1)
-            os.kill(os.getpid(), signal.SIGTERM)
-            return real(*args, **kwargs)  # the handler raises here, inside trimesh's try
+            os.kill(os.getpid(), signal.SIGTERM)  # the handler raises inside trimesh's try
         return real(*args, **kwargs)
 
     monkeypatch.setattr(trimesh.util, "array_to_string", signalled)

@@ -65,12 +65,13 @@ def export_study(out: str | Path, dest: str | Path) -> dict:
     :data:`CELL_FILES` (a cell is finished when its ``cell.json`` is a valid
     study cell; its ``best.yaml`` must be there too), each started cell's
     ``journal.jsonl`` and ``cross/*.json``, and writes ``export.md``
-    (:func:`export_note`). ``dest`` must not exist or be empty, or hold only modrob's
-    marker file (an export never replaces files), and must not be inside ``out``. The files appear together
-    or not at all (:func:`~modrob_drake.outdir.staged_dir`). Returns
-    ``{"dest", "cells", "started", "cross", "bytes"}``. ``ValueError`` for a
-    folder that holds no study, a finished cell without its ``best.yaml``, or
-    a ``dest`` that is not new.
+    (:func:`export_note`). ``dest`` must not exist or be empty, or hold only
+    modrob's marker file (an export never replaces files), and must not be
+    inside ``out``. The files appear together or not at all
+    (:func:`~modrob_drake.outdir.staged_dir`). Returns ``{"dest", "cells",
+    "started", "cross", "bytes"}``. ``ValueError`` for a folder that holds no
+    study, a finished cell without its ``best.yaml``, or a ``dest`` that is not
+    new.
     """
     from ..outdir import MARKER, OutputDirError, staged_dir
     from .run import STUDY_OWN

@@ -62,6 +62,7 @@ def _export_obj(mesh: Any, path: Path) -> None:
         mesh.export(tmp, file_type="obj", include_normals=True, include_texture=False)
         raise_if_signalled()
 
+
 #: Version of the files written; part of the cache key.
 FORMAT = "modrob_drake.course/3"
 #: Visual colours (RGBA) per classification group (U;V) of report Table 4: U = 1

@@ -252,3 +252,25 @@ def test_flicker_report_counts_changes_against_the_surface_ahead(tmp_path):
     assert r["seen_changes"] == 3 and r["ratio"] == 3.0
     assert r["delays_s"] == [pytest.approx(1.8)]
     assert r["distance_m"] == pytest.approx(2.0)
+
+
+def test_calls_without_progress_print_nothing_and_leave_tqdm_auto_unimported(tmp_path):
+    """tqdm.auto warns (with the site-packages path) when imported in a notebook without
+    ipywidgets; a call with ``progress=False`` must not import it, so prints nothing."""
+    import subprocess
+    import sys
+    code = (
+        "import sys\n"
+        "from modrob_drake.perception.family import make_family_dataset\n"
+        "from modrob_drake.perception.dataset_eval import evaluate_dataset\n"
+        f"make_family_dataset({str(tmp_path / 'fam')!r}, surfaces=2, seed=0, "
+        "resolution=(106, 60), progress=False)\n"
+        f"r = evaluate_dataset({str(tmp_path / 'fam')!r}, progress=False)\n"
+        "assert r['n_surfaces'] == 2\n"
+        "print('tqdm.auto' in sys.modules)\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "False"
+    assert res.stderr == ""

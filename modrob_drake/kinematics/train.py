@@ -172,7 +172,7 @@ def fit_ik(samples: IkSamples, *, hidden: tuple[int, ...] | None = None,
     hidden = d_hidden if hidden is None else tuple(int(h) for h in hidden)
     dropout = d_dropout if dropout is None else float(dropout)
 
-    from tqdm.auto import tqdm
+    from .._progress import progress_bar
 
     norm = Normalization.fit(samples.p, samples.lower, samples.upper)
     x_all = torch.as_tensor(norm.p_in(samples.p), dtype=torch.float32)
@@ -182,8 +182,8 @@ def fit_ik(samples: IkSamples, *, hidden: tuple[int, ...] | None = None,
 
     val_mae = np.empty((folds, epochs_max))
     train_loss = np.empty((folds, epochs_max))
-    bar = tqdm(total=folds * epochs_max, desc=f"{samples.formation} CV", disable=not progress,
-               leave=False)
+    bar = progress_bar(total=folds * epochs_max, desc=f"{samples.formation} CV", enabled=progress,
+                       leave=False)
     t0 = time.perf_counter()
     for i, val_idx in enumerate(split):
         tr_idx = np.concatenate([split[j] for j in range(folds) if j != i])
@@ -207,8 +207,8 @@ def fit_ik(samples: IkSamples, *, hidden: tuple[int, ...] | None = None,
     torch.manual_seed(seed + folds)
     model = IkMlp(n, hidden, dropout, activation)
     gen = torch.Generator().manual_seed(seed + folds)
-    bar = tqdm(total=chosen, desc=f"{samples.formation} final", disable=not progress,
-               leave=False)
+    bar = progress_bar(total=chosen, desc=f"{samples.formation} final", enabled=progress,
+                       leave=False)
     final_loss = _train_epochs(model, x_all, y_all, chosen, batch_size, lr, gen,
                                lambda _e: bar.update(1), lr_decay)
     bar.close()

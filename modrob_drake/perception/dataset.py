@@ -407,7 +407,7 @@ def make_dataset(out_dir: str | os.PathLike, *, surfaces: int, seed: int,
     config = D435Config(width=w, height=h, seed=int(seed))
     from ..outdir import staged_dir
 
-    from tqdm.auto import tqdm
+    from .._progress import progress_bar
 
     entries, times = [], []
     t_all = time.perf_counter()
@@ -415,7 +415,7 @@ def make_dataset(out_dir: str | os.PathLike, *, surfaces: int, seed: int,
                     command="perception dataset") as tmp:
         work = tmp / ".work"
         work.mkdir()
-        for k in tqdm(range(int(surfaces)), desc="render", disable=not progress):
+        for k in progress_bar(range(int(surfaces)), desc="render", enabled=progress):
             i = int(start) + k
             sample = sample_surface(int(seed), i)
             images, t = _render_sample(sample, config, work)

@@ -110,11 +110,11 @@ def evaluate_dataset(data_dir: str | os.PathLike, *, model: str = "pinhole",
         from modrob_drake.perception import segnet as sn
         net = sn.load_segnet(segnet if segnet is not None else sn.DEFAULT_WEIGHTS) \
             if not isinstance(segnet, sn.SegNet) else segnet
-    from tqdm.auto import tqdm
+    from .._progress import progress_bar
 
     ts, ps, th, ph, err, cats, times, failed, ious = [], [], [], [], [], [], [], 0, []
     ranges = []
-    for f in tqdm(files, desc="eval", disable=not progress):
+    for f in progress_bar(files, desc="eval", enabled=progress):
         s = load_sample(f)
         t = s["truth"]
         m = None
@@ -190,10 +190,10 @@ def calibrate(data_dir: str | os.PathLike, out_rules: str | os.PathLike | None =
     _check_choices(model=(model, _MODELS), method=(method, METHODS))
     base = load_rules(base_rules)
     man = load_manifest(data_dir)
-    from tqdm.auto import tqdm
+    from .._progress import progress_bar
 
     feats, labels, skipped = [], [], 0
-    for f in tqdm(list_samples(data_dir), desc="features", disable=not progress):
+    for f in progress_bar(list_samples(data_dir), desc="features", enabled=progress):
         s = load_sample(f)
         try:
             fe, _ = surface_features(sample_points(s, model=model, noisy=noisy), K, rules=base,

@@ -444,7 +444,7 @@ def make_family_dataset(out_dir: str | os.PathLike, *, surfaces: int, seed: int,
     not write is refused unless ``force``, and such files are never removed).
     The noise of sample i is drawn from ``default_rng([seed, i, 1])``.
     Returns the manifest (``family`` = "independent")."""
-    from tqdm.auto import tqdm
+    from modrob_drake._progress import progress_bar
 
     from modrob_drake.outdir import staged_dir
     from modrob_drake.perception.dataset import (DATASET_OUTPUTS, _check_count,
@@ -457,7 +457,7 @@ def make_family_dataset(out_dir: str | os.PathLike, *, surfaces: int, seed: int,
     entries, t_all = [], time.perf_counter()
     with staged_dir(out_dir, own=DATASET_OUTPUTS, force=force,
                     command="perception dataset") as tmp:
-        for i in tqdm(range(int(surfaces)), desc="cast", disable=not progress):
+        for i in progress_bar(range(int(surfaces)), desc="cast", enabled=progress):
             for attempt in range(50):
                 surf = draw_family_surface(int(seed), i, view_attempt=attempt)
                 depth, label = cast_depth(surf, config)

@@ -275,11 +275,11 @@ def train_segnet(data_dir: str | os.PathLike, out: str | os.PathLike | None, *,
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=epochs * steps_per_epoch)
     Xt, Yt = torch.from_numpy(X), torch.from_numpy(Y)
     bce = torch.nn.BCEWithLogitsLoss()
-    from tqdm.auto import tqdm
+    from .._progress import progress_bar
 
     losses = []
     net.train()
-    for _ep in tqdm(range(int(epochs)), desc="segnet", disable=not progress):
+    for _ep in progress_bar(range(int(epochs)), desc="segnet", enabled=progress):
         perm = torch.randperm(len(Xt), generator=gen)
         ep_loss = 0.0
         for k in range(steps_per_epoch):

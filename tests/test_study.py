@@ -485,3 +485,25 @@ def test_fixed_runs_on_one_diagram_are_the_fresh_builds_runs():
     assert got[1].score.val != got[0].score.val
     with pytest.raises(ValueError, match="frequency"):
         runs.run(np.r_[-1.0, other[1:]])
+
+
+def test_contact_cost_bench_times_the_cells_plant_by_kind_of_contact(tiny_study, tmp_path):
+    """bench/contact_cost.py on a boxes-only course: every chunk is a point chunk, no mesh."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "bench" / "contact_cost.py"
+    spec = importlib.util.spec_from_file_location("bench_contact_cost", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    _st, out, _summary = tiny_study
+    out_json = tmp_path / "cost.json"
+    assert bench.main([str(out), "caterpillar-6__stairs_up_small", "--duration", "0.4",
+                       "--chunk", "0.1", "--json", str(out_json)]) == 0
+    (row,) = json.loads(out_json.read_text())
+    assert row["collision_mesh_triangles"] == 0
+    assert row["point_chunks"]["chunks"] == 4 and row["mesh_chunks"]["chunks"] == 0
+    assert row["point_chunks"]["cpu_s_per_sim_s_median"] > 0
+    assert row["mesh_over_point"] is None
+    with pytest.raises(SystemExit):
+        bench.main([str(out), "no_such_cell"])

@@ -34,12 +34,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
-from pydrake.systems.analysis import Simulator  # noqa: E402
 
 from modrob_drake._io import atomic_write_json  # noqa: E402
 from modrob_drake.builder import build  # noqa: E402
 from modrob_drake.study.cells import gait_scenario, load_cell  # noqa: E402
-from modrob_drake.systems.playback import clear_setpoint_cache  # noqa: E402
+from modrob_drake.systems.playback import prepared_simulator  # noqa: E402
 
 
 def _mesh_triangles(built) -> int:
@@ -66,14 +65,9 @@ def measure_cell(cell_dir: Path, duration: float, seed: int, chunk: float) -> di
     cell = load_cell(cell_dir / "cell.json")
     built = build(gait_scenario(cell, cell.terrain, cell_dir, max(duration, 1.0), seed),
                   open_loop=True)
-    sim = Simulator(built.diagram)
-    context = sim.get_mutable_context()
-    clear_setpoint_cache()
-    built.playback.start(context)
-    built.playback.ensure(duration)
-    sim.Initialize()
+    sim = prepared_simulator(built, duration)
     plant = built.plant
-    plant_context = plant.GetMyContextFromRoot(context)
+    plant_context = plant.GetMyContextFromRoot(sim.get_context())
     port = plant.get_contact_results_output_port()
     point, mesh, polygons = [], [], []
     k = 0

@@ -62,7 +62,8 @@ from pydrake.systems.analysis import Simulator  # noqa: E402
 from modrob_drake.builder import build  # noqa: E402
 from modrob_drake.scenario import load_scenario  # noqa: E402
 from modrob_drake.simulate import simulate  # noqa: E402
-from modrob_drake.systems.playback import clear_setpoint_cache  # noqa: E402
+from modrob_drake.systems.playback import (clear_setpoint_cache,  # noqa: E402
+                                           prepared_simulator)
 
 CASES = {
     "snake_flat": ROOT / "systems" / "snake_flat.yaml",
@@ -125,13 +126,7 @@ def plant_only(path: Path, duration: float, time_step: float | None = None) -> f
     scenario = load_scenario(path)
     if time_step is not None:
         scenario.plant_config.time_step = time_step
-    built = build(scenario, open_loop=True)
-    sim = Simulator(built.diagram)
-    context = sim.get_mutable_context()
-    clear_setpoint_cache()
-    built.playback.start(context)
-    built.playback.ensure(duration)
-    sim.Initialize()
+    sim = prepared_simulator(build(scenario, open_loop=True), duration)
     cpu0 = time.process_time()
     sim.AdvanceTo(duration)
     return duration / (time.process_time() - cpu0)

@@ -22,6 +22,7 @@ from modrob_drake.control.ijspeert import IjspeertCore, IjspeertParams
 from modrob_drake.optimize.evaluation import simulate_gait
 from modrob_drake.scenario import load_scenario
 from modrob_drake.simulate import simulate
+from modrob_drake.systems.playback import prepared_simulator
 
 SYSTEMS = "systems"
 
@@ -32,12 +33,11 @@ def _scenario(file: str, name: str | None = None) -> sc.Scenario:
 
 def _python_calls_during_advance(built, duration: float) -> list[str]:
     """Names of the Python functions called from inside one ``AdvanceTo``."""
-    sim = Simulator(built.diagram)
-    context = sim.get_mutable_context()
     if built.playback is not None:
-        built.playback.start(context)
-        built.playback.ensure(duration)
-    sim.Initialize()
+        sim = prepared_simulator(built, duration)
+    else:
+        sim = Simulator(built.diagram)
+        sim.Initialize()
     calls: list[str] = []
 
     def profiler(frame, event, arg):
@@ -60,6 +60,8 @@ def test_plain_rollout_runs_no_python_inside_advance():
     # The check can fail: the closed-loop diagram calls Python every period.
     closed_calls = _python_calls_during_advance(build(s, open_loop=False), 1.0)
     assert closed_calls.count("_DoUpdate") >= 50
+    with pytest.raises(ValueError, match="open_loop=True"):
+        prepared_simulator(build(s, open_loop=False), 1.0)
 
 
 @pytest.mark.parametrize("file,name", [("snake_flat.yaml", None),

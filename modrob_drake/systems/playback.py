@@ -60,13 +60,15 @@ from __future__ import annotations
 import math
 import threading
 from collections import OrderedDict
+from typing import Any
 
 import numpy as np
 from pydrake.systems.framework import Context, DiagramBuilder, OutputPort
 from pydrake.systems.primitives import TrajectorySource, ZeroOrderHold
 from pydrake.trajectories import DiscreteTimeTrajectory, PiecewisePolynomial
 
-__all__ = ["SetpointPlayback", "clear_setpoint_cache", "SEQUENCE_CACHE_SIZE"]
+__all__ = ["SetpointPlayback", "clear_setpoint_cache", "prepared_simulator",
+           "SEQUENCE_CACHE_SIZE"]
 
 #: How many set-point sequences the process keeps (most recently started first).
 SEQUENCE_CACHE_SIZE = 4
@@ -80,6 +82,26 @@ def clear_setpoint_cache() -> None:
     """Forget every cached set-point sequence (the next runs generate theirs afresh)."""
     with _SEQUENCES_LOCK:
         _SEQUENCES.clear()
+
+
+def prepared_simulator(built: Any, duration: float):
+    """A ``Simulator`` of an open-loop built diagram (``build(..., open_loop=True)``) with
+    every set-point up to ``duration`` [s] prepared beforehand, initialised: advancing it
+    to ``duration`` runs no Python at all (the plant, the scene graph, the C++ set-point
+    source, hold and loggers), the floor a benchmark times a rollout against. The
+    set-point cache is cleared first, so the gait's set-points are generated as a
+    first rollout's are."""
+    from pydrake.systems.analysis import Simulator
+
+    if getattr(built, "playback", None) is None:
+        raise ValueError("prepared_simulator needs a diagram built with open_loop=True "
+                         "(a plain rollout: no camera, no supervisor)")
+    sim = Simulator(built.diagram)
+    clear_setpoint_cache()
+    built.playback.start(sim.get_mutable_context())
+    built.playback.ensure(duration)
+    sim.Initialize()
+    return sim
 
 
 class _Sequence:

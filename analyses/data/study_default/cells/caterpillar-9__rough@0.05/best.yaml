@@ -1,0 +1,87 @@
+# gait space: shape (10 parameters: frequency, amplitude_scale, amp_slope, amp_head, amp_tail, offset, offset_slope, offset_head, offset_tail, phase_lag)
+caterpillar-9__rough@0.05:
+  formation:
+    preset: caterpillar-9
+    module:
+      size: 0.1
+      mass: 0.3
+      joints: 1
+      joint_limit_deg: 90.0
+      effort_limit: 3.0
+      kp: 4.0
+      kd: 0.04
+      mu: 0.8
+    base_xyz: [-0.04999999999999999, 0.0, 0.0]
+    base_yaw_deg: 0.0
+  controller:
+    frequency: 1.0143460215383064
+    amplitude: [0.011792671086662532, 0.08760849374225234, 0.26337314341444695, 0.5017242555097695,
+      0.786454542800592, 1.1489699871121182, 1.2169866175533341, 1.00083252269059, 1.0893446827128177]
+    offset: [0.3554189118664158, 0.32315841415406044, 0.34761999000031096, 0.33301072203570076,
+      0.2519087663180589, 0.16737431937408676, 0.04592095537655616, -0.09722582019163142,
+      -0.2088786435737679]
+    phase_lag: 1.825828242998015
+    phase_offsets: []
+    coupling: 4.0
+    a_r: 20.0
+    a_x: 20.0
+    update_period: 0.02
+  ground:
+    mu: 0.8
+  terrain:
+    preset: rough@0.05
+    spec_file: ''
+    seed: -1
+    route: course
+    cache_dir: ''
+  plant_config:
+    time_step: 0.004
+    use_sampled_output_ports: false
+    penetration_allowance: 0.001
+    stiction_tolerance: 0.0001
+    contact_model: hydroelastic_with_fallback
+    discrete_contact_approximation: sap
+    sap_near_rigid_threshold: 1.0
+    contact_surface_representation: polygon
+    adjacent_bodies_collision_filters: true
+  duration: 60.0
+  route:
+    points:
+    - [0.0, 0.0]
+    - [2.0, 0.0]
+    frame: start
+    target_speed: 0.08
+  score:
+    d_max: 0.05
+    piece_duration: 1.0
+    v_max: 0.03
+    num_windows: 10
+    a_max: 2.0
+    sample_period: 0.02
+  visualization:
+    recording: false
+    fps: 30.0
+  camera:
+    enabled: false
+    module: -1
+    xyz: [0.055, 0.0, 0.0]
+    yaw_deg: 0.0
+    width: 424
+    height: 240
+    fov_x_deg: 87.0
+    fov_y_deg: 58.0
+    noise: true
+    period: 0.2
+    model: pinhole
+    mask: label
+    fusion: 10
+    lookahead: 0.0
+  supervisor:
+    policy: ''
+    hold_time: 1.0
+    hold_first: false
+    period: 0.1
+    switch_on: seen
+    lead: 0.0
+    margin: 0.05
+  random_seed: 0

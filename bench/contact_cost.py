@@ -34,6 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import numpy as np  # noqa: E402
+import trimesh  # noqa: E402
 
 from modrob_drake._io import atomic_write_json  # noqa: E402
 from modrob_drake.builder import build  # noqa: E402
@@ -48,9 +49,8 @@ def _mesh_triangles(built) -> int:
     for entry in side.get("patches", []):
         rel = entry.get("collision_mesh")
         if rel and built.course_sdf is not None:
-            path = Path(built.course_sdf).parent / rel
-            with open(path) as f:
-                total += sum(1 for line in f if line.startswith("f "))
+            mesh = trimesh.load(Path(built.course_sdf).parent / rel, force="mesh")
+            total += len(mesh.faces)
     return total
 
 

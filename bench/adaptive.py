@@ -32,11 +32,12 @@ sys.path.insert(0, str(ROOT))
 from modrob_drake import scenario as sc  # noqa: E402
 from modrob_drake._io import atomic_write_json  # noqa: E402
 from modrob_drake.builder import resolve_data_path  # noqa: E402
+from modrob_drake.outdir import check_file_arg  # noqa: E402
 from modrob_drake.policy import SWITCH_ON, GaitPolicy  # noqa: E402
 from modrob_drake.study.adaptive import compare_adaptive  # noqa: E402
 
 
-def main() -> None:
+def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default=str(ROOT / "systems" / "mixed_course_adaptive.yaml"))
     ap.add_argument("--terrain", help="terrain preset instead of the scenario's "
@@ -50,7 +51,8 @@ def main() -> None:
                     "default the scenario's")
     ap.add_argument("--duration", type=float)
     ap.add_argument("--json")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
+    check_file_arg(ap, args.json)
     base = sc.load_scenario(args.scenario)
     if args.duration:
         base.duration = args.duration

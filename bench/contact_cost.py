@@ -38,6 +38,7 @@ import trimesh  # noqa: E402
 
 from modrob_drake._io import atomic_write_json  # noqa: E402
 from modrob_drake.builder import build  # noqa: E402
+from modrob_drake.outdir import check_file_arg  # noqa: E402
 from modrob_drake.study.cells import gait_scenario, load_cell  # noqa: E402
 from modrob_drake.systems.playback import prepared_simulator  # noqa: E402
 
@@ -104,6 +105,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if not args.chunk > 0 or not args.duration >= args.chunk:
         ap.error(f"need 0 < --chunk <= --duration; got {args.chunk}, {args.duration}")
+    check_file_arg(ap, args.json)
     dirs = [Path(args.study) / "cells" / name for name in args.cells]
     missing = [str(d) for d in dirs if not (d / "cell.json").is_file()]
     if missing:

@@ -59,8 +59,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from modrob_drake import scenario as sc  # noqa: E402
+from modrob_drake._io import atomic_write_json  # noqa: E402
 from modrob_drake.early_stop import EarlyStop  # noqa: E402
 from modrob_drake.metrics import distance_to_route  # noqa: E402
+from modrob_drake.outdir import check_file_arg  # noqa: E402
 from modrob_drake.optimize.evaluation import EvalConfig, RolloutWorker, classify  # noqa: E402
 from modrob_drake.optimize.evaluation import penalty_value, simulate_gait  # noqa: E402
 from modrob_drake.optimize.space import ParameterSpace  # noqa: E402
@@ -307,6 +309,7 @@ def main(argv=None) -> int:
                     "emulated from the full runs")
     ap.add_argument("--json", help="also write the result (with every row) here")
     args = ap.parse_args(argv)
+    check_file_arg(ap, args.json)
     variants = parse_variants(args.variants)
     started = time.perf_counter()
     per = [run_terrain(args, t.strip(), variants) for t in args.terrains.split(",") if t.strip()]
@@ -316,7 +319,7 @@ def main(argv=None) -> int:
               "simulated_rules": variants[0].to_dict(),
               "terrains": per, "bench_wall_s": time.perf_counter() - started}
     if args.json:
-        Path(args.json).write_text(json.dumps(result, indent=1))
+        atomic_write_json(args.json, result, indent=1)
     for p in per:
         p.pop("_rows")
     print(json.dumps(result, indent=1))

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import json
 from pathlib import Path
 
 import numpy as np
@@ -36,12 +35,14 @@ def _apply(camera, setting: str) -> None:
         setattr(camera, key, type(getattr(camera, key))(value))
 
 
-def main() -> int:
+def main(argv=None) -> int:
     from modrob_drake import scenario as sc
+    from modrob_drake._io import atomic_write_json
     from modrob_drake.builder import build
     from modrob_drake.cli import resolve_scenario_file
+    from modrob_drake.outdir import OutputDirError, check_dir, check_file
     from modrob_drake.perception.loop import flicker_report
-    from modrob_drake.simulate import simulate, write_outputs
+    from modrob_drake.simulate import RUN_OUTPUTS, simulate, write_outputs
     from modrob_drake.study.adaptive import run_figures
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -51,13 +52,25 @@ def main() -> int:
                     help="camera settings to compare (comma-separated)")
     ap.add_argument("--seeds", default="", help="random seeds (default: the scenario's)")
     ap.add_argument("--out", default="out/perception_loop")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     base = sc.load_scenario(resolve_scenario_file(args.scenario))
     if args.duration:
         base.duration = args.duration
     seeds = [int(v) for v in args.seeds.split(",") if v.strip()] or [base.random_seed]
+    settings = args.settings.split(",")
+
+    def run_dir(setting: str, seed: int) -> Path:
+        return Path(args.out) / setting.replace("=", "").replace("+", "_") / f"seed{seed}"
+
+    try:  # every folder and file this bench writes, checked before the first run
+        check_file(Path(args.out) / "report.json", option="--out")
+        for setting in settings:
+            for seed in seeds:
+                check_dir(run_dir(setting, seed), own=RUN_OUTPUTS, option="--out")
+    except OutputDirError as e:
+        ap.error(str(e))
     report = {}
-    for setting in args.settings.split(","):
+    for setting in settings:
         runs = {}
         for seed in seeds:
             s = copy.deepcopy(base)
@@ -67,7 +80,7 @@ def main() -> int:
             s.validate()
             built = build(s)
             res = simulate(built, progress=False, record=False)
-            out = Path(args.out) / setting.replace("=", "").replace("+", "_") / f"seed{seed}"
+            out = run_dir(setting, seed)
             write_outputs(res, out)
             r = flicker_report(out, Path(built.course_sdf).parent / "course.json")
             t, g = res.timeline["active_group"]
@@ -89,8 +102,7 @@ def main() -> int:
         print(f"{setting}: Val mean {report[setting]['val_mean']:.2f}, flicker ratio mean "
               f"{report[setting]['ratio_mean']:.2f} (max {report[setting]['ratio_max']:.2f})",
               flush=True)
-    Path(args.out).mkdir(parents=True, exist_ok=True)
-    (Path(args.out) / "report.json").write_text(json.dumps(report, indent=1))
+    atomic_write_json(Path(args.out) / "report.json", report, indent=1)
     return 0
 
 

@@ -28,7 +28,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from modrob_drake import scenario as sc  # noqa: E402
+from modrob_drake._io import atomic_write_json  # noqa: E402
 from modrob_drake.builder import build  # noqa: E402
+from modrob_drake.outdir import check_file_arg  # noqa: E402
 from modrob_drake.optimize.evaluation import simulate_gait  # noqa: E402
 from modrob_drake.policy import GaitPolicy  # noqa: E402
 from modrob_drake.simulate import simulate  # noqa: E402
@@ -61,6 +63,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-scenarios", action="store_true",
                     help="only the policies' gaits, not the systems/ scenarios")
     args = ap.parse_args(argv)
+    check_file_arg(ap, args.json)
     rows = []
     for stem in () if args.no_scenarios else SCENARIOS:
         path = ROOT / "systems" / f"{stem}.yaml"
@@ -89,7 +92,7 @@ def main(argv=None) -> int:
             rows.append(_row(label, simulate_gait(built, e.parameters, duration=args.duration)))
             print(json.dumps(rows[-1]), flush=True)
     if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=1))
+        atomic_write_json(args.json, rows, indent=1)
     return 0
 
 

@@ -135,6 +135,18 @@ def check_file(path: str | os.PathLike, *, option: str = "--out") -> Path:
     return p
 
 
+def check_file_arg(parser, path: str | os.PathLike | None, option: str = "--json") -> None:
+    """:func:`check_file` for an optional ``argparse`` option: on a refusal,
+    ``parser.error`` (exit code 2, the line naming ``option``); nothing if ``path``
+    is ``None``. For scripts (the benches) that check their output file first."""
+    if path is None:
+        return
+    try:
+        check_file(path, option=option)
+    except OutputDirError as e:
+        parser.error(str(e))
+
+
 def _write_marker(directory: Path, names: Iterable[str], command: str) -> None:
     from ._io import atomic_write_json
 

@@ -28,6 +28,8 @@ ARGS = {
     "validity": ["--duration", "0.5", "--no-scenarios"],
     "early_stop": ["--candidates", "1", "--cma", "0", "--duration", "1"],
     "contact_cost": [str(ROOT / "no-such-study"), "cell"],
+    "start_choice": ["--formation", "caterpillar-6", "--terrain", "flat", "--start",
+                     str(ROOT / "no-such-cell"), "--duration", "0.5"],
 }
 
 

@@ -131,6 +131,7 @@ def test_existing_cell_is_reused_only_for_its_own_settings(tiny_study, tmp_path)
                   warm_start="flat"),
     StudySettings(terrains=("incline@20", "stairs_down@all"), duration=12.5, cross_instances=4),
     StudySettings(train_instances=2, warm_sigma0=0.08),
+    StudySettings(preset_start=False, ladder_stop=0),
 ])
 def test_study_command_args_give_the_settings_back(st):
     """The command a policy header names makes the same study (settings and cell key)."""
@@ -185,6 +186,34 @@ def test_warm_sigma0_is_part_of_the_cell_key_only_when_set():
     for bad in (0.0, 1.5, -1.0):
         with pytest.raises(ValueError, match="--warm-sigma0"):
             validate_settings(StudySettings(warm_sigma0=bad))
+
+
+def test_preset_start_is_part_of_the_cell_key_and_old_studies_read_it_as_off():
+    """A study made before preset_start (no key in its study.json) reads back with it
+    off, and its command says so; the default study now records it."""
+    assert StudySettings().key()["preset_start"] is True
+    old = StudySettings(preset_start=False)
+    assert "preset_start" not in old.key()
+    back = StudySettings.from_meta(old.meta())
+    assert back.preset_start is False and back.key() == old.key()
+    assert "--no-preset-start" in back.command_args()
+    assert "--no-preset-start" not in StudySettings().command_args()
+
+
+def test_a_study_of_other_settings_is_refused_naming_its_own_command(tmp_path):
+    """Resuming a study made before preset_start with today's defaults is refused before
+    any work, the message giving the command that resumes it."""
+    old = StudySettings(formations=("caterpillar-6",), terrains=("flat",), budget=2,
+                        instances=1, duration=0.6, preset_start=False)
+    (tmp_path / "study.json").write_text(json.dumps(old.meta()))
+    before = (tmp_path / "study.json").read_text()
+    new = StudySettings(formations=("caterpillar-6",), terrains=("flat",), budget=2,
+                        instances=1, duration=0.6)
+    with pytest.raises(ValueError, match=r"preset_start differ.*modrob study .*--budget 2 .*"
+                                         r"--no-preset-start"):
+        study(new, tmp_path, resume=True, executor="serial", progress=False)
+    assert (tmp_path / "study.json").read_text() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["study.json"]
 
 
 def test_policy_header_names_the_command_and_reads_back(tiny_study):
@@ -436,7 +465,7 @@ def test_choose_gaits_picks_the_cross_best_gait_per_group():
 def test_warm_start_cells_start_from_the_named_terrains_gait(tmp_path):
     """With warm_start, every other terrain's optimisation starts at that terrain's best gait."""
     kw = dict(formations=("caterpillar-6",), budget=2, instances=1, duration=0.6,
-              cross_instances=0)
+              cross_instances=0, preset_start=False)  # the warm start as given
     study(StudySettings(terrains=("flat",), **kw), tmp_path, executor="serial",
           progress=False, record=False)
     # Make the flat cell's best gait one the stairs cell could not start from by chance.

@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from modrob_drake.cli import main
+from modrob_drake.gaits import preset_gait
 from modrob_drake.policy import GaitPolicy
 from modrob_drake.study import Cell, StudySettings, study
 from modrob_drake.study.cross import choose_gaits, choose_group_gaits, make_policy
@@ -18,6 +19,7 @@ from modrob_drake.study.reasons import features
 from modrob_drake.study.run import cell_order
 from modrob_drake.study.settings import (DEFAULT_FORMATIONS, DEFAULT_TERRAINS, expand_terrains,
                                          validate_settings)
+from modrob_drake.scenario import load_scenario
 from modrob_drake.terrain import preset
 from modrob_drake.terrain.ladders import LADDERS, NOMINAL, instance_variation, ladder_levels
 
@@ -306,8 +308,10 @@ def test_features_are_the_stairs_risers_where_the_route_climbs():
 @pytest.fixture(scope="module")
 def ladder_study(tmp_path_factory):
     out = tmp_path_factory.mktemp("ladder_study")
+    # preset_start off: the harder level starts from the easier level's gait as given
+    # (test_preset_start_...: the choice between the two)
     st = StudySettings(formations=("caterpillar-9",), terrains=("stairs_up@0.02", "stairs_up@0.01"),
-                       budget=2, instances=1, duration=2.0, cross_instances=1)
+                       budget=2, instances=1, duration=2.0, cross_instances=1, preset_start=False)
     summary = study(st, out, executor="serial", progress=False, record=False)
     return st, out, summary
 
@@ -427,6 +431,46 @@ def test_cross_scope_group_runs_each_gait_on_its_own_groups_terrains(tmp_path, m
     assert len(cross_mod.cross_evaluate(cells, st_all, tmp_path / "a")) == 9 == len(asked)
     with pytest.raises(ValueError, match="--cross-scope"):
         validate_settings(StudySettings(terrains=terrains, cross_scope="none"))
+
+
+def test_cross_scope_chosen_also_runs_each_groups_choice_on_the_other_groups(
+        tmp_path, monkeypatch):
+    """The default scope: the group round, then each group's chosen gait on every other
+    terrain, so a gait of another group that does better there is chosen (as the default
+    study's caterpillar-9 (1;3) gait would have been for (1;2))."""
+    from modrob_drake.study import cross as cross_mod
+
+    asked = []
+    # The incline gait is the faster one everywhere; each gait crosses every terrain.
+    val = {"incline@10": 5.0, "stairs_up@0.01": 20.0, "stairs_up@0.02": 30.0}
+
+    def fake_job(job):
+        cell, terrain, *_ = job
+        asked.append((cell.terrain, terrain))
+        return [{"seed": 2000, "val": val[cell.terrain], "success": True}]
+
+    monkeypatch.setattr(cross_mod, "_cross_job", fake_job)
+    terrains = ("stairs_up@0.01", "stairs_up@0.02", "incline@10")
+    cells = [_cell("caterpillar-9", t, 1.0) for t in terrains]
+    st = validate_settings(StudySettings(formations=("caterpillar-9",), terrains=terrains,
+                                         instances=1))
+    assert st.cross_scope == "chosen"
+    recs = cross_mod.cross_evaluate(cells, st, tmp_path)
+    group_round = [("stairs_up@0.01", "stairs_up@0.01"), ("stairs_up@0.01", "stairs_up@0.02"),
+                   ("stairs_up@0.02", "stairs_up@0.01"), ("stairs_up@0.02", "stairs_up@0.02"),
+                   ("incline@10", "incline@10")]
+    # (1;2) chose the stairs_up@0.01 gait (Val 20), (1;1) the incline gait: each on the
+    # other group's terrains; the stairs_up@0.02 gait (not chosen) stays in its group.
+    assert asked[:5] == group_round or sorted(asked[:5]) == sorted(group_round)
+    assert sorted(asked[5:]) == [("incline@10", "stairs_up@0.01"),
+                                 ("incline@10", "stairs_up@0.02"),
+                                 ("stairs_up@0.01", "incline@10")]
+    assert len(recs) == 8
+    chosen = cross_mod.choose_gaits(cells, recs)
+    assert chosen[("caterpillar-9", (1, 2))]["gait_terrain"] == "incline@10"
+    assert chosen[("caterpillar-9", (1, 1))]["gait_terrain"] == "incline@10"
+    asked.clear()  # resumable: every pair read back from its file
+    assert cross_mod.cross_evaluate(cells, st, tmp_path) == recs and asked == []
 
 
 def test_study_chooses_the_gait_space_per_formation_and_checks_the_search_settings():
@@ -598,3 +642,70 @@ def test_parallel_cells_on_ray_share_one_ray_instance_and_give_the_serial_cells(
     for f in st.formations:
         j = f"cells/{f}__flat/journal.jsonl"
         assert (tmp_path / "one" / j).read_text() == (tmp_path / "ray" / j).read_text()
+
+
+def test_choose_start_prefers_crossing_then_valid_then_lower_val():
+    from modrob_drake.study.cells import choose_start
+
+    def rows(*items):
+        return [{"success": s, "valid": v, "val": val} for s, v, val in items]
+
+    crossing, stuck = rows((True, True, 60.0)), rows((False, True, 40.0))
+    assert choose_start(stuck, crossing) == "preset"  # crosses: wins over a lower Val
+    assert choose_start(crossing, stuck) == "warm"
+    assert choose_start(rows((False, False, 30.0)), rows((False, True, 50.0))) == "preset"
+    assert choose_start(rows((False, True, 50.0)), rows((False, True, 49.0))) == "preset"
+    assert choose_start(rows((False, True, 49.0)), rows((False, True, 49.0))) == "warm"  # tie
+    two = rows((True, True, 50.0), (False, True, 90.0))
+    assert choose_start(two, rows((True, True, 55.0), (True, True, 56.0))) == "preset"
+
+
+def _violent_start(out):
+    """A finished flat cell of the caterpillar-6 whose best gait thrashes (amplitude 1.2
+    rad, frequency 2.0 Hz against the preset's 1.0: on the stairs' training course in 2 s
+    it flips, invalid, Val 149 against the preset's 50): a warm start the preset beats."""
+    flat_dir = out / "cells" / "caterpillar-6__flat"
+    s = load_scenario(flat_dir / "best.yaml")
+    s.controller.amplitude = [1.2]
+    s.controller.frequency = 2.0
+    from modrob_drake.controllers import parameter_vector
+    from modrob_drake.formation import from_name
+    from modrob_drake.scenario import dump_scenario
+
+    (flat_dir / "best.yaml").write_text(dump_scenario(s, name="caterpillar-6__flat"))
+    cell = json.loads((flat_dir / "cell.json").read_text())
+    cell["parameters"] = list(parameter_vector(s.controller, from_name("caterpillar-6").num_joints))
+    (flat_dir / "cell.json").write_text(json.dumps(cell))
+
+
+@pytest.mark.parametrize("preset_start", [True, False])
+def test_preset_start_starts_a_warm_cell_from_the_better_gait(tmp_path, preset_start):
+    """A warm-started cell whose other cell's gait thrashes starts from the preset gait
+    (the default study's caterpillar-9 at 8 cm stairs lost a crossing gait that way);
+    with --no-preset-start it starts from the given gait."""
+    kw = dict(formations=("caterpillar-6",), budget=2, instances=1, duration=2.0,
+              cross_instances=0, preset_start=preset_start)
+    study(StudySettings(terrains=("flat",), **kw), tmp_path, executor="serial",
+          progress=False, record=False)
+    _violent_start(tmp_path)
+    study(StudySettings(terrains=("stairs_up_small", "flat"), warm_start="flat", **kw), tmp_path,
+          executor="serial", progress=False, record=False, resume=True)
+    stairs_dir = tmp_path / "cells" / "caterpillar-6__stairs_up_small"
+    stairs = json.loads((stairs_dir / "cell.json").read_text())
+    assert stairs["warm_start"] == "flat"
+    lines = (stairs_dir / "journal.jsonl").read_text().splitlines()
+    space = json.loads(lines[0])["config"]["space"]
+    centre = dict(zip(space["names"], space["preset"]))
+    first = json.loads(lines[1])["parameters"]
+    preset = preset_gait("caterpillar-6").controller
+    if preset_start:
+        assert stairs["note"].startswith("started from the preset gait, not the gait of flat "
+                                         "(on the training course: Val ")
+        assert centre["frequency"] == pytest.approx(preset.frequency) != 2.0
+        assert first["frequency"] == pytest.approx(preset.frequency)
+        assert math.isfinite(stairs["start_train_val"])
+        assert "preset_start" in json.loads((tmp_path / "study.json").read_text())["settings"]
+    else:
+        assert not stairs["note"].startswith("started from")
+        assert centre["frequency"] == pytest.approx(2.0) == first["frequency"]
+        assert "preset_start" not in json.loads((tmp_path / "study.json").read_text())["settings"]

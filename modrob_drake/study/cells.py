@@ -190,7 +190,9 @@ class Cell:
         val_mean, success: mean Val over the held-out instances, and the share
             of them that reached the route's end.
         settings: :meth:`StudySettings.key` of the run that made the cell.
-        warm_start: the terrain whose cell's gait started the optimisation, or None.
+        warm_start: the terrain whose cell's gait started the optimisation, or None;
+            where the preset gait did better on the training courses and started it
+            instead (``StudySettings.preset_start``), ``note`` begins by saying so.
         holdout_seeds, instances: the held-out seeds and one :func:`rescore` row each.
         train_val, start_train_val: Val of the best and the start gait in training.
         evaluations, wall_s: the optimisation's evaluations and the cell's wall time.
@@ -306,7 +308,9 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
 
     ``start``: a finished cell of the same formation (its folder a sibling of
     ``cell_dir``) whose best gait the optimisation starts from (the study's
-    warm start); None = the preset gait.
+    warm start); None = the preset gait. With ``st.preset_start`` both gaits are
+    first run on the training courses and the search starts from the better
+    (:func:`choose_start`; two rollouts each course).
     """
     from ..optimize import optimize
 
@@ -316,21 +320,54 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
         return existing
     if start is None:
         scenario = cell_scenario(formation, terrain, duration=st.duration, seed=st.seed)
-    else:
+    started = time.perf_counter()
+    note = ""
+    from_other = start is not None
+    if start is not None:
         if start.formation != formation:
             raise ValueError(f"warm start from a {start.formation} cell for {formation}")
         scenario = gait_scenario(start, terrain, cell_dir.parent / f"{formation}__{warm}",
                                  st.duration, st.seed)
-    started = time.perf_counter()
+        if st.preset_start:
+            preset = cell_scenario(formation, terrain, duration=st.duration, seed=st.seed)
+            seeds = [st.seed + k for k in range(st.train_instances)]
+            pool = workers if executor == "process" else None
+            rows = {"warm": rescore(scenario, seeds, workers=pool),
+                    "preset": rescore(preset, seeds, workers=pool)}
+            if choose_start(rows["warm"], rows["preset"]) == "preset":
+                scenario, from_other = preset, False
+                note = (f"started from the preset gait, not the gait of {warm} (on the "
+                        f"training course{'s' if len(seeds) > 1 else ''}: "
+                        f"{_start_text(rows['preset'])} against {_start_text(rows['warm'])}); ")
     result = optimize(scenario, cell_search_settings(
         formation, st, out=cell_dir, workers=workers, executor=executor, address=address,
         resume=resume or (cell_dir / "journal.jsonl").exists(), progress=progress,
-        label=f"{formation}__{terrain}", warm=start is not None))
+        label=f"{formation}__{terrain}", warm=from_other))
     return _finish_cell(
         formation, terrain, st, cell_dir, result.best_scenario, warm=warm, started=started,
         workers=workers if executor == "process" else None,
         train_val=float(result.best_objective), start_train_val=result.start_value(),
-        evaluations=result.evaluations)
+        evaluations=result.evaluations, note_prefix=note)
+
+
+def _start_key(rows: Sequence[dict]) -> tuple[int, int, float]:
+    return (-sum(bool(r["success"]) for r in rows), sum(not r["valid"] for r in rows),
+            float(np.mean([r["val"] for r in rows])))
+
+
+def choose_start(warm_rows: Sequence[dict], preset_rows: Sequence[dict]) -> str:
+    """Which gait a warm-started cell's search starts from (``StudySettings.preset_start``):
+    ``"preset"`` where the formation's preset gait does better than the other cell's
+    gait on the cell's training courses (``rescore`` rows of each, run to the end):
+    more courses crossed, then fewer invalid runs (issue 14 §5), then the lower
+    mean Val (report eq. 21, T to the route's end); else ``"warm"`` (a tie too)."""
+    return "preset" if _start_key(preset_rows) < _start_key(warm_rows) else "warm"
+
+
+def _start_text(rows: Sequence[dict]) -> str:
+    crossed, invalid, val = _start_key(rows)
+    return (f"Val {val:.1f}, {-crossed} of {len(rows)} crossed"
+            + (f", {invalid} invalid" if invalid else ""))
 
 
 def carry_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, start: Cell,

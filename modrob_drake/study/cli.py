@@ -32,12 +32,14 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="held-out instances per (gait, terrain) pair of the cross-evaluation "
                    "that picks each group's gait (default: --instances; 0: each terrain's "
                    "own gait)")
-    p.add_argument("--cross-scope", choices=("all", "group"), default="group",
+    p.add_argument("--cross-scope", choices=("all", "group", "chosen"), default="chosen",
                    help="cross-evaluate only the gaits that cross their own level (or, "
                    "where none of a formation's does in a group, its optimised ones), each "
-                   "on the terrains of its own surface group (group, the default: at most "
-                   "205 instead of 841 pairs per formation over the ladders; a gait of "
-                   "another group is then never chosen) or every gait on every terrain (all)")
+                   "on the terrains of its own surface group (group: at most 205 instead of "
+                   "841 pairs per formation over the ladders; a gait of another group is then "
+                   "never chosen); chosen (the default): that, then each group's chosen gait "
+                   "also on every other terrain, so a group may take another group's gait "
+                   "(about 120 more pairs per formation); or every gait on every terrain (all)")
     p.add_argument("--warm-start", metavar="TERRAIN",
                    help="optimise this terrain's cells first and start every other terrain's "
                    "optimisation from their best gait (with the curriculum: the presets' and "
@@ -45,6 +47,10 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--no-curriculum", action="store_true",
                    help="start every ladder level from the preset gait (or --warm-start) "
                    "instead of the next easier level's best gait")
+    p.add_argument("--no-preset-start", action="store_true",
+                   help="start a warm-started cell (curriculum or --warm-start) from the other "
+                   "cell's gait even where the preset gait does better on its training courses "
+                   "(the behaviour of studies made before this option)")
     p.add_argument("--ladder-stop", type=int, default=2, metavar="N",
                    help="after N consecutive levels of a ladder a formation did not cross, "
                    "measure its harder levels with the last optimised gait instead of "
@@ -112,7 +118,7 @@ def settings_from_args(args: argparse.Namespace):
                        curriculum=not args.no_curriculum, cross_scope=args.cross_scope,
                        early_stop=not args.no_early_stop, space=args.space,
                        fidelity=args.fidelity, ladder_stop=args.ladder_stop,
-                       warm_sigma0=args.warm_sigma0)
+                       warm_sigma0=args.warm_sigma0, preset_start=not args.no_preset_start)
 
 
 def _cmd_study(args: argparse.Namespace) -> int:

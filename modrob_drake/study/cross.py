@@ -41,9 +41,14 @@ def cross_evaluate(cells: list[Cell], st: StudySettings, out: str | Path, *,
     ``out/cross/``, reused when its gait, seeds and settings match (resumable).
     With ``st.cross_scope == "group"`` a gait runs only on the terrains of its
     own terrain's group, and only the gaits of :func:`cross_candidates` run.
-    Returns one dict per pair: ``formation``, ``gait_terrain`` (where the gait
-    was optimised), ``terrain``, ``group`` (the terrain's), ``instances``,
-    ``val_mean``, ``val_std``, ``success``.
+    With ``"chosen"``: that, and then each gait :func:`choose_gaits` picks from it
+    for a (formation, group) also runs on every other terrain of the study, so a
+    group's choice can fall on a gait optimised for another group (the default
+    study's caterpillar-9 (1;3) gait crosses the (1;2) levels at a Val near 20,
+    against about 35 for the (1;2) gait the group scope chose). Returns one dict
+    per pair: ``formation``, ``gait_terrain`` (where the gait was optimised),
+    ``terrain``, ``group`` (the terrain's), ``instances``, ``val_mean``,
+    ``val_std``, ``success``.
     """
     k = st.instances if st.cross_instances is None else st.cross_instances
     if k < 1:
@@ -51,25 +56,46 @@ def cross_evaluate(cells: list[Cell], st: StudySettings, out: str | Path, *,
     out = Path(out)
     seeds = [CROSS_SEED_BASE + st.seed * 100 + j for j in range(k)]
     terrains = list(dict.fromkeys(c.terrain for c in cells))
+    groups = {t: terrain_group(t) for t in terrains}
+    if st.cross_scope == "all":
+        pairs = [(c, t) for c in cells for t in terrains]
+    else:
+        pairs = [(c, t) for c in cross_candidates(cells) for t in terrains
+                 if groups[t] == tuple(c.group)]
+    results = _evaluate_pairs(pairs, st, out, seeds, workers=workers, progress=progress)
+    if st.cross_scope == "chosen":
+        first = [results[key] for key in results]
+        by_cell = {(c.formation, c.terrain): c for c in cells}
+        picked = list(dict.fromkeys((f, ch["gait_terrain"])
+                                    for (f, _), ch in choose_gaits(cells, first).items()))
+        more = [(by_cell[key], t) for key in picked for t in terrains
+                if (key[0], key[1], t) not in results]
+        results.update(_evaluate_pairs(more, st, out, seeds, workers=workers,
+                                       progress=progress))
+    return [results[(c.formation, c.terrain, t)] for c in cells for t in terrains
+            if (c.formation, c.terrain, t) in results]
+
+
+def _evaluate_pairs(pairs: list[tuple[Cell, str]], st: StudySettings, out: Path,
+                    seeds: list[int], *, workers: int | None, progress: bool
+                    ) -> dict[tuple[str, str, str], dict]:
+    """Each (gait's cell, terrain) pair re-scored on ``seeds`` (or read back from its
+    ``cross/`` file when its gait, seeds and settings match); by (formation, gait
+    terrain, terrain)."""
     results: dict[tuple[str, str, str], dict] = {}
     todo = []
-    groups = {t: terrain_group(t) for t in terrains}
-    gaits = cross_candidates(cells) if st.cross_scope == "group" else cells
-    for c in gaits:
-        for t in terrains:
-            if st.cross_scope == "group" and groups[t] != tuple(c.group):
+    for c, t in pairs:
+        key = (c.formation, c.terrain, t)
+        path = out / "cross" / f"{key[0]}__{key[1]}__on__{key[2]}.json"
+        ident = {"settings": st.key(), "seeds": seeds, "parameters": list(c.parameters),
+                 "controller": c.controller}
+        if path.is_file():
+            old = read_json_file(path, "cross-evaluation file")
+            if {k_: old.get(k_) for k_ in ident} == ident:
+                results[key] = old
                 continue
-            key = (c.formation, c.terrain, t)
-            path = out / "cross" / f"{key[0]}__{key[1]}__on__{key[2]}.json"
-            ident = {"settings": st.key(), "seeds": seeds, "parameters": list(c.parameters),
-                     "controller": c.controller}
-            if path.is_file():
-                old = read_json_file(path, "cross-evaluation file")
-                if {k_: old.get(k_) for k_ in ident} == ident:
-                    results[key] = old
-                    continue
-            cell_dir = out / "cells" / f"{c.formation}__{c.terrain}"
-            todo.append((key, path, ident, (c, t, cell_dir, st.duration, st.seed, seeds)))
+        cell_dir = out / "cells" / f"{c.formation}__{c.terrain}"
+        todo.append((key, path, ident, (c, t, cell_dir, st.duration, st.seed, seeds)))
 
     def store(item, rows: list[dict]) -> None:
         key, path, ident, _ = item
@@ -104,8 +130,7 @@ def cross_evaluate(cells: list[Cell], st: StudySettings, out: str | Path, *,
         for i, item in enumerate(todo):
             say(i, item)
             store(item, _cross_job(item[3]))
-    return [results[(c.formation, c.terrain, t)] for c in cells for t in terrains
-            if (c.formation, c.terrain, t) in results]
+    return results
 
 
 def cross_candidates(cells: list[Cell]) -> list[Cell]:

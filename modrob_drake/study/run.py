@@ -43,6 +43,15 @@ optimisation starts from the best gait of the next easier level of the same
 ladder for the same formation (recorded as the cell's ``warm_start``); a
 ladder's easiest level and the presets follow the warm-start rule above.
 
+Preset start (``StudySettings.preset_start``, on unless ``--no-preset-start``):
+a cell that would start from another cell's gait (either rule above) first
+runs that gait and the formation's preset gait on its training courses and
+starts from the preset where it does better (:func:`~.cells.choose_start`; the
+cell's ``note`` says so). An easier level's best gait can be a dead end on the
+harder level where the preset gait is not: the default study's caterpillar-9
+started 8 cm stairs from the 6 cm gait, stuck at the first riser, while its
+preset gait climbs them on 2 of 3 held-out courses.
+
 Ladder stop (``StudySettings.ladder_stop``, ``--ladder-stop N``, default 2;
 with the curriculum): once a formation's optimised gaits have failed N
 consecutive levels of a ladder (held-out success < 80 %), its harder levels
@@ -73,6 +82,7 @@ an interrupt stops the others (:func:`run_in_threads`).
 
 from __future__ import annotations
 
+import shlex
 from pathlib import Path
 
 from .. import scenario as sc
@@ -118,8 +128,6 @@ STUDY_OWN = STUDY_OUTPUTS + ("export.md",)
 
 def policy_header(settings: StudySettings, chosen: dict | None) -> str:
     """The comment on top of a study's ``policy.yaml``: what made it and how it was chosen."""
-    import shlex
-
     from .. import __version__
 
     cmd = shlex.join(["modrob", "study", *settings.command_args()])
@@ -257,8 +265,14 @@ def study(settings: StudySettings, out: str | Path, *, workers: int | None = Non
         if old_key != meta["settings"]:
             diff = sorted(k for k in meta["settings"]
                           if not isinstance(old_key, dict) or old_key.get(k) != meta["settings"][k])
+            try:  # name its own command, so that resuming it is one copy away
+                own = " (" + shlex.join(["modrob", "study", *StudySettings.from_meta(
+                    old).command_args()]) + ")"
+            except ValueError:
+                own = ""
             raise ValueError(f"{out} holds a study with other settings ({', '.join(diff)} "
-                             "differ); run it with its own settings or use another --out")
+                             f"differ); run it with its own settings{own} or use another "
+                             "--out")
     elif resume and out.is_dir() and any((out / "cells").glob("*")):
         raise ValueError(f"--resume: {out} has cells but no study.json; use another --out")
     claim_dir(out, own=STUDY_OWN, force=force, command="study")

@@ -43,6 +43,8 @@ HOLDOUT_SEED_BASE = 1000
 #: optimisation nor for the table's re-scores, so the gait chosen for a group is
 #: chosen on instances of its own.
 CROSS_SEED_BASE = 2000
+#: ``StudySettings.cross_scope`` values (:func:`~.cross.cross_evaluate`).
+CROSS_SCOPES = ("all", "group", "chosen")
 #: Evaluations per cell of the default study (5x the 40 of the first study, issue 14 §7).
 DEFAULT_BUDGET = 200
 #: A cell "can cross" a terrain when at least this share of unseen instances succeed.
@@ -77,12 +79,15 @@ class StudySettings:
     #: (``warm_start``).
     curriculum: bool = True
     #: Which gaits the cross-evaluation runs on which terrains: ``all`` (every gait of a
-    #: formation on every terrain) or ``group`` (only the gaits of
+    #: formation on every terrain), ``group`` (only the gaits of
     #: :func:`~.cross.cross_candidates`, each on the terrains of its own group: over
     #: the default ladders at most 205 instead of 841 pairs per formation; a gait
-    #: of another group is then never chosen; the default, so that the default
-    #: study fits one night). Not part of :meth:`key`.
-    cross_scope: str = "group"
+    #: of another group is then never chosen) or ``chosen`` (the default: ``group``,
+    #: then each (formation, group)'s chosen gait on every other terrain too, at
+    #: most 5 gaits × the other groups' levels more; the default study's group-scoped
+    #: policy put a slower (1;2) gait on the caterpillar-9 than its (1;3) gait, which
+    #: it never ran there). Not part of :meth:`key`.
+    cross_scope: str = "chosen"
     #: Stop stuck / fallen / flipped rollouts of the optimisation early
     #: (:mod:`modrob_drake.early_stop`, scored as run to the end); the
     #: table's re-scores on held-out instances always run to the end (their
@@ -106,6 +111,16 @@ class StudySettings:
     #: already crosses the easier level is refined near it instead of sampled a quarter
     #: of each range away. Part of :meth:`key` (when set).
     warm_sigma0: float | None = None
+    #: A cell that starts from another cell's gait (the curriculum's easier level or
+    #: ``warm_start``) starts instead from the formation's preset gait where that one
+    #: does better on the cell's own training courses (more of them crossed, then fewer
+    #: invalid runs, then the lower mean Val; a tie keeps the other cell's gait;
+    #: :func:`~.cells.choose_start`). The default study's caterpillar-9 on
+    #: ``stairs_up@0.08`` started from the 6 cm gait (training Val 93.0, stuck at the
+    #: first riser) while the preset gait crosses it (58.2): no search from the former
+    #: found the latter. Part of :meth:`key` (when on): a study made before it resumes
+    #: with ``--no-preset-start``.
+    preset_start: bool = True
 
     def key(self) -> dict:
         """The settings that decide a cell's numbers (a cell is reused only for the same key)."""
@@ -120,7 +135,8 @@ class StudySettings:
                 **({"space": self.space} if self.space != "default" else {}),
                 **({"fidelity": self.fidelity} if self.fidelity != "full" else {}),
                 **({"ladder_stop": self.ladder_stop} if self.ladder_stop else {}),
-                **({"warm_sigma0": self.warm_sigma0} if self.warm_sigma0 is not None else {})}
+                **({"warm_sigma0": self.warm_sigma0} if self.warm_sigma0 is not None else {}),
+                **({"preset_start": True} if self.preset_start else {})}
 
     def meta(self) -> dict:
         """The content of a study folder's ``study.json``: :meth:`key` and the cells'
@@ -146,7 +162,8 @@ class StudySettings:
                        curriculum=bool(meta.get("curriculum", True)),
                        early_stop=bool(k.get("early_stop", False)),
                        space=k.get("space", "default"), fidelity=k.get("fidelity", "full"),
-                       ladder_stop=k.get("ladder_stop", 0), warm_sigma0=k.get("warm_sigma0"))
+                       ladder_stop=k.get("ladder_stop", 0), warm_sigma0=k.get("warm_sigma0"),
+                       preset_start=bool(k.get("preset_start", False)))
         except (KeyError, TypeError, AttributeError) as e:
             raise ValueError(f"not a study's settings (study.json): missing or bad {e}"
                              ) from None
@@ -180,6 +197,8 @@ class StudySettings:
             args.append("--no-curriculum")
         if not self.early_stop:
             args.append("--no-early-stop")
+        if not self.preset_start:
+            args.append("--no-preset-start")
         return args
 
 
@@ -266,8 +285,9 @@ def validate_settings(st: StudySettings) -> StudySettings:
             raise ValueError(f"--warm-start: {st.warm_start!r} is not one of --terrains "
                              f"{list(terrains)}")
         warm = warm[0]
-    if st.cross_scope not in ("all", "group"):
-        raise ValueError(f"--cross-scope must be 'all' or 'group'; got {st.cross_scope!r}")
+    if st.cross_scope not in CROSS_SCOPES:
+        raise ValueError(f"--cross-scope must be one of {list(CROSS_SCOPES)}; "
+                         f"got {st.cross_scope!r}")
     from ..optimize import OptimizeSettings
     from ..optimize.fidelity import check_fidelity
     from ..optimize.optimizers import OPTIMIZERS
@@ -289,6 +309,8 @@ def validate_settings(st: StudySettings) -> StudySettings:
     if isinstance(st.ladder_stop, bool) or not isinstance(st.ladder_stop, int) \
             or st.ladder_stop < 0:
         raise ValueError(f"--ladder-stop must be an integer >= 0; got {st.ladder_stop!r}")
+    if not isinstance(st.preset_start, bool):
+        raise ValueError(f"preset_start must be True or False; got {st.preset_start!r}")
     if st.cross_instances is not None and st.cross_instances < 0:
         raise ValueError(f"--cross-instances must be >= 0; got {st.cross_instances}")
     if not (math.isfinite(st.duration) and st.duration > 0):

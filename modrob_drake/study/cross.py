@@ -44,8 +44,9 @@ def cross_evaluate(cells: list[Cell], st: StudySettings, out: str | Path, *,
     With ``"chosen"``: that, and then each gait :func:`choose_gaits` picks from it
     for a (formation, group) also runs on every other terrain of the study, so a
     group's choice can fall on a gait optimised for another group (the default
-    study's caterpillar-9 (1;3) gait crosses the (1;2) levels at a Val near 20,
-    against about 35 for the (1;2) gait the group scope chose). Returns one dict
+    study's caterpillar-9 (1;3) gait crosses stairs up of 1-3 cm at a Val of 20-27,
+    against about 35 for the (1;2) gait the group scope chose, which it never ran
+    there). Returns one dict
     per pair: ``formation``, ``gait_terrain`` (where the gait was optimised),
     ``terrain``, ``group`` (the terrain's), ``instances``, ``val_mean``,
     ``val_std``, ``success``.

@@ -58,11 +58,10 @@ def main(argv=None) -> int:
     if start.formation != args.formation:
         ap.error(f"--start {args.start}: a {start.formation} cell, not {args.formation}")
     seeds = [0] + [HOLDOUT_SEED_BASE + j for j in range(args.holdout)]
-    gaits = {"preset": cell_scenario(args.formation, args.terrain, duration=args.duration),
-             f"gait of {start.terrain}": gait_scenario(start, args.terrain, start_dir,
-                                                       args.duration, 0)}
-    rows = {name: rescore(s, seeds, workers=args.workers) for name, s in gaits.items()}
     warm_name = f"gait of {start.terrain}"
+    gaits = {"preset": cell_scenario(args.formation, args.terrain, duration=args.duration),
+             warm_name: gait_scenario(start, args.terrain, start_dir, args.duration, 0)}
+    rows = {name: rescore(s, seeds, workers=args.workers) for name, s in gaits.items()}
     out = {"formation": args.formation, "terrain": args.terrain, "duration": args.duration,
            "training_seed": 0, "holdout_seeds": seeds[1:],
            "picked_on_training": "preset" if choose_start(

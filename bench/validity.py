@@ -13,7 +13,8 @@ runs once), on the terrain it was optimised on
 (``study.run.cell_scenario``, instance ``--seed``, a held-out seed of the
 study by default), up to the route's end as the study scores them
 (``--full-horizon``: the whole ``--duration``). A run that diverges or leaves the
-world is a row too (invalid, the error its reason). Columns: ``max_tilt_deg`` (base or camera module),
+world is a row too (invalid, the error its reason). Columns: ``max_tilt_deg``
+(base or camera module),
 ``flipped_time`` (tilt > 120°, ``validity.FLIP_TILT_DEG``), ``airborne_time`` (no ground support),
 ``torque_limit_share`` (joints at the effort limit), ``valid`` and the
 reason (:mod:`modrob_drake.validity`), the route progress and the time the

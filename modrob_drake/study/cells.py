@@ -318,18 +318,15 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
     existing = _existing_cell(cell_dir, st, warm, may_redo=resume)
     if existing is not None:
         return existing
-    if start is None:
-        scenario = cell_scenario(formation, terrain, duration=st.duration, seed=st.seed)
     started = time.perf_counter()
-    note = ""
-    from_other = start is not None
+    preset = cell_scenario(formation, terrain, duration=st.duration, seed=st.seed)
+    scenario, note, from_other = preset, "", start is not None
     if start is not None:
         if start.formation != formation:
             raise ValueError(f"warm start from a {start.formation} cell for {formation}")
         scenario = gait_scenario(start, terrain, cell_dir.parent / f"{formation}__{warm}",
                                  st.duration, st.seed)
         if st.preset_start:
-            preset = cell_scenario(formation, terrain, duration=st.duration, seed=st.seed)
             seeds = [st.seed + k for k in range(st.train_instances)]
             pool = workers if executor == "process" else None
             rows = {"warm": rescore(scenario, seeds, workers=pool),

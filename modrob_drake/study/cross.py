@@ -46,10 +46,9 @@ def cross_evaluate(cells: list[Cell], st: StudySettings, out: str | Path, *,
     group's choice can fall on a gait optimised for another group (the default
     study's caterpillar-9 (1;3) gait crosses stairs up of 1-3 cm at a Val of 20-27,
     against about 35 for the (1;2) gait the group scope chose, which it never ran
-    there). Returns one dict
-    per pair: ``formation``, ``gait_terrain`` (where the gait was optimised),
-    ``terrain``, ``group`` (the terrain's), ``instances``, ``val_mean``,
-    ``val_std``, ``success``.
+    there). Returns one dict per pair: ``formation``, ``gait_terrain`` (where the
+    gait was optimised), ``terrain``, ``group`` (the terrain's), ``instances``,
+    ``val_mean``, ``val_std``, ``success``.
     """
     k = st.instances if st.cross_instances is None else st.cross_instances
     if k < 1:
@@ -65,7 +64,7 @@ def cross_evaluate(cells: list[Cell], st: StudySettings, out: str | Path, *,
                  if groups[t] == tuple(c.group)]
     results = _evaluate_pairs(pairs, st, out, seeds, workers=workers, progress=progress)
     if st.cross_scope == "chosen":
-        first = [results[key] for key in results]
+        first = list(results.values())
         by_cell = {(c.formation, c.terrain): c for c in cells}
         picked = list(dict.fromkeys((f, ch["gait_terrain"])
                                     for (f, _), ch in choose_gaits(cells, first).items()))

@@ -1,7 +1,7 @@
 """A study cell's search with other settings, re-scored beside the study's cell (issue 14 §4).
 
     python bench/cell_search.py --formation caterpillar-9 --terrain stairs_up@0.06
-        --variant sigma0=0.08,train=2 [--variant train=1 ...] [--start DIR] [--compare DIR]
+        --variant sigma0=0.08,train=2 [--variant train=3,miss=100 ...] [--start DIR] [--compare DIR]
         [--budget 200] [--duration 60] [--holdout 6] [--workers 2] [--out DIR]
 
 Runs the cell's search exactly as ``modrob study`` does
@@ -10,7 +10,9 @@ halving, the formation's gait space, early stop, ``--budget``), once per
 ``--variant``: ``sigma0=S`` (CMA-ES's initial step in unit coordinates; the
 study's is 0.25, ``--warm-sigma0`` for warm starts) and ``train=K`` (training
 courses per evaluation, ``--train-instances``; the low rung runs on the first,
-the promoted candidates on all K). The search starts from the formation's
+the promoted candidates on all K) and ``miss=P`` (P added to the Val of each
+training course not crossed: ``OptimizeSettings.incomplete_penalty``, which
+ranks by courses crossed first). The search starts from the formation's
 preset gait, as a ladder's easiest level does, or with ``--start DIR`` (a
 folder with a ``best.yaml``: a study cell's, or a variant's written here) from
 that gait, as the curriculum starts a harder level from the easier one's. It
@@ -46,12 +48,15 @@ from modrob_drake.study.settings import HOLDOUT_SEED_BASE, StudySettings  # noqa
 
 
 def _variant(text: str) -> dict:
-    out = {"sigma0": None, "train": 1}
+    out = {"sigma0": None, "train": 1, "miss": 0.0}
     for item in filter(None, text.split(",")):
         key, sep, value = item.partition("=")
         if not sep or key not in out:
-            raise ValueError(f"--variant {text!r}: items are sigma0=S and train=K")
-        out[key] = float(value) if key == "sigma0" else int(value)
+            raise ValueError(f"--variant {text!r}: items are sigma0=S, train=K and miss=P")
+        try:
+            out[key] = int(value) if key == "train" else float(value)
+        except ValueError:
+            raise ValueError(f"--variant {text!r}: {key} needs a number, got {value!r}") from None
     return out
 
 
@@ -69,8 +74,8 @@ def main(argv=None) -> int:
                     "formation's preset gait)")
     ap.add_argument("--compare", help="the study cell of --terrain (its best.yaml)")
     ap.add_argument("--variant", action="append", required=True,
-                    help="sigma0=S,train=K (repeatable; an item left out is the study's: "
-                    "sigma0 0.25, train 1)")
+                    help="sigma0=S,train=K,miss=P (repeatable; an item left out is the "
+                    "study's: sigma0 0.25, train 1, miss 0)")
     ap.add_argument("--budget", type=int, default=200)
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--holdout", type=int, default=6)
@@ -95,7 +100,8 @@ def main(argv=None) -> int:
         if start_gait is not None:
             scenario.controller = start_gait
             scenario.validate()
-        name = f"sigma{v['sigma0'] or 'default'}_train{v['train']}"
+        name = f"sigma{v['sigma0'] or 'default'}_train{v['train']}" + (
+            f"_miss{v['miss']:g}" if v["miss"] else "")
         d = Path(args.out) / f"{args.formation}__{args.terrain}" / name
         st = StudySettings(budget=args.budget, train_instances=v["train"], seed=args.seed,
                            duration=args.duration)
@@ -105,6 +111,8 @@ def main(argv=None) -> int:
                                         warm=start_gait is not None)
         if v["sigma0"] is not None:  # else the study's (its warm_sigma0 for a warm start)
             settings = dataclasses.replace(settings, sigma0=v["sigma0"])
+        if v["miss"]:
+            settings = dataclasses.replace(settings, incomplete_penalty=v["miss"])
         t = time.perf_counter()
         r = optimize(scenario, settings)
         wall = time.perf_counter() - t

@@ -190,6 +190,40 @@ def test_classification_rules_fallen_stuck_ok():
     assert classify(run(-0.01, 0.1), val, 0.1)["f"] == val.penalty_f == 1010.0
 
 
+def test_incomplete_penalty_ranks_courses_crossed_first():
+    from types import SimpleNamespace
+
+    from modrob_drake.optimize.evaluation import classify
+
+    t = np.linspace(0.0, 1.0, 51)
+
+    def run(completed, val_end, dx=0.1):
+        p = np.zeros((51, 3))
+        p[:, 0] = dx * t
+        p[:, 2] = 0.05
+        return SimpleNamespace(com_p=p, displacement=lambda: dx,
+                               val_to_route_end=lambda: val_end, route_completed=completed,
+                               route_W=np.array([[-1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]),
+                               score=SimpleNamespace(val=val_end, distance=dx, mean_speed=dx))
+
+    plain = EvalConfig(objective="val", duration=1.0)
+    shaped = EvalConfig(objective="val", duration=1.0, incomplete_penalty=50.0)
+    crossed, stuck_fast = run(True, 58.0), run(False, 52.0)
+    # Plain Val prefers the gait that reaches the riser sooner but never climbs it ...
+    assert classify(stuck_fast, plain, 0.1)["f"] < classify(crossed, plain, 0.1)["f"]
+    # ... the penalty ranks the crossing first; a crossing run's f is its Val.
+    assert classify(crossed, shaped, 0.1)["f"] == 58.0
+    assert classify(stuck_fast, shaped, 0.1)["f"] == 102.0
+    assert classify(run(False, 52.0, dx=0.0), shaped, 0.1)["f"] == shaped.penalty_f  # stuck
+    assert shaped.to_dict()["incomplete_penalty"] == 50.0
+    assert "incomplete_penalty" not in plain.to_dict()  # old journals resume unchanged
+    for bad in (-1.0, float("nan"), True):
+        with pytest.raises(ValueError, match="incomplete_penalty"):
+            EvalConfig(objective="val", duration=1.0, incomplete_penalty=bad)
+    with pytest.raises(ValueError, match="objective 'val'"):
+        EvalConfig(objective="speed", duration=1.0, incomplete_penalty=10.0)
+
+
 def test_going_down_stairs_is_not_a_fall():
     from types import SimpleNamespace
 

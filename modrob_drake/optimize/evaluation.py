@@ -164,6 +164,7 @@ class EvalConfig:
     penalty: float | None = None
     validity: bool = True
     early_stop: EarlyStop | None = EarlyStop()
+    incomplete_penalty: float = 0.0
 
     def __post_init__(self):
         if self.objective not in OBJECTIVES:
@@ -187,6 +188,14 @@ class EvalConfig:
             raise ValueError(f"penalty must be finite or None; got {self.penalty!r}")
         if self.early_stop is not None and not isinstance(self.early_stop, EarlyStop):
             raise ValueError(f"early_stop must be an EarlyStop or None; got {self.early_stop!r}")
+        if isinstance(self.incomplete_penalty, bool) or not isinstance(
+                self.incomplete_penalty, (int, float)) or not (
+                math.isfinite(self.incomplete_penalty) and self.incomplete_penalty >= 0):
+            raise ValueError(f"incomplete_penalty must be a finite number >= 0; got "
+                             f"{self.incomplete_penalty!r}")
+        if self.incomplete_penalty and self.objective != "val":
+            raise ValueError("incomplete_penalty is for objective 'val' (Val to the route's "
+                             f"end); got objective {self.objective!r}")
 
     @property
     def stop_rules(self) -> EarlyStop | None:
@@ -207,8 +216,9 @@ class EvalConfig:
     def to_dict(self) -> dict:
         """JSON-ready form (part of the journal header).
 
-        ``early_stop`` (the rules in effect) only when on, so a journal
-        written before early termination existed resumes with it off.
+        ``early_stop`` (the rules in effect) only when on, and
+        ``incomplete_penalty`` only when non-zero, so a journal written before
+        either existed resumes with it off.
         """
         d = {"objective": self.objective, "duration": float(self.duration),
              "seeds": [int(s) for s in self.seeds], "stuck_speed": float(self.stuck_speed),
@@ -216,6 +226,8 @@ class EvalConfig:
              "validity": bool(self.validity)}
         if self.early_stop is not None:
             d["early_stop"] = self.stop_rules.to_dict()
+        if self.incomplete_penalty:
+            d["incomplete_penalty"] = float(self.incomplete_penalty)
         return d
 
 
@@ -426,7 +438,10 @@ def classify(r, cfg: EvalConfig, module_size: float) -> dict:
         out.update(status="stuck", reason=f"CoM moved {displacement:.4f} m (< "
                    f"{cfg.stuck_speed * cfg.duration:.4f} m)", f=cfg.penalty_f)
     else:
-        out.update(status="ok", f=float(-speed if cfg.objective == "speed" else val_end))
+        f = float(-speed if cfg.objective == "speed" else val_end)
+        if cfg.incomplete_penalty and not out["route_completed"]:
+            f += float(cfg.incomplete_penalty)
+        out.update(status="ok", f=f)
     return out
 
 

@@ -368,6 +368,8 @@ class OptimizeSettings:
             see :mod:`.fidelity`); the budget counts evaluations either way.
         low_fraction: halving's low rung horizon, a share of ``duration``.
         promote: the share of each batch promoted to full fidelity.
+        incomplete_penalty: added to the Val of a valid rollout that did not
+            reach the route's end (:class:`~.evaluation.EvalConfig`; 0 = none).
     """
 
     optimizer: str = "cmaes"
@@ -398,6 +400,7 @@ class OptimizeSettings:
     fidelity: str = "full"
     low_fraction: float = 1.0 / 3.0
     promote: float = 1.0 / 3.0
+    incomplete_penalty: float = 0.0
 
 
 def optimize(scenario: sc.Scenario, settings: OptimizeSettings | None = None, *,
@@ -463,7 +466,7 @@ def optimize(scenario: sc.Scenario, settings: OptimizeSettings | None = None, *,
     holdout_seeds = tuple(base.random_seed + instances + j for j in range(holdout))
     config = EvalConfig(objective=objective, duration=base.duration, seeds=train_seeds,
                         stuck_speed=st.stuck_speed, fall_drop=st.fall_drop, penalty=st.penalty,
-                        early_stop=st.early_stop)
+                        early_stop=st.early_stop, incomplete_penalty=st.incomplete_penalty)
     yaml_text = sc.dump_scenario(base, name="scenario")
     s_hash = scenario_hash(yaml_text)
     header = {"kind": "header", "format": FORMAT, "scenario_hash": s_hash, "config": {

@@ -282,3 +282,25 @@ def test_sigma0_is_recorded_in_the_journal_and_checked_on_resume(tmp_path):
         _run(budget=4, out=tmp_path / "a", resume=True)
     with pytest.raises(ValueError, match="sigma0"):
         _run(budget=3, sigma0=2.0)
+
+
+def test_incomplete_penalty_shifts_unfinished_runs_and_is_checked_on_resume(tmp_path):
+    """OptimizeSettings.incomplete_penalty reaches the evaluation (a short run ends
+    nowhere near the route's end, so each ok evaluation's objective is its Val plus P),
+    is recorded in the journal header only when set, and a resume with another is refused."""
+    from modrob_drake.optimize import JournalError
+
+    plain = _run(budget=1, objective="val", out=tmp_path / "a")
+    shaped = _run(budget=1, objective="val", out=tmp_path / "b", incomplete_penalty=40.0)
+    e0, e1 = plain.history[0], shaped.history[0]
+    assert e0["status"] == e1["status"] == "ok"
+    assert not any(i["route_completed"] for i in e1["figures"]["instances"])
+    assert e1["objective"] == pytest.approx(e0["objective"] + 40.0)
+    header = json.loads(_lines(tmp_path / "b" / "journal.jsonl")[0])
+    assert header["config"]["evaluation"]["incomplete_penalty"] == 40.0
+    assert "incomplete_penalty" not in json.loads(
+        _lines(tmp_path / "a" / "journal.jsonl")[0])["config"]["evaluation"]
+    with pytest.raises(JournalError):
+        _run(budget=2, objective="val", out=tmp_path / "b", resume=True)
+    with pytest.raises(ValueError, match="incomplete_penalty"):
+        _run(budget=1, objective="speed", incomplete_penalty=40.0)

@@ -76,6 +76,10 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--sigma0", type=float,
                    help="CMA-ES initial step size in unit coordinates (default 0.25; smaller "
                         "searches closer to the start gait)")
+    p.add_argument("--incomplete-penalty", type=float, default=0.0, metavar="P",
+                   help="with --objective val: add P to the Val of each training instance "
+                   "whose route's end was not reached, so that courses crossed rank first "
+                   "(default 0)")
     p.add_argument("--out", help="output folder")
     p.add_argument("--resume", action="store_true", help="continue the journal in --out")
     p.add_argument("--no-recording", action="store_true", help="skip best_recording.html")
@@ -153,7 +157,8 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         popsize=args.popsize, sigma0=args.sigma0, gait_space=args.space, holdout_instances=args.holdout,
         record=not args.no_recording, label=f"{label}_optimized", force=args.force,
         fidelity=args.fidelity, low_fraction=args.low_fraction, promote=args.promote,
-        early_stop=None if args.no_early_stop else EarlyStop())
+        early_stop=None if args.no_early_stop else EarlyStop(),
+        incomplete_penalty=args.incomplete_penalty)
     try:
         result = optimize(scenario, settings)
     except ValueError as e:

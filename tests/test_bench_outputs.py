@@ -30,6 +30,8 @@ ARGS = {
     "contact_cost": [str(ROOT / "no-such-study"), "cell"],
     "start_choice": ["--formation", "caterpillar-6", "--terrain", "flat", "--start",
                      str(ROOT / "no-such-cell"), "--duration", "0.5"],
+    "instance_sweep": ["--formation", "caterpillar-6", "--terrain", "stairs_up@0.01",
+                       "--duration", "0.5"],
 }
 
 
@@ -71,3 +73,15 @@ def test_perception_loop_refuses_a_run_folder_holding_foreign_files_before_the_f
     assert "--out" in err and "notes.txt" in err
     assert sorted(p.name for p in seed_dir.iterdir()) == ["notes.txt"]
     assert not (tmp_path / "report.json").exists()
+
+
+@pytest.mark.parametrize("args, expected", [
+    (["--terrain", "rough@0.03"], "a level of stairs_up or stairs_down"),
+    (["--terrain", "stairs_up@0.01", "--vary", "landing=1.0"], "stairs_up's instances vary"),
+    (["--terrain", "stairs_up@0.01", "--vary", "mu=0.7:0.9"], "values must be numbers"),
+    (["--terrain", "stairs_up@0.01", "--gait", str(ROOT / "no-such-cell")], "--gait"),
+])
+def test_instance_sweep_refuses_bad_input_before_any_run(args, expected, capsys):
+    with pytest.raises(SystemExit) as e:
+        _bench("instance_sweep").main(["--formation", "caterpillar-6", *args])
+    assert e.value.code == 2 and expected in capsys.readouterr().err

@@ -182,3 +182,59 @@ def test_an_instances_friction_reaches_the_plant(tmp_path):
         f = props.GetProperty("material", "coulomb_friction")
         frictions |= {f.static_friction(), f.dynamic_friction()}
     assert frictions == {v.mu}
+
+
+@pytest.mark.parametrize("seed", [0, 1001, 1003])
+def test_a_course_spec_with_end_on_top_writes_out_a_stairs_level_instance(seed):
+    """``end_on_top`` lets a spec file hold exactly a climbing level's course (the route
+    ending TOP_MARGIN before the top's end), so one instance parameter can be varied
+    (bench/instance_sweep.py); a preset brings its own route, so the key is refused there."""
+    import importlib.util
+    from pathlib import Path
+
+    from modrob_drake.terrain import ladders
+    from modrob_drake.terrain.layout import TOP_MARGIN
+    from modrob_drake.terrain.spec import course_from_spec
+
+    spec = importlib.util.spec_from_file_location(
+        "bench_instance_sweep", Path(__file__).resolve().parents[1] / "bench" /
+        "instance_sweep.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    v = ladders.instance_variation(seed)
+    for name, h in (("stairs_up", 0.08), ("stairs_down", 0.06)):
+        built = course_from_spec(bench.level_spec(name, h, v))
+        assert built.sidecar() == preset(f"{name}@{h}", seed=seed).sidecar()
+    up = bench.level_spec("stairs_up", 0.08, v)
+    whole = course_from_spec({**up, "end_on_top": False})
+    assert whole.route_x is None  # the course's whole length
+    top_end = float(whole.patches[-1].bounds[1, 0])
+    assert course_from_spec(up).route_x == pytest.approx((0.0, top_end - TOP_MARGIN))
+    with pytest.raises(ValueError, match="end_on_top"):
+        course_from_spec({"preset": "flat", "end_on_top": True})
+    with pytest.raises(ValueError, match="end_on_top"):
+        course_from_spec({**up, "end_on_top": "yes"})
+
+
+def test_instance_sweep_runs_the_nominal_course_and_each_varied_copy(tmp_path, capsys):
+    """bench/instance_sweep.py: one row per case, the nominal first, every case its own
+    course (the varied friction reaches the result: a different Val), the JSON written."""
+    import importlib.util
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        "bench_instance_sweep", Path(__file__).resolve().parents[1] / "bench" /
+        "instance_sweep.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    out = tmp_path / "sweep.json"
+    assert bench.main(["--formation", "caterpillar-6", "--terrain", "stairs_up@0.01",
+                       "--vary", "mu=0.3,0.9", "--duration", "2", "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert [(r["param"], r["value"]) for r in report["cases"]] == [
+        ("nominal", None), ("mu", 0.3), ("mu", 0.9)]
+    vals = [r["val"] for r in report["cases"]]
+    assert all(v is not None and math.isfinite(v) for v in vals)
+    assert len(set(vals)) == 3  # three different courses
+    assert report["crossed"]["mu"].endswith("of 2")
+    assert json.loads(capsys.readouterr().out) == report

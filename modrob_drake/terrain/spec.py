@@ -11,15 +11,25 @@
     start: 1.0             # where the first patch begins along x [m]
     gap: 0.3               # gap between patches [m]
     mu: 0.8
+    end_on_top: true       # the route ends TOP_MARGIN before the last patch's end, as a
+                           # climbing ladder level's does (default: the course's whole length)
+
+With ``end_on_top`` a ladder level's instance can be written out with every
+instance parameter chosen (``bench/instance_sweep.py``): e.g. ``stairs_up@0.08``
+at seed 0 is ``patches: [{kind: stairs, direction: 1, width: 1.0, steps: 4,
+step_height: 0.08, step_depth: 0.2, landing_depth: 1.0}]``, ``start: 1.0``,
+``mu: 0.8``, ``end_on_top: true``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
 from .course import Course
 from .generators import arc_patch, planar_patch, stairs
+from .layout import TOP_MARGIN
 from .presets import check_name, preset
 
 GENERATORS = {"planar": planar_patch, "arc": arc_patch, "stairs": stairs}
@@ -29,7 +39,7 @@ def course_from_spec(spec: dict[str, Any]) -> Course:
     """Build a :class:`Course` from a spec mapping (see the module docstring)."""
     if not isinstance(spec, dict):
         raise ValueError(f"course spec must be a mapping; got {type(spec).__name__}")
-    unknown = set(spec) - {"preset", "seed", "patches", "start", "gap", "mu"}
+    unknown = set(spec) - {"preset", "seed", "patches", "start", "gap", "mu", "end_on_top"}
     if unknown:
         raise ValueError(f"course spec: unknown keys {sorted(unknown)}")
     if "seed" in spec and (isinstance(spec["seed"], bool) or not isinstance(spec["seed"], int)
@@ -39,7 +49,13 @@ def course_from_spec(spec: dict[str, Any]) -> Course:
         v = spec.get(key, 0.0)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or v != v or abs(v) == float("inf"):
             raise ValueError(f"course spec '{key}': must be a finite number; got {v!r}")
+    if not isinstance(spec.get("end_on_top", False), bool):
+        raise ValueError(f"course spec 'end_on_top': must be true or false; got "
+                         f"{spec['end_on_top']!r}")
     if "preset" in spec:
+        if "end_on_top" in spec:
+            raise ValueError("course spec 'end_on_top': only with 'patches' (a preset "
+                             "brings its own route)")
         if "patches" in spec:
             raise ValueError("course spec: give either 'preset' or 'patches', not both")
         try:
@@ -62,8 +78,12 @@ def course_from_spec(spec: dict[str, Any]) -> Course:
             built.append(GENERATORS[p["kind"]](**kwargs))
         except (TypeError, ValueError) as e:
             raise ValueError(f"course spec 'patches[{i}]': {e}") from None
-    return Course.along_x(built, start=float(spec.get("start", 1.0)),
-                          gap=float(spec.get("gap", 0.0)), mu=float(spec.get("mu", 0.8)))
+    course = Course.along_x(built, start=float(spec.get("start", 1.0)),
+                            gap=float(spec.get("gap", 0.0)), mu=float(spec.get("mu", 0.8)))
+    if spec.get("end_on_top", False):
+        end = float(course.patches[-1].bounds[1, 0])
+        course = dataclasses.replace(course, route_x=(0.0, end - TOP_MARGIN))
+    return course
 
 
 def load_course_spec(path: str | Path) -> Course:

@@ -186,7 +186,12 @@ def test_envelope_takes_the_hardest_level_crossed_by_80_percent():
     assert len(rows) == 9
     r = next(r for r in rows if r["terrain"] == "stairs_up@0.06" and r["formation"] == "snake-9")
     assert (r["crossed"], r["hardest_crossed"], r["group"]) == ("False", "0.01", "(1;3)")
+    # k of n held-out runs and the 95 % Wilson interval of the share (0 of 1: 0-79 %)
+    assert (r["n"], r["k"], float(r["success_ci95_low"])) == ("1", "0", 0.0)
+    assert float(r["success_ci95_high"]) == pytest.approx(0.7935, abs=1e-4)
+    assert next(r for r in rows if r["terrain"] == "incline@10")["success_ci95_low"] == ""
     md = envelope_md(env, cells)
+    assert "0 of 1 crossed → 0%–79%" in md and "1 of 1 crossed → 21%–100%" in md
     assert "| stairs_up | 5 cm | 1 cm |" in md and "| incline | – | – |" in md
     assert "### stairs_up@0.06" in md and "front stopped 0.05 m before riser 1" in md
     assert "50.00 ± 0.50 (79%) ✗ ⚠ 1/1 invalid" in md
@@ -709,3 +714,14 @@ def test_preset_start_starts_a_warm_cell_from_the_better_gait(tmp_path, preset_s
         assert not stairs["note"].startswith("started from")
         assert centre["frequency"] == pytest.approx(2.0) == first["frequency"]
         assert "preset_start" not in json.loads((tmp_path / "study.json").read_text())["settings"]
+
+
+def test_success_interval_is_the_wilson_interval():
+    from modrob_drake.study.envelope import success_interval
+
+    z2 = 1.959963984540054 ** 2
+    lo, hi = success_interval(3, 3)
+    assert lo == pytest.approx(3 / (3 + z2)) and hi == pytest.approx(1.0)  # k = n: n/(n+z²)
+    lo, hi = success_interval(8, 10)
+    assert 0.49 < lo < 0.8 < hi < 0.95
+    assert success_interval(0, 0) is None

@@ -27,7 +27,22 @@ from .reasons import instance_reason
 from .settings import MIN_SUCCESS
 
 __all__ = ["ladder_of", "envelope", "uncrossed_levels", "envelope_csv", "envelope_md",
-           "plot_envelope"]
+           "plot_envelope", "success_interval"]
+
+
+def success_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, float] | None:
+    """The Wilson score interval of a success share, ``k`` of ``n`` held-out runs crossed
+    (``scipy.stats.binomtest(...).proportion_ci(method="wilson")``); None for n = 0.
+
+    A level's 3 held-out courses tell crossed from not crossed, not how reliably:
+    3 of 3 is (0.44, 1.0) at 95 %.
+    """
+    if n <= 0:
+        return None
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(k), int(n)).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
 
 
 def ladder_of(terrain: str) -> tuple[str, float] | None:
@@ -77,7 +92,10 @@ def envelope(cells: Sequence[Cell], cross: Sequence[dict] | None = None, *,
                               "success": c.success, "crossed": c.success >= min_success,
                               "invalid": sum(1 for i in c.instances
                                              if i.get("valid") is False),
-                              "n": len(c.instances)})
+                              "n": len(c.instances),
+                              "k": int(round(c.success * len(c.instances))),
+                              "ci": success_interval(int(round(c.success * len(c.instances))),
+                                                     len(c.instances))})
         if (c.formation, c.terrain) in best_any:
             succ, gait = best_any[(c.formation, c.terrain)]
             rec["levels"][-1].update(any_success=succ, any_gait=gait,
@@ -114,7 +132,8 @@ def envelope_csv(env: list[dict]) -> str:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["formation", "ladder", "level", "unit", "terrain", "group", "val_mean",
                 "val_std", "success", "crossed", "hardest_crossed", "any_gait",
-                "any_success", "any_crossed", "hardest_crossed_any_gait"])
+                "any_success", "any_crossed", "hardest_crossed_any_gait", "n", "k",
+                "success_ci95_low", "success_ci95_high"])
 
     def fmt(v):
         return "" if v is None else f"{v:g}"
@@ -126,7 +145,9 @@ def envelope_csv(env: list[dict]) -> str:
                         f"{lv['val_std']:.6g}", f"{lv['success']:.6g}", lv["crossed"],
                         fmt(rec["hardest"]), lv.get("any_gait", ""),
                         fmt(lv.get("any_success")), lv.get("any_crossed", ""),
-                        fmt(rec.get("hardest_any"))])
+                        fmt(rec.get("hardest_any")), lv["n"], lv["k"],
+                        "" if lv["ci"] is None else f"{lv['ci'][0]:.4g}",
+                        "" if lv["ci"] is None else f"{lv['ci'][1]:.4g}"])
     return buf.getvalue()
 
 
@@ -187,6 +208,13 @@ def envelope_md(env: list[dict], cells: Sequence[Cell], group_choice: dict | Non
               "the held-out instances; (x%) = share crossed; ✗ = not crossed; ⚠ k/n invalid = "
               "k of the n held-out runs broke the validity rule (flipped or airborne, "
               "`modrob_drake/validity.py`; an invalid run is not a success)."]
+    sizes = sorted({lv["n"] for r in env for lv in r["levels"] if lv["n"]})
+    if sizes:
+        lines += ["", "How sure a share is (95 % Wilson interval, `envelope.csv`'s "
+                  "success_ci95_low/high): " + "; ".join(
+                      f"{k} of {n} crossed → {lo:.0%}–{hi:.0%}" for n in sizes
+                      for k in range(n, -1, -1)
+                      for lo, hi in [success_interval(k, n)]) + "."]
     missing = uncrossed_levels(env)
     lines += ["", "## Levels crossed by no formation", ""]
     if not missing:

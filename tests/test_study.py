@@ -200,6 +200,30 @@ def test_preset_start_is_part_of_the_cell_key_and_old_studies_read_it_as_off():
     assert "--no-preset-start" not in StudySettings().command_args()
 
 
+def test_validation_instances_is_part_of_the_cell_key_and_old_studies_read_it_as_off():
+    """A study made before the validation step (no key in its study.json) reads back with
+    it off, and its command says so (``--validation-instances 0``); the option parses
+    back and bad values are refused."""
+    from modrob_drake.cli import make_parser
+    from modrob_drake.study.cli import settings_from_args
+    from modrob_drake.study.settings import validate_settings
+
+    assert StudySettings().key()["validation_instances"] == 3
+    old = StudySettings(validation_instances=0)
+    assert "validation_instances" not in old.key()
+    meta = old.meta()
+    back = StudySettings.from_meta(meta)
+    assert back.validation_instances == 0 and back.key() == old.key()
+    args = back.command_args()
+    assert args[args.index("--validation-instances") + 1] == "0"
+    assert "--validation-instances" not in StudySettings().command_args()
+    parsed = settings_from_args(make_parser().parse_args(["study", *args, "--out", "x"]))
+    assert parsed.key() == old.key()
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ValueError, match="--validation-instances"):
+            validate_settings(StudySettings(validation_instances=bad))
+
+
 def test_a_study_of_other_settings_is_refused_naming_its_own_command(tmp_path):
     """Resuming a study made before preset_start with today's defaults is refused before
     any work, the message giving the command that resumes it."""

@@ -5,6 +5,7 @@ import csv
 import json
 import math
 import zlib
+from pathlib import Path
 
 import pytest
 import yaml
@@ -725,3 +726,52 @@ def test_success_interval_is_the_wilson_interval():
     lo, hi = success_interval(8, 10)
     assert 0.49 < lo < 0.8 < hi < 0.95
     assert success_interval(0, 0) is None
+
+
+@pytest.mark.parametrize("validation", [2, 0])
+def test_validation_keeps_the_start_gait_where_the_searchs_best_does_worse(
+        tmp_path, monkeypatch, validation):
+    """A search whose best gait loses to its start gait on the validation courses (here:
+    the real search, its best replaced by a thrashing gait, as a search can overfit its
+    one training course) leaves the cell with the start gait: best.yaml, cell.json and
+    the note say so, and the table re-scores that gait. With --validation-instances 0
+    the search's best is kept, as studies made before the option did."""
+    import dataclasses
+
+    import modrob_drake.optimize as opt
+    from modrob_drake.controllers import parameter_vector
+    from modrob_drake.formation import from_name
+    from modrob_drake.scenario import dump_scenario
+    from modrob_drake.study.cells import validation_seeds
+
+    real = opt.optimize
+
+    def overfit(scenario, settings=None, **kw):
+        r = real(scenario, settings, **kw)
+        bad = load_scenario(Path(settings.out) / "best.yaml")
+        bad.controller.amplitude, bad.controller.frequency = [1.2], 2.0
+        (Path(settings.out) / "best.yaml").write_text(dump_scenario(bad, name="x"))
+        return dataclasses.replace(r, best_scenario=bad, best_index=1, best_objective=1.0)
+
+    monkeypatch.setattr(opt, "optimize", overfit)
+    st = StudySettings(formations=("caterpillar-6",), terrains=("stairs_up_small",), budget=2,
+                       instances=1, duration=2.0, cross_instances=0,
+                       validation_instances=validation)
+    assert validation_seeds(st) == [3000 + j for j in range(validation)]
+    study(st, tmp_path, executor="serial", progress=False, record=False)
+    cell_dir = tmp_path / "cells" / "caterpillar-6__stairs_up_small"
+    cell = json.loads((cell_dir / "cell.json").read_text())
+    kept = load_scenario(cell_dir / "best.yaml").controller
+    n = from_name("caterpillar-6").num_joints
+    assert cell["parameters"] == pytest.approx(list(parameter_vector(kept, n)))
+    settings = json.loads((tmp_path / "study.json").read_text())["settings"]
+    if validation:
+        assert kept.frequency == pytest.approx(preset_gait("caterpillar-6").controller.frequency)
+        assert cell["note"].startswith("kept the preset gait, the search's start: on 2 "
+                                       "validation courses Val ")
+        assert cell["train_val"] == pytest.approx(cell["start_train_val"])
+        assert settings["validation_instances"] == 2
+    else:
+        assert kept.frequency == pytest.approx(2.0)
+        assert not cell["note"].startswith("kept")
+        assert "validation_instances" not in settings

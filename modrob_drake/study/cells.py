@@ -22,8 +22,8 @@ from .. import scenario as sc
 from .._io import atomic_write_json, read_json_file
 from ..formation import from_name
 from ..gaits import preset_gait
-from .settings import (HOLDOUT_SEED_BASE, MIN_SUCCESS, START_XY, TARGET_SPEED, StudySettings,
-                       space_for)
+from .settings import (HOLDOUT_SEED_BASE, MIN_SUCCESS, START_XY, TARGET_SPEED,
+                       VALIDATION_SEED_BASE, StudySettings, space_for)
 
 __all__ = ["CELL_KEYS", "Cell", "cell_scenario", "terrain_group", "rescore", "stats", "run_cell",
            "carry_cell", "gait_scenario", "cell_search_settings", "cell_note",
@@ -310,7 +310,11 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
     ``cell_dir``) whose best gait the optimisation starts from (the study's
     warm start); None = the preset gait. With ``st.preset_start`` both gaits are
     first run on the training courses and the search starts from the better
-    (:func:`choose_start`; two rollouts each course).
+    (:func:`choose_start`; two rollouts each course). With
+    ``st.validation_instances`` the search's best (unless it is the start itself)
+    and the start gait then run on the validation courses, and the cell keeps the
+    one that does better there (:func:`_validate`; the note says when it kept the
+    start). The table's held-out courses are used by neither step.
     """
     from ..optimize import optimize
 
@@ -340,11 +344,53 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
         formation, st, out=cell_dir, workers=workers, executor=executor, address=address,
         resume=resume or (cell_dir / "journal.jsonl").exists(), progress=progress,
         label=f"{formation}__{terrain}", warm=from_other))
+    best, train_val = result.best_scenario, float(result.best_objective)
+    if st.validation_instances and result.best_index != 0:
+        kept = _validate(formation, terrain, st, cell_dir, best, scenario,
+                         workers if executor == "process" else None,
+                         f"the gait of {warm}" if from_other else "the preset gait")
+        if kept is not None:
+            best, train_val = scenario, result.start_value()
+            note += kept
     return _finish_cell(
-        formation, terrain, st, cell_dir, result.best_scenario, warm=warm, started=started,
+        formation, terrain, st, cell_dir, best, warm=warm, started=started,
         workers=workers if executor == "process" else None,
-        train_val=float(result.best_objective), start_train_val=result.start_value(),
+        train_val=train_val, start_train_val=result.start_value(),
         evaluations=result.evaluations, note_prefix=note)
+
+
+def validation_seeds(st: StudySettings) -> list[int]:
+    """The seeds of a cell's validation courses (``StudySettings.validation_instances``)."""
+    return [VALIDATION_SEED_BASE + st.seed * 100 + j for j in range(st.validation_instances)]
+
+
+def _validate(formation: str, terrain: str, st: StudySettings, cell_dir: Path,
+              best: sc.Scenario, start: sc.Scenario, workers: int | None, start_name: str
+              ) -> str | None:
+    """The validation step of :func:`run_cell` (``StudySettings.validation_instances``).
+
+    Runs the search's best gait and its start gait on the validation courses, to
+    the end (:func:`rescore`). Where the start does better (more crossed, then
+    fewer invalid, then the lower mean Val; :func:`choose_start`'s key; a tie keeps
+    the best) the cell's ``best.yaml`` is rewritten with the start gait and the
+    note's text is returned; else None (``best.yaml`` stays the search's).
+    """
+    from .._io import atomic_write_text
+    from ..outdir import record_outputs
+
+    seeds = validation_seeds(st)
+    rows = {"best": rescore(best, seeds, workers=workers),
+            "start": rescore(start, seeds, workers=workers)}
+    if not _start_key(rows["start"]) < _start_key(rows["best"]):
+        return None
+    text = (f"kept {start_name}, the search's start: on {len(seeds)} validation course"
+            f"{'s' if len(seeds) > 1 else ''} {_start_text(rows['start'])} against "
+            f"{_start_text(rows['best'])} for the search's best; ")
+    atomic_write_text(cell_dir / "best.yaml",
+                      f"# {text.rstrip('; ')} (the search's best is in result.json)\n"
+                      + sc.dump_scenario(start, name=f"{formation}__{terrain}"))
+    record_outputs(cell_dir, ["best.yaml"], command="study")
+    return text
 
 
 def _start_key(rows: Sequence[dict]) -> tuple[int, int, float]:

@@ -51,6 +51,11 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="start a warm-started cell (curriculum or --warm-start) from the other "
                    "cell's gait even where the preset gait does better on its training courses "
                    "(the behaviour of studies made before this option)")
+    p.add_argument("--validation-instances", type=int, default=3, metavar="V",
+                   help="after each cell's search, run its best gait and its start gait on V "
+                   "validation courses and keep the start gait where it does better there "
+                   "(default 3; 0: keep the search's best, as studies made before this "
+                   "option did)")
     p.add_argument("--ladder-stop", type=int, default=2, metavar="N",
                    help="after N consecutive levels of a ladder a formation did not cross, "
                    "measure its harder levels with the last optimised gait instead of "
@@ -118,7 +123,8 @@ def settings_from_args(args: argparse.Namespace):
                        curriculum=not args.no_curriculum, cross_scope=args.cross_scope,
                        early_stop=not args.no_early_stop, space=args.space,
                        fidelity=args.fidelity, ladder_stop=args.ladder_stop,
-                       warm_sigma0=args.warm_sigma0, preset_start=not args.no_preset_start)
+                       warm_sigma0=args.warm_sigma0, preset_start=not args.no_preset_start,
+                       validation_instances=args.validation_instances)
 
 
 def _cmd_study(args: argparse.Namespace) -> int:

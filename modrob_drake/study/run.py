@@ -52,6 +52,15 @@ harder level where the preset gait is not: the default study's caterpillar-9
 started 8 cm stairs from the 6 cm gait, stuck at the first riser, while its
 preset gait climbs them on 2 of 3 held-out courses.
 
+Validation (``StudySettings.validation_instances``, ``--validation-instances V``,
+default 3; 0: off): after a cell's search, its best gait and the gait it started
+from both run on V validation courses (seeds from 3000: neither training, nor
+held-out, nor cross-evaluation) and the cell keeps the start where that does
+better there (same rule; the note says so). A search can return a gait that
+beats its start on the training course and loses on others: the default
+study's caterpillar-9 on ``stairs_down@0.02`` kept one that flips on 1 of 3
+held-out courses, and its ladder stopped there.
+
 Ladder stop (``StudySettings.ladder_stop``, ``--ladder-stop N``, default 2;
 with the curriculum): once a formation's optimised gaits have failed N
 consecutive levels of a ladder (held-out success < 80 %), its harder levels

@@ -43,6 +43,9 @@ HOLDOUT_SEED_BASE = 1000
 #: optimisation nor for the table's re-scores, so the gait chosen for a group is
 #: chosen on instances of its own.
 CROSS_SEED_BASE = 2000
+#: Seeds of the validation instances (``StudySettings.validation_instances``) start
+#: here: neither training, nor the table's held-out, nor the cross-evaluation's.
+VALIDATION_SEED_BASE = 3000
 #: ``StudySettings.cross_scope`` values (:func:`~.cross.cross_evaluate`).
 CROSS_SCOPES = ("all", "group", "chosen")
 #: Evaluations per cell of the default study (5x the 40 of the first study, issue 14 §7).
@@ -121,6 +124,16 @@ class StudySettings:
     #: found the latter. Part of :meth:`key` (when on): a study made before it resumes
     #: with ``--no-preset-start``.
     preset_start: bool = True
+    #: After an optimised cell's search, its best gait and the gait the search started
+    #: from (the preset, or the easier level's) both run on this many validation
+    #: courses (seeds from :data:`VALIDATION_SEED_BASE`); the cell keeps the start gait
+    #: where that does better there (more crossed, then fewer invalid, then the lower
+    #: mean Val: :func:`~.cells.choose_start`'s rule). The default study's caterpillar-9
+    #: on ``stairs_down@0.02`` kept a gait that flips on 1 of 3 held-out courses; its
+    #: preset gait crosses 10 of 10 ``stairs_down@0.10`` courses. 0: off (the study
+    #: reports the search's best, as studies made before this did). Part of
+    #: :meth:`key` (when on).
+    validation_instances: int = 3
 
     def key(self) -> dict:
         """The settings that decide a cell's numbers (a cell is reused only for the same key)."""
@@ -136,7 +149,9 @@ class StudySettings:
                 **({"fidelity": self.fidelity} if self.fidelity != "full" else {}),
                 **({"ladder_stop": self.ladder_stop} if self.ladder_stop else {}),
                 **({"warm_sigma0": self.warm_sigma0} if self.warm_sigma0 is not None else {}),
-                **({"preset_start": True} if self.preset_start else {})}
+                **({"preset_start": True} if self.preset_start else {}),
+                **({"validation_instances": self.validation_instances}
+                   if self.validation_instances else {})}
 
     def meta(self) -> dict:
         """The content of a study folder's ``study.json``: :meth:`key` and the cells'
@@ -163,7 +178,8 @@ class StudySettings:
                        early_stop=bool(k.get("early_stop", False)),
                        space=k.get("space", "default"), fidelity=k.get("fidelity", "full"),
                        ladder_stop=k.get("ladder_stop", 0), warm_sigma0=k.get("warm_sigma0"),
-                       preset_start=bool(k.get("preset_start", False)))
+                       preset_start=bool(k.get("preset_start", False)),
+                       validation_instances=k.get("validation_instances", 0))
         except (KeyError, TypeError, AttributeError) as e:
             raise ValueError(f"not a study's settings (study.json): missing or bad {e}"
                              ) from None
@@ -189,7 +205,8 @@ class StudySettings:
                            ("train_instances", "--train-instances"),
                            ("optimizer", "--optimizer"), ("space", "--space"),
                            ("fidelity", "--fidelity"), ("duration", "--duration"),
-                           ("seed", "--seed"), ("warm_sigma0", "--warm-sigma0")):
+                           ("seed", "--seed"), ("warm_sigma0", "--warm-sigma0"),
+                           ("validation_instances", "--validation-instances")):
             v = getattr(self, name)
             if v != getattr(d, name) and v is not None:
                 args += [flag, repr(v) if isinstance(v, float) else str(v)]
@@ -311,6 +328,10 @@ def validate_settings(st: StudySettings) -> StudySettings:
         raise ValueError(f"--ladder-stop must be an integer >= 0; got {st.ladder_stop!r}")
     if not isinstance(st.preset_start, bool):
         raise ValueError(f"preset_start must be True or False; got {st.preset_start!r}")
+    if isinstance(st.validation_instances, bool) or not isinstance(
+            st.validation_instances, int) or st.validation_instances < 0:
+        raise ValueError(f"--validation-instances must be an integer >= 0; got "
+                         f"{st.validation_instances!r}")
     if st.cross_instances is not None and st.cross_instances < 0:
         raise ValueError(f"--cross-instances must be >= 0; got {st.cross_instances}")
     if not (math.isfinite(st.duration) and st.duration > 0):

@@ -1,7 +1,8 @@
 # Gait policy of the default study (issue 14; SPEC §6), modrob_drake 0.1.0, made by:
-#   modrob study --workers 1 --parallel-cells 2 --no-recording --no-preset-start --cross-scope group --out out/study_default
-# (run in parts with --resume: 12.4 h of active time on 2 cores; the two options are the
-# defaults it ran with, before the preset start and the chosen cross-scope; every other
+#   modrob study --workers 1 --parallel-cells 2 --no-recording --no-preset-start --validation-instances 0 --cross-scope group --out out/study_default
+# (run in parts with --resume: 12.4 h of active time on 2 cores; the three options are the
+# defaults it ran with, before the preset start, the validation step and the chosen
+# cross-scope; every other
 # setting the default: quadruped, snake-9, caterpillar-9 x the 29 ladder levels, bipop +
 # halving, budget 200 per cell, 3 held-out instances, 60 s; its export:
 # analyses/data/study_default).

@@ -1,5 +1,5 @@
 # Gait policy of a modrob study (SPEC §6), modrob_drake 0.1.0, made by:
-#   modrob study --cross-scope group --no-preset-start --out DIR
+#   modrob study --cross-scope group --validation-instances 0 --no-preset-start --out DIR
 # 3 formations x 29 terrains; each (group, formation) entry chosen by the cross-evaluation on held-out instances (cross.md; success >= 80 % first, then the lowest Val).
 # Gait spaces searched (issue 14 §3): quadruped per_joint, snake-9 shape, caterpillar-9 shape.
 version: 1

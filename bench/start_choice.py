@@ -1,13 +1,14 @@
 """Which gait should a harder ladder level's search start from? (issue 14 §4, preset start)
 
     python bench/start_choice.py --formation caterpillar-9 --terrain stairs_up@0.08
-        --start STUDY/cells/caterpillar-9__stairs_up@0.06 [--holdout 3] [--duration 60]
-        [--workers 2] [--json OUT]
+        --start STUDY/cells/caterpillar-9__stairs_up@0.06 [--holdout 3] [--seed-base 1000]
+        [--duration 60] [--workers 2] [--json OUT]
 
 Runs the formation's preset gait and the gait of the study cell ``--start``
 (the easier level a curriculum starts from) on ``--terrain``'s training course
 (seed 0, the nominal one) and on its first ``--holdout`` held-out courses (seeds
-1000, 1001, ...; the study's table uses the first 3), each run to the end as the
+1000, 1001, ...; the study's table uses the first 3; ``--seed-base 3000``: the
+study's validation courses instead), each run to the end as the
 study re-scores (:func:`modrob_drake.study.cells.rescore`). Prints one JSON
 object: per gait and course Val (report eq. 21, T to the route's end), success
 and validity, the held-out courses crossed, and which start
@@ -45,6 +46,9 @@ def main(argv=None) -> int:
     ap.add_argument("--terrain", required=True)
     ap.add_argument("--start", required=True, help="a study cell folder (cell.json, best.yaml)")
     ap.add_argument("--holdout", type=int, default=3)
+    ap.add_argument("--seed-base", type=int, default=HOLDOUT_SEED_BASE,
+                    help="first held-out seed (default the table's 1000; 3000: the study's "
+                    "validation courses)")
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json")
@@ -57,7 +61,9 @@ def main(argv=None) -> int:
         ap.error(f"--start {args.start}: {e}")
     if start.formation != args.formation:
         ap.error(f"--start {args.start}: a {start.formation} cell, not {args.formation}")
-    seeds = [0] + [HOLDOUT_SEED_BASE + j for j in range(args.holdout)]
+    if args.seed_base < 1:
+        ap.error("--seed-base must be >= 1 (seed 0 is the training course)")
+    seeds = [0] + [args.seed_base + j for j in range(args.holdout)]
     warm_name = f"gait of {start.terrain}"
     gaits = {"preset": cell_scenario(args.formation, args.terrain, duration=args.duration),
              warm_name: gait_scenario(start, args.terrain, start_dir, args.duration, 0)}

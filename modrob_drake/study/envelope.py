@@ -218,7 +218,7 @@ def envelope_md(env: list[dict], cells: Sequence[Cell], group_choice: dict | Non
     missing = uncrossed_levels(env)
     lines += ["", "## Levels crossed by no formation", ""]
     if not missing:
-        lines.append("None: every level tried is crossed by at least one formation.")
+        lines += ["None: every level tried is crossed by at least one formation.", ""]
     by_cell = {(c.formation, c.terrain): c for c in cells}
     for t in missing:
         lines.append(f"### {t}")

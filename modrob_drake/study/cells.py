@@ -23,7 +23,7 @@ from .._io import atomic_write_json, read_json_file
 from ..formation import from_name
 from ..gaits import preset_gait
 from .settings import (HOLDOUT_SEED_BASE, MIN_SUCCESS, START_XY, TARGET_SPEED,
-                       VALIDATION_SEED_BASE, StudySettings, space_for)
+                       VALIDATION_SEED_BASE, StudySettings, course_seeds, space_for)
 
 __all__ = ["CELL_KEYS", "Cell", "cell_scenario", "terrain_group", "rescore", "stats", "run_cell",
            "carry_cell", "gait_scenario", "cell_search_settings", "cell_note",
@@ -323,6 +323,7 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
     if existing is not None:
         return existing
     started = time.perf_counter()
+    pool = workers if executor == "process" else None  # the re-scores' process pool
     preset = cell_scenario(formation, terrain, duration=st.duration, seed=st.seed)
     scenario, note, from_other = preset, "", start is not None
     if start is not None:
@@ -332,7 +333,6 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
                                  st.duration, st.seed)
         if st.preset_start:
             seeds = [st.seed + k for k in range(st.train_instances)]
-            pool = workers if executor == "process" else None
             rows = {"warm": rescore(scenario, seeds, workers=pool),
                     "preset": rescore(preset, seeds, workers=pool)}
             if choose_start(rows["warm"], rows["preset"]) == "preset":
@@ -346,22 +346,20 @@ def run_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, *,
         label=f"{formation}__{terrain}", warm=from_other))
     best, train_val = result.best_scenario, float(result.best_objective)
     if st.validation_instances and result.best_index != 0:
-        kept = _validate(formation, terrain, st, cell_dir, best, scenario,
-                         workers if executor == "process" else None,
+        kept = _validate(formation, terrain, st, cell_dir, best, scenario, pool,
                          f"the gait of {warm}" if from_other else "the preset gait")
         if kept is not None:
             best, train_val = scenario, result.start_value()
             note += kept
     return _finish_cell(
-        formation, terrain, st, cell_dir, best, warm=warm, started=started,
-        workers=workers if executor == "process" else None,
+        formation, terrain, st, cell_dir, best, warm=warm, started=started, workers=pool,
         train_val=train_val, start_train_val=result.start_value(),
         evaluations=result.evaluations, note_prefix=note)
 
 
 def validation_seeds(st: StudySettings) -> list[int]:
     """The seeds of a cell's validation courses (``StudySettings.validation_instances``)."""
-    return [VALIDATION_SEED_BASE + st.seed * 100 + j for j in range(st.validation_instances)]
+    return course_seeds(VALIDATION_SEED_BASE, st, st.validation_instances)
 
 
 def _validate(formation: str, terrain: str, st: StudySettings, cell_dir: Path,
@@ -375,9 +373,6 @@ def _validate(formation: str, terrain: str, st: StudySettings, cell_dir: Path,
     the best) the cell's ``best.yaml`` is rewritten with the start gait and the
     note's text is returned; else None (``best.yaml`` stays the search's).
     """
-    from .._io import atomic_write_text
-    from ..outdir import record_outputs
-
     seeds = validation_seeds(st)
     rows = {"best": rescore(best, seeds, workers=workers),
             "start": rescore(start, seeds, workers=workers)}
@@ -386,11 +381,20 @@ def _validate(formation: str, terrain: str, st: StudySettings, cell_dir: Path,
     text = (f"kept {start_name}, the search's start: on {len(seeds)} validation course"
             f"{'s' if len(seeds) > 1 else ''} {_start_text(rows['start'])} against "
             f"{_start_text(rows['best'])} for the search's best; ")
-    atomic_write_text(cell_dir / "best.yaml",
-                      f"# {text.rstrip('; ')} (the search's best is in result.json)\n"
-                      + sc.dump_scenario(start, name=f"{formation}__{terrain}"))
-    record_outputs(cell_dir, ["best.yaml"], command="study")
+    _write_best(cell_dir, f"{text.rstrip('; ')} (the search's best is in result.json)",
+                start, f"{formation}__{terrain}")
     return text
+
+
+def _write_best(cell_dir: Path, comment: str, scenario: sc.Scenario, name: str) -> None:
+    """Write a cell's ``best.yaml`` that the study, not the optimiser, chose: ``scenario``
+    under a one-line ``comment``, recorded as the study's output."""
+    from .._io import atomic_write_text
+    from ..outdir import record_outputs
+
+    atomic_write_text(cell_dir / "best.yaml",
+                      f"# {comment}\n" + sc.dump_scenario(scenario, name=name))
+    record_outputs(cell_dir, ["best.yaml"], command="study")
 
 
 def _start_key(rows: Sequence[dict]) -> tuple[int, int, float]:
@@ -428,18 +432,14 @@ def carry_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path, 
     existing = _existing_cell(cell_dir, st, start.terrain, carried=True)
     if existing is not None:
         return existing
-    from .._io import atomic_write_text
-    from ..outdir import claim_dir, record_outputs
+    from ..outdir import claim_dir
 
     started = time.perf_counter()
     scenario = gait_scenario(start, terrain, cell_dir.parent / f"{formation}__{start.terrain}",
                              st.duration, st.seed)
     claim_dir(cell_dir, own=("best.yaml", "cell.json"), command="study")
-    atomic_write_text(cell_dir / "best.yaml",
-                      f"# not optimised: the gait of {formation}__{start.terrain} "
-                      f"(ladder stop after {', '.join(failed)})\n"
-                      + sc.dump_scenario(scenario, name=f"{formation}__{terrain}"))
-    record_outputs(cell_dir, ["best.yaml"], command="study")
+    _write_best(cell_dir, f"not optimised: the gait of {formation}__{start.terrain} "
+                f"(ladder stop after {', '.join(failed)})", scenario, f"{formation}__{terrain}")
     return _finish_cell(formation, terrain, st, cell_dir, scenario, warm=start.terrain,
                         started=started, workers=workers, train_val=math.nan,
                         start_train_val=math.nan, evaluations=0,
@@ -453,7 +453,7 @@ def _finish_cell(formation: str, terrain: str, st: StudySettings, cell_dir: Path
                  train_val: float, start_train_val: float, evaluations: int,
                  note_prefix: str = "") -> Cell:
     """Re-score ``best`` on the held-out instances and write the cell's ``cell.json``."""
-    seeds = [HOLDOUT_SEED_BASE + st.seed * 100 + j for j in range(st.instances)]
+    seeds = course_seeds(HOLDOUT_SEED_BASE, st, st.instances)
     rows = rescore(best, seeds, workers=workers)
     from ..controllers import parameter_vector
 

@@ -17,7 +17,8 @@ import numpy as np
 from .._io import atomic_write_json, read_json_file
 from ..policy import GaitPolicy, PolicyEntry
 from .cells import Cell, gait_scenario, init_study_worker, rescore, stats, terrain_group
-from .settings import CROSS_SEED_BASE, MIN_SUCCESS, StudySettings
+from .settings import (CROSS_SEED_BASE, MIN_SUCCESS, StudySettings,
+                       course_seeds)
 
 __all__ = ["cross_evaluate", "cross_candidates", "choose_gaits", "choose_group_gaits", "difficulty", "make_policy"]
 
@@ -54,7 +55,7 @@ def cross_evaluate(cells: list[Cell], st: StudySettings, out: str | Path, *,
     if k < 1:
         return []
     out = Path(out)
-    seeds = [CROSS_SEED_BASE + st.seed * 100 + j for j in range(k)]
+    seeds = course_seeds(CROSS_SEED_BASE, st, k)
     terrains = list(dict.fromkeys(c.terrain for c in cells))
     groups = {t: terrain_group(t) for t in terrains}
     if st.cross_scope == "all":

@@ -87,15 +87,14 @@ def envelope(cells: Sequence[Cell], cross: Sequence[dict] | None = None, *,
         rec = recs.setdefault((c.formation, lad[0]), {
             "formation": c.formation, "ladder": lad[0], "unit": LADDERS[lad[0]].unit,
             "levels": []})
+        n = len(c.instances)
+        k = int(round(c.success * n))  # held-out runs crossed
         rec["levels"].append({"level": lad[1], "terrain": c.terrain, "group": tuple(c.group),
                               "val_mean": c.val_mean, "val_std": c.val_std,
                               "success": c.success, "crossed": c.success >= min_success,
                               "invalid": sum(1 for i in c.instances
                                              if i.get("valid") is False),
-                              "n": len(c.instances),
-                              "k": int(round(c.success * len(c.instances))),
-                              "ci": success_interval(int(round(c.success * len(c.instances))),
-                                                     len(c.instances))})
+                              "n": n, "k": k, "ci": success_interval(k, n)})
         if (c.formation, c.terrain) in best_any:
             succ, gait = best_any[(c.formation, c.terrain)]
             rec["levels"][-1].update(any_success=succ, any_gait=gait,

@@ -46,6 +46,14 @@ CROSS_SEED_BASE = 2000
 #: Seeds of the validation instances (``StudySettings.validation_instances``) start
 #: here: neither training, nor the table's held-out, nor the cross-evaluation's.
 VALIDATION_SEED_BASE = 3000
+
+
+def course_seeds(base: int, st: "StudySettings", n: int) -> list[int]:
+    """The seeds of ``n`` courses of one kind (``base``: :data:`HOLDOUT_SEED_BASE`,
+    :data:`CROSS_SEED_BASE` or :data:`VALIDATION_SEED_BASE`) for a study of ``st.seed``."""
+    return [base + st.seed * 100 + j for j in range(n)]
+
+
 #: ``StudySettings.cross_scope`` values (:func:`~.cross.cross_evaluate`).
 CROSS_SCOPES = ("all", "group", "chosen")
 #: Evaluations per cell of the default study (5x the 40 of the first study, issue 14 §7).

@@ -42,9 +42,11 @@ def plane(length: float, *, z: float = 0.0, tilt_deg: float = 0.0,
 TOP_MARGIN = 0.4
 
 
-def ending_on_top(patches, *, start: float = START) -> Course:
-    """``patches`` along x from ``start``, the route ending TOP_MARGIN before the last one's end."""
-    course = Course.along_x(patches, start=start)
+def ending_on_top(patches, *, start: float = START, **kwargs) -> Course:
+    """``patches`` along x from ``start``, the route ending TOP_MARGIN before the last one's end.
+
+    Other keywords (``gap``, ``mu``) go to :meth:`Course.along_x`."""
+    course = Course.along_x(patches, start=start, **kwargs)
     end = float(course.patches[-1].bounds[1, 0])
     return dataclasses.replace(course, route_x=(0.0, end - TOP_MARGIN))
 

@@ -23,13 +23,12 @@ step_height: 0.08, step_depth: 0.2, landing_depth: 1.0}]``, ``start: 1.0``,
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 from typing import Any
 
 from .course import Course
 from .generators import arc_patch, planar_patch, stairs
-from .layout import TOP_MARGIN
+from .layout import ending_on_top
 from .presets import check_name, preset
 
 GENERATORS = {"planar": planar_patch, "arc": arc_patch, "stairs": stairs}
@@ -78,12 +77,9 @@ def course_from_spec(spec: dict[str, Any]) -> Course:
             built.append(GENERATORS[p["kind"]](**kwargs))
         except (TypeError, ValueError) as e:
             raise ValueError(f"course spec 'patches[{i}]': {e}") from None
-    course = Course.along_x(built, start=float(spec.get("start", 1.0)),
-                            gap=float(spec.get("gap", 0.0)), mu=float(spec.get("mu", 0.8)))
-    if spec.get("end_on_top", False):
-        end = float(course.patches[-1].bounds[1, 0])
-        course = dataclasses.replace(course, route_x=(0.0, end - TOP_MARGIN))
-    return course
+    place = ending_on_top if spec.get("end_on_top", False) else Course.along_x
+    return place(built, start=float(spec.get("start", 1.0)), gap=float(spec.get("gap", 0.0)),
+                 mu=float(spec.get("mu", 0.8)))
 
 
 def load_course_spec(path: str | Path) -> Course:

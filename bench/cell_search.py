@@ -2,7 +2,8 @@
 
     python bench/cell_search.py --formation caterpillar-9 --terrain stairs_up@0.06
         --variant sigma0=0.08,train=2 [--variant train=3,miss=100 ...] [--start DIR] [--compare DIR]
-        [--budget 200] [--duration 60] [--holdout 6] [--workers 2] [--out DIR]
+        [--budget 200] [--duration 60] [--holdout 6] [--workers 2] [--reflex retry=true]
+        [--out DIR]
 
 Runs the cell's search exactly as ``modrob study`` does
 (:func:`modrob_drake.study.cells.cell_search_settings`: Val, BIPOP, successive
@@ -20,7 +21,10 @@ then re-scores each best gait, and the gait of the study cell ``--compare``
 (this level's own cell), on the same ``--holdout`` held-out courses (seeds
 1000, 1001, ...; the study's table uses the first 3;
 :func:`~modrob_drake.study.cells.rescore`: success = reached the route's end
-with a valid gait).
+with a valid gait). ``--reflex`` runs the searches and every re-score with
+those settings of the scenario key ``reflex:`` (:mod:`modrob_drake.systems.reflex`;
+closed loop; a robot that backs off and tries again moves more than the stuck
+rule allows, so such runs go on to the horizon).
 
 Prints one JSON object: per variant the training Val of the start and of the
 best gait, the optimisation's wall seconds, and per held-out course success and
@@ -81,12 +85,19 @@ def main(argv=None) -> int:
     ap.add_argument("--holdout", type=int, default=6)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--reflex", metavar="KEY=VALUE,...",
+                    help="search and re-score with these settings of the scenario key reflex: "
+                    "(e.g. retry=true), closed loop")
     ap.add_argument("--out", default="out/bench_cell_search")
     args = ap.parse_args(argv)
     try:
         variants = [_variant(v) for v in args.variant]
     except ValueError as e:
         ap.error(str(e))
+    try:
+        reflex = sc.reflex_from_text(args.reflex) if args.reflex else None
+    except ValueError as e:
+        ap.error(f"--reflex: {e}")
     for d in filter(None, (args.start, args.compare)):
         if not (Path(d) / "best.yaml").is_file():
             ap.error(f"{d}: no best.yaml there")
@@ -99,9 +110,11 @@ def main(argv=None) -> int:
                                  seed=args.seed)
         if start_gait is not None:
             scenario.controller = start_gait
-            scenario.validate()
+        if reflex is not None:
+            scenario.reflex = dataclasses.replace(reflex)
+        scenario.validate()
         name = f"sigma{v['sigma0'] or 'default'}_train{v['train']}" + (
-            f"_miss{v['miss']:g}" if v["miss"] else "")
+            f"_miss{v['miss']:g}" if v["miss"] else "") + ("_reflex" if reflex else "")
         d = Path(args.out) / f"{args.formation}__{args.terrain}" / name
         st = StudySettings(budget=args.budget, train_instances=v["train"], seed=args.seed,
                            duration=args.duration)
@@ -124,6 +137,8 @@ def main(argv=None) -> int:
     if args.compare:
         best = sc.load_scenario(Path(args.compare) / "best.yaml")
         best.duration = args.duration
+        if reflex is not None:
+            best.reflex = dataclasses.replace(reflex)
         report["compare"] = _rows(rescore(best, seeds, workers=args.workers))
     print(json.dumps(report, indent=2))
     return 0

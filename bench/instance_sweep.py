@@ -3,7 +3,7 @@
     python bench/instance_sweep.py --formation caterpillar-9 --terrain stairs_up@0.08
         [--gait STUDY/cells/caterpillar-9__stairs_up@0.08] [--vary shift=-0.15:0.15:9]
         [--vary mu=0.7,0.75,0.85,0.9] [--vary tread=0.17,0.2,0.23] [--duration 60]
-        [--json OUT]
+        [--reflex retry=true] [--json OUT]
 
 A ladder level's held-out instances differ from its nominal course (seed 0) in
 several parameters at once (:func:`modrob_drake.terrain.ladders.instance_variation`:
@@ -20,12 +20,14 @@ and is run to the end as the study re-scores
 (:func:`modrob_drake.study.cells.rescore`). Prints one JSON object: per case
 the parameter, its value, success, Val (report eq. 21, T to the route's end)
 and the measured reason where it did not cross; per parameter the cases
-crossed.
+crossed. ``--reflex`` runs every case with those settings of the scenario key
+``reflex:`` (:mod:`modrob_drake.systems.reflex`), closed loop.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import tempfile
@@ -39,6 +41,7 @@ sys.path.insert(0, str(ROOT))
 
 from modrob_drake._io import atomic_write_json  # noqa: E402
 from modrob_drake.outdir import check_file_arg  # noqa: E402
+from modrob_drake.scenario import reflex_from_text  # noqa: E402
 from modrob_drake.study.cells import cell_scenario, gait_scenario, load_cell, rescore  # noqa: E402
 from modrob_drake.terrain import ladders  # noqa: E402
 from modrob_drake.terrain.presets import preset  # noqa: E402
@@ -86,6 +89,8 @@ def main(argv=None) -> int:
     ap.add_argument("--vary", action="append", default=[],
                     help="name=v1,v2,... or name=lo:hi:n (repeatable)")
     ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--reflex", metavar="KEY=VALUE,...",
+                    help="run with the reflex settings (scenario key reflex:), e.g. retry=true")
     ap.add_argument("--json")
     args = ap.parse_args(argv)
     check_file_arg(ap, args.json)
@@ -119,6 +124,12 @@ def main(argv=None) -> int:
             ap.error(f"--gait {args.gait}: a {cell.formation} cell, not {args.formation}")
     else:
         base = cell_scenario(args.formation, args.terrain, duration=args.duration)
+    if args.reflex:
+        try:
+            base.reflex = reflex_from_text(args.reflex)
+            base.validate()
+        except ValueError as e:
+            ap.error(f"--reflex: {e}")
     cases = [("nominal", None)] + [(n, x) for n, xs in varies for x in xs]
     rows = []
     with tempfile.TemporaryDirectory(prefix="instance_sweep_") as tmp:
@@ -136,7 +147,9 @@ def main(argv=None) -> int:
                   file=sys.stderr, flush=True)
     summary = {n: f"{sum(r['success'] for r in rows if r['param'] == n)} of "
                f"{sum(r['param'] == n for r in rows)}" for n, _ in [("nominal", 0)] + varies}
-    report = {"settings": vars(args), "nominal": nominal._asdict(), "cases": rows,
+    report = {"settings": vars(args),
+              "reflex": dataclasses.asdict(base.reflex) if args.reflex else None,
+              "nominal": nominal._asdict(), "cases": rows,
               "crossed": summary}
     if args.json:
         atomic_write_json(args.json, report)

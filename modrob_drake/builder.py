@@ -73,6 +73,8 @@ class BuiltDiagram:
     camera: dict | None = None
     #: The gait supervisor (a camera scenario with ``supervisor.policy``).
     supervisor: Any = None
+    #: The stuck-retry reflex (``reflex.retry``), None without it.
+    reflex: Any = None
     #: C++ loggers of the perception timeline by name (``surface``, ``active_group``, …).
     timeline_loggers: dict[str, VectorLogSink] = field(default_factory=dict)
     #: Open-loop set-point replay (plain rollouts), None when the controller is in the loop.
@@ -226,7 +228,7 @@ def add_formation(plant: MultibodyPlant, formation: Formation, X_WM0: RigidTrans
 
 def _add_perception(builder: DiagramBuilder, plant: MultibodyPlant, scene_graph,
                     scenario: sc.Scenario, formation: Formation, instance, controller,
-                    meshcat, com) -> dict:
+                    meshcat, com, gait_input) -> dict:
     """Camera on the chosen module → SurfaceClassifier (→ GaitSupervisor → CPG parameters)."""
     from .perception.camera import D435Config, X_BC_horizontal
     from .systems.surface_classifier import add_camera_and_classifier
@@ -264,7 +266,8 @@ def _add_perception(builder: DiagramBuilder, plant: MultibodyPlant, scene_graph,
             lead=scenario.supervisor.lead, margin=scenario.supervisor.margin))
         sup.set_name("gait_supervisor")
         builder.Connect(handles["vector_port"], sup.get_estimate_input_port())
-        builder.Connect(sup.get_parameters_output_port(), controller.get_parameters_input_port())
+        builder.Connect(sup.get_parameters_output_port(),
+                        gait_input or controller.get_parameters_input_port())
         out["supervisor"] = sup
         out["timeline_loggers"]["active_group"] = LogVectorOutput(
             sup.GetOutputPort("active_group"), builder, period)
@@ -277,6 +280,22 @@ def _add_perception(builder: DiagramBuilder, plant: MultibodyPlant, scene_graph,
         out["timeline_loggers"]["parameters"] = LogVectorOutput(
             sup.get_parameters_output_port(), builder, period)
     return out
+
+
+def _add_retry(builder: DiagramBuilder, scenario: sc.Scenario, controller, com, route_W):
+    """The stuck-retry reflex (:class:`~modrob_drake.systems.reflex.StuckRetry`) → the CPG."""
+    from .systems.reflex import StuckRetry, reverse_parameters
+
+    r = scenario.reflex
+    spec = scenario.controller
+    retry = builder.AddSystem(StuckRetry(
+        route_W, controller.params.to_vector(), lambda v: reverse_parameters(spec, v),
+        window=r.window, min_progress=r.min_progress * scenario.formation.module.size,
+        back_time=r.back_time, period=r.period, max_tries=r.max_tries))
+    retry.set_name("stuck_retry")
+    builder.Connect(com.get_com_state_output_port(), retry.get_com_state_input_port())
+    builder.Connect(retry.get_parameters_output_port(), controller.get_parameters_input_port())
+    return retry
 
 
 def _nonconvex_patch(patch: dict) -> bool:
@@ -330,10 +349,11 @@ def open_loop_possible(scenario: sc.Scenario) -> bool:
     """Whether the scenario's set-points are independent of the plant's state.
 
     True for a CPG or gait-table controller without a camera (so without a
-    supervisor): every optimisation and study rollout. The learned IK and
-    anything perception drives stay closed loop.
+    supervisor) and without a reflex: every optimisation and study rollout.
+    The learned IK and anything perception or a reflex drives stay closed loop.
     """
-    return not scenario.camera.enabled and not isinstance(scenario.controller, sc.LearnedIk)
+    return (not scenario.camera.enabled and not scenario.reflex.retry
+            and not isinstance(scenario.controller, sc.LearnedIk))
 
 
 def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
@@ -442,10 +462,19 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
         (playback if open_loop else controller).get_desired_state_output_port(), builder,
         log_period or s.sample_period)
     desired_logger.set_name("desired_logger")
-    # 7b. Camera, surface classifier and gait supervisor (SPEC §2, §6).
+    # 7b. The stuck-retry reflex between the gait source and the CPG.
+    reflex = None
+    gait_input = None  # the supervisor's target: the CPG's parameters, or the reflex
+    if scenario.reflex.retry:
+        reflex = _add_retry(builder, scenario, controller, com, route_W)
+        gait_input = reflex.get_parameters_input_port()
+    # 7c. Camera, surface classifier and gait supervisor (SPEC §2, §6).
     if scenario.camera.enabled:
         perception = _add_perception(builder, plant, scene_graph, scenario, formation,
-                                     instance, controller, meshcat, com)
+                                     instance, controller, meshcat, com, gait_input)
+    if reflex is not None:
+        perception.setdefault("timeline_loggers", {})["retry"] = LogVectorOutput(
+            reflex.GetOutputPort("retry_state"), builder, scenario.reflex.period)
     # 8. Visualisation.
     visualizer = None
     if meshcat is not None:
@@ -467,7 +496,7 @@ def build(scenario: sc.Scenario, *, meshcat: Meshcat | None = None,
                         course_sdf=None if course is None else course[0],
                         course_sidecar=None if course is None else course[1],
                         ik_target=ik_target, camera=perception.get("camera"),
-                        supervisor=perception.get("supervisor"),
+                        supervisor=perception.get("supervisor"), reflex=reflex,
                         timeline_loggers=perception.get("timeline_loggers", {}),
                         playback=playback, metric_logger=metric_logger,
                         desired_logger=desired_logger)

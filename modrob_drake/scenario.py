@@ -267,6 +267,39 @@ def _check_supervisor(s: "Scenario") -> None:
     _non_negative("supervisor.margin", sup.margin)
 
 @dataclass
+class ReflexSpec:
+    """Reflexes above the gait (:mod:`modrob_drake.systems.reflex`)."""
+
+    # Back off and try again where the route progress stalls: the gait runs
+    # reversed (Ijspeert: phi -> -phi) for back_time seconds when the centre of
+    # mass gained less than min_progress module edges over window seconds.
+    retry: bool = False
+    window: float = 4.0
+    min_progress: float = 0.2
+    back_time: float = 2.0
+    period: float = 0.1
+    # Backs-off allowed in one run (0 = no limit).
+    max_tries: int = 0
+
+def _check_reflex(s: "Scenario") -> None:
+    """``reflex``: numbers in range; ``retry`` needs a reversible (Ijspeert) gait."""
+    r = s.reflex
+    if not isinstance(r.retry, bool):
+        _fail("reflex.retry", r.retry, "must be true or false")
+    for key in ("window", "min_progress", "back_time", "period"):
+        _positive(f"reflex.{key}", getattr(r, key))
+    if r.window < r.period:
+        _fail("reflex.window", r.window, f"must be at least reflex.period ({r.period})")
+    _int_at_least("reflex.max_tries", r.max_tries, 0)
+    if r.retry:
+        from .systems.reflex import reverse_parameters
+
+        try:
+            reverse_parameters(s.controller, [0.0])
+        except ValueError as e:
+            _fail("reflex.retry", r.retry, str(e).removeprefix("reflex.retry: "))
+
+@dataclass
 class RouteSpec:
     """The reference route of the report's score (SPEC §5)."""
 
@@ -409,6 +442,8 @@ class Scenario:
     camera: CameraSpec = field(default_factory=CameraSpec)
     # Gait supervisor (needs the camera and a CPG controller).
     supervisor: SupervisorSpec = field(default_factory=SupervisorSpec)
+    # Reflexes above the gait (closed loop: the CPG's update in the loop).
+    reflex: ReflexSpec = field(default_factory=ReflexSpec)
     # Seed for everything random in the scenario.
     random_seed: int = 0
 
@@ -453,6 +488,7 @@ def _validate(s: Scenario) -> None:
     _check_visualization(s)
     _check_camera(s, formation)
     _check_supervisor(s)
+    _check_reflex(s)
     if isinstance(s.random_seed, bool) or not isinstance(s.random_seed, int) or s.random_seed < 0:
         _fail("random_seed", s.random_seed, "must be a non-negative integer")
 
@@ -593,6 +629,28 @@ def dump_scenario(scenario: Scenario, name: str = "scenario") -> str:
     text = yaml_dump_typed(scenario, schema=Scenario)
     indented = "\n".join("  " + line if line else line for line in text.splitlines())
     return f"{name}:\n{indented}\n"
+
+
+def reflex_from_text(text: str) -> ReflexSpec:
+    """The ``reflex:`` settings as a command line gives them: ``key=value,...``.
+
+    For example ``retry=true,back_time=3`` (keys: :class:`ReflexSpec`'s fields,
+    values typed as in YAML). Raises ValueError naming a bad item, key or value.
+    """
+    body = []
+    for item in (x.strip() for x in text.split(",")):
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip() or not value.strip():
+            raise ValueError(f"reflex {item!r}: give key=value (e.g. retry=true)")
+        body.append(f"{key.strip()}: {value.strip()}")
+    try:
+        spec = yaml_load_typed(schema=ReflexSpec, data="{" + ", ".join(body) + "}")
+    except (RuntimeError, ValueError, TypeError) as e:
+        raise ValueError(f"reflex {text!r}: {e}") from None
+    s = Scenario()
+    s.reflex = spec
+    _check_reflex(s)
+    return spec
 
 
 def replace_scenario(scenario: Scenario, **changes: Any) -> Scenario:

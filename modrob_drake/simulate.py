@@ -150,6 +150,18 @@ class RunResult:
         """Net horizontal displacement of the centre of mass [m]."""
         return float(np.linalg.norm(self.com_p[-1, :2] - self.com_p[0, :2]))
 
+    def retry_summary(self) -> dict:
+        """With the stuck-retry reflex (``reflex.retry``): ``retry_backs_off`` (how many
+        times the gait ran reversed) and ``retry_back_time`` (the seconds it did);
+        empty without it."""
+        if not self.timeline or "retry" not in self.timeline:
+            return {}
+        t, x = self.timeline["retry"]
+        if len(t) == 0:
+            return {"retry_backs_off": 0, "retry_back_time": 0.0}
+        dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+        return {"retry_backs_off": int(x[-1, 1]), "retry_back_time": float(np.sum(x[:, 0]) * dt)}
+
     def summary(self) -> dict:
         """The figures of ``score.json``."""
         s = self.score
@@ -167,6 +179,7 @@ class RunResult:
             "realtime_factor": self.realtime_factor,
             "cpu_time": self.cpu_time,
             **(self.validity or {}),
+            **self.retry_summary(),
             **({} if self.tracking_error is None else {
                 "tracking_error_mean_m": float(np.mean(self.tracking_error)),
                 "tracking_error_max_m": float(np.max(self.tracking_error)),

@@ -80,6 +80,8 @@ def test_perception_loop_refuses_a_run_folder_holding_foreign_files_before_the_f
     (["--terrain", "stairs_up@0.01", "--vary", "landing=1.0"], "stairs_up's instances vary"),
     (["--terrain", "stairs_up@0.01", "--vary", "mu=0.7:0.9"], "values must be numbers"),
     (["--terrain", "stairs_up@0.01", "--gait", str(ROOT / "no-such-cell")], "--gait"),
+    (["--terrain", "stairs_up@0.01", "--reflex", "retry=true,window=-1"], "reflex.window"),
+    (["--terrain", "stairs_up@0.01", "--reflex", "retyr=true"], "--reflex"),
 ])
 def test_instance_sweep_refuses_bad_input_before_any_run(args, expected, capsys):
     with pytest.raises(SystemExit) as e:

@@ -242,7 +242,8 @@ def simulate_gait(built, vector, simulator=None, **kwargs):
     The vector (the controller's ``parameters`` layout, already validated by
     ``controller.params.with_vector``) is written into the simulator's context
     after the reset and before ``Initialize``, so the run is the scenario with
-    that gait whatever the controller. ``simulator``: reuse one (its context is
+    that gait whatever the controller (with ``reflex.retry`` also into the
+    reflex, which drives the CPG's ``parameters`` input). ``simulator``: reuse one (its context is
     reset); other keywords go to :func:`~modrob_drake.simulate.simulate`.
     """
     from pydrake.systems.analysis import Simulator
@@ -254,6 +255,8 @@ def simulate_gait(built, vector, simulator=None, **kwargs):
 
     def set_gait(plant, plant_context):
         built.controller.set_parameters(sim.get_mutable_context(), vec)
+        if getattr(built, "reflex", None) is not None:  # it feeds the CPG's parameters
+            built.reflex.set_forward_parameters(sim.get_mutable_context(), vec)
 
     return simulate(built, progress=False, simulator=sim, initial_state=set_gait, **kwargs)
 

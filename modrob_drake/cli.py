@@ -98,6 +98,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     else:
         print(f"  route not completed; Val with T extrapolated to the route's end at the target "
               f"speed: {s['val_to_route_end']:.3f}")
+    if "retry_backs_off" in s:
+        print(f"  retry reflex: backed off {s['retry_backs_off']} times, "
+              f"{s['retry_back_time']:.1f} s in all")
     if "tracking_error_mean_m" in s:
         print(f"  IK tracking error: mean {1000 * s['tracking_error_mean_m']:.2f} mm, "
               f"max {1000 * s['tracking_error_max_m']:.2f} mm (second half mean "

@@ -195,3 +195,18 @@ def test_a_rollout_on_a_reused_diagram_runs_the_gait_it_is_given_through_the_ref
     fresh = simulate(build(walk), 3.0, progress=False)
     assert r.progress() == pytest.approx(fresh.progress(), abs=1e-9)
     assert r.progress() > 0.05
+
+
+def test_modrob_run_reports_the_backs_off(tmp_path, capsys):
+    import json
+
+    from modrob_drake.cli import main
+
+    f = tmp_path / "still.yaml"
+    f.write_text("still:\n  formation: {preset: caterpillar-6}\n"
+                 "  controller: !IjspeertCpg {frequency: 1.0, amplitude: [0.0], phase_lag: 1.0}\n"
+                 "  duration: 2.5\n  reflex: {retry: true, window: 1.0, back_time: 1.0}\n")
+    assert main(["run", str(f), "--out", str(tmp_path / "o"), "--no-recording", "--quiet"]) == 0
+    score = json.loads((tmp_path / "o" / "score.json").read_text())
+    assert score["retry_backs_off"] >= 1
+    assert f"backed off {score['retry_backs_off']} times" in capsys.readouterr().out

@@ -10,6 +10,9 @@ gained less than ``min_progress`` over ``window`` seconds, runs the gait
 backwards for ``back_time`` seconds (the Ijspeert wave reversed: ϕ → −ϕ,
 SPEC §1's phase bias ϕ_ij in ``dφ_i/dt`` with the opposite sign) and then
 forwards again, so the robot meets the riser anew, at another phase.
+Measured on 10 held-out courses (README, "A reflex above the gait"): the
+preset gait then crosses 5 cm stairs on 10 of 10 (open loop 2), 6 cm on 7
+(open loop 3), 8 cm on 1 (open loop 2).
 
 It sits between a gait source and the CPG's ``parameters`` input: input
 ``parameters`` (optional: the gait supervisor's output; unconnected = the

@@ -112,7 +112,10 @@ def main(argv=None) -> int:
             scenario.controller = start_gait
         if reflex is not None:
             scenario.reflex = dataclasses.replace(reflex)
-        scenario.validate()
+        try:
+            scenario.validate()
+        except ValueError as e:
+            ap.error(f"--start {args.start}: {e}" if args.start else str(e))
         name = f"sigma{v['sigma0'] or 'default'}_train{v['train']}" + (
             f"_miss{v['miss']:g}" if v["miss"] else "") + ("_reflex" if reflex else "")
         d = Path(args.out) / f"{args.formation}__{args.terrain}" / name

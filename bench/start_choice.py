@@ -80,9 +80,12 @@ def main(argv=None) -> int:
     gaits = {"preset": cell_scenario(args.formation, args.terrain, duration=args.duration),
              warm_name: gait_scenario(start, args.terrain, start_dir, args.duration, 0)}
     if reflex is not None:
-        for s in gaits.values():
+        for name, s in gaits.items():
             s.reflex = copy.deepcopy(reflex)
-            s.validate()
+            try:
+                s.validate()
+            except ValueError as e:
+                ap.error(f"--reflex with the {name}: {e}")
     rows = {name: rescore(s, seeds, workers=args.workers) for name, s in gaits.items()}
     out = {"formation": args.formation, "terrain": args.terrain, "duration": args.duration,
            "reflex": None if reflex is None else dataclasses.asdict(reflex),

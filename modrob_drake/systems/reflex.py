@@ -29,6 +29,10 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from .._checks import period as checked_period
+from .._checks import real_number
+from ..metrics import ground_under
+
 __all__ = ["StuckRetry", "reverse_parameters"]
 
 #: Book entries: [backing off (0/1), mode start time, backs-off so far].
@@ -81,13 +85,9 @@ class StuckRetry(LeafSystem):
                  min_progress: float = 0.02, back_time: float = 2.0, period: float = 0.1,
                  max_tries: int = 0):
         super().__init__()
-        for name, x in (("window", window), ("back_time", back_time), ("period", period)):
-            if not (isinstance(x, (int, float)) and math.isfinite(x) and x > 0):
-                raise ValueError(f"{name} must be a positive time [s]; got {x!r}")
-        if not (isinstance(min_progress, (int, float)) and math.isfinite(min_progress)
-                and min_progress > 0):
-            raise ValueError(f"min_progress must be a positive distance [m]; got "
-                             f"{min_progress!r}")
+        window, back_time = checked_period("window", window), checked_period("back_time", back_time)
+        period = checked_period("period", period)
+        min_progress = real_number("min_progress", min_progress, positive=True)
         if isinstance(max_tries, bool) or not isinstance(max_tries, int) or max_tries < 0:
             raise ValueError(f"max_tries must be an integer >= 0; got {max_tries!r}")
         if window < period:
@@ -114,8 +114,6 @@ class StuckRetry(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._DoUpdate)
 
     def _progress(self, context) -> float:
-        from ..metrics import ground_under
-
         p = np.asarray(self._com_port.Eval(context), dtype=float)[:3]
         if not np.all(np.isfinite(p)):
             return math.nan
@@ -160,7 +158,6 @@ class StuckRetry(LeafSystem):
         v = np.asarray(vector, dtype=float)
         if v.shape != self._default.shape:
             raise ValueError(f"the gait vector must have size {self._default.size}; got {v.shape}")
-        self._reverse(v)
         ctx = own_context(self, context)
         ctx.get_mutable_numeric_parameter(self._forward_index).SetFromVector(v)
         ctx.SetDiscreteState(int(self._out_group), v)
